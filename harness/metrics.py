@@ -1,0 +1,50 @@
+"""Image error metrics. Errors are measured on display values: linear radiance tone-mapped
+with x/(1+x) and gamma 1/2.2, so they are bounded in [0, 1] and comparable across scenes."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def tonemap(linear: np.ndarray) -> np.ndarray:
+    x = np.clip(np.nan_to_num(linear.astype(np.float64), nan=0.0, posinf=1e30), 0.0, None)
+    return (x / (1.0 + x)) ** (1 / 2.2)
+
+
+def to_png_array(linear: np.ndarray) -> np.ndarray:
+    return (tonemap(linear) * 255 + 0.5).astype(np.uint8)
+
+
+def image_error(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> dict[str, float]:
+    """RMSE, max abs error and PSNR (dB, peak 1) of display values; `mask` restricts the pixels."""
+    if image.shape != reference.shape:
+        raise ValueError(f"image shape {image.shape} != reference shape {reference.shape}")
+    a, b = tonemap(image), tonemap(reference)
+    d = np.abs(a - b)
+    if mask is not None:
+        d = d[mask]
+    if d.size == 0:
+        return {"rmse": 0.0, "max_abs": 0.0, "psnr": float("inf"), "bad_pixels": 0}
+    mse = float(np.mean(d ** 2))
+    per_pixel = d.reshape(-1, d.shape[-1]).max(-1) if d.ndim > 1 else d
+    return {"rmse": mse ** 0.5, "max_abs": float(d.max()),
+            "psnr": float("inf") if mse == 0 else float(-10 * np.log10(mse)),
+            "bad_pixels": int((per_pixel > 1 / 255).sum())}
+
+
+def save_png(path, linear: np.ndarray):
+    from PIL import Image
+    Image.fromarray(to_png_array(linear)).save(path)
+
+
+def save_heatmap(path, counts: np.ndarray, label: str = ""):
+    """A per-pixel count image (e.g. candidates tested) as a colour-mapped PNG with a colour bar."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    h, w = counts.shape
+    fig, ax = plt.subplots(figsize=(max(4, w / 80), max(2.5, h / 80) + 0.6), dpi=100)
+    im = ax.imshow(counts, cmap="inferno", interpolation="nearest")
+    ax.set_axis_off()
+    fig.colorbar(im, ax=ax, fraction=0.03, label=label)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)

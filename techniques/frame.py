@@ -1,0 +1,326 @@
+"""The shared passes: scene upload, the G-buffer pass and the full-screen shading pass, with a
+decal technique and a light technique plugged in. The frame's command buffer is recorded once
+and re-submitted; GPU timestamps name every pass as a path (frame/gbuffer, frame/decals/...).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness import gpu
+from harness.scene import Scene
+
+from . import get
+from .base import BLEND_MODES, FALLOFFS, TechniqueError
+
+FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
+BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
+D2_CLAMP = 1e-4   # d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite
+GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # albedo, normal, material, position
+
+
+@dataclass
+class FrameConfig:
+    decals: str | None = "brute-force"
+    lights: str | None = "brute-force"
+    blend: str = "ordered"
+    falloff: str = "windowed"
+    tau: float = 5 / 256
+    counters: bool = True
+    depth_format: str = "d32"
+    decal_params: dict | None = None
+    light_params: dict | None = None
+
+
+def pack_decals(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Decals in blend order as the shader's Decal struct (80 bytes), camera-relative.
+    Returns (packed, order) with order[i] = original index of packed decal i."""
+    d = scene.decals
+    order = d.sort_order().astype(np.int64)
+    n = len(order)
+    out = np.zeros((n, 20), dtype=np.float32)
+    out[:, 0:3] = d.center[order] - scene.camera.position  # float64 subtraction, then cast
+    out[:, 3] = d.weight[order]
+    rot = d.rotation[order]
+    for k in range(3):  # the three axes: columns of R
+        out[:, 4 + 4 * k:7 + 4 * k] = rot[:, :, k]
+        out[:, 7 + 4 * k] = d.half_extents[order, k]
+    info = out[:, 16:20].view(np.uint32)
+    info[:, 0] = d.material[order]
+    info[:, 1] = d.layer[order]
+    info[:, 2] = order
+    info[:, 3] = d.opacity[order].astype(np.float32).view(np.uint32)
+    return out, order
+
+
+def pack_lights(scene: Scene, tau: float) -> np.ndarray:
+    li = scene.lights
+    out = np.zeros((len(li), 8), dtype=np.float32)
+    out[:, 0:3] = li.position - scene.camera.position
+    out[:, 3] = li.radius(tau)
+    out[:, 4:7] = li.color
+    out[:, 7] = li.intensity
+    return out
+
+
+def pack_geometry(scene: Scene) -> np.ndarray:
+    g = scene.geometry
+    idx = g.indices.reshape(-1)
+    out = np.zeros((idx.size, 8), dtype=np.float32)
+    out[:, 0:3] = g.positions[idx] - scene.camera.position
+    out[:, 3] = np.repeat(g.material, 3).astype(np.uint32).view(np.float32)
+    out[:, 4:7] = g.normals[idx]
+    return out
+
+
+def frame_uniforms(scene: Scene, cfg: FrameConfig) -> np.ndarray:
+    cam = scene.camera
+    view = np.eye(4)
+    view[:3, :3] = cam.view_rotation()
+    view_proj = cam.projection() @ view
+    u = np.zeros(48, dtype=np.float32)
+    u[0:16] = view_proj.T.reshape(-1)  # GLSL matrices are column-major
+    u[16:32] = np.linalg.inv(view_proj).T.reshape(-1)
+    u[32:35] = scene.sun_direction
+    u[35] = scene.ambient
+    u[36:39] = scene.sun_color
+    u[39] = 1.0
+    u[40:44].view(np.uint32)[:] = (len(scene.decals), len(scene.lights), cam.width, cam.height)
+    u[44:48] = (cfg.tau, 1.0 if scene.angle_fade else 0.0, D2_CLAMP, 0.0)
+    return u
+
+
+class Renderer:
+    """Renders one scene with one decal technique and one light technique."""
+
+    def __init__(self, ctx: gpu.Context, scene: Scene, cfg: FrameConfig | None = None):
+        self.ctx, self.scene, self.cfg = ctx, scene, cfg or FrameConfig()
+        cfg = self.cfg
+        if cfg.blend not in BLEND_MODES:
+            raise TechniqueError(f"blend mode {cfg.blend!r}: must be one of {', '.join(BLEND_MODES)}")
+        if cfg.falloff not in FALLOFFS:
+            raise TechniqueError(f"falloff {cfg.falloff!r}: must be one of {', '.join(FALLOFFS)}")
+        if not (np.isfinite(cfg.tau) and cfg.tau > 0):
+            raise TechniqueError(f"tau = {cfg.tau}: must be a positive number")
+        limits = {"max_decals": ctx.info.limits["max_storage_buffer_range"] // 80,
+                  "max_lights": ctx.info.limits["max_storage_buffer_range"] // 32,
+                  "max_triangles": ctx.info.limits["max_storage_buffer_range"] // 96}
+        scene.validate(limits)
+        self._owned: list = []
+        self.width, self.height = scene.camera.width, scene.camera.height
+        self.techniques = {}
+        try:
+            self._upload()
+            for kind, name, params in (("decals", cfg.decals, cfg.decal_params), ("lights", cfg.lights, cfg.light_params)):
+                name = name or "none"
+                cls = get(kind, name)
+                reason = cls.why_not(ctx.info)
+                if reason:
+                    raise gpu.UnsupportedError(f"{kind} technique {name!r} cannot run here: {reason}")
+                if kind == "decals" and cfg.blend not in cls.blend_modes:
+                    raise TechniqueError(f"decals technique {name!r} does not support blend mode {cfg.blend!r} "
+                                         f"(supports: {', '.join(cls.blend_modes)})")
+                if kind == "lights" and cfg.falloff not in cls.falloffs:
+                    raise TechniqueError(f"lights technique {name!r} does not support falloff {cfg.falloff!r} "
+                                         f"(supports: {', '.join(cls.falloffs)})")
+                self.techniques[kind] = cls(self, params)
+            self._build_pipelines()
+            self._record()
+        except BaseException:
+            self.release()
+            raise
+
+    # -- resources -----------------------------------------------------------------------------
+    def own(self, res):
+        self._owned.append(res)
+        return res
+
+    def _upload(self):
+        ctx, s, cfg = self.ctx, self.scene, self.cfg
+        self.uniforms = self.own(ctx.uniform_buffer(frame_uniforms(s, cfg)))
+        self.vertices_np = pack_geometry(s)
+        self.vertex_count = len(self.vertices_np)
+        self.vertices = self.own(ctx.array_buffer(self.vertices_np))
+        m = s.materials
+        mats = np.zeros((len(m.albedo), 8), np.float32)
+        mats[:, 0:3], mats[:, 3], mats[:, 4] = m.albedo, m.roughness, m.metalness
+        self.materials = self.own(ctx.array_buffer(mats))
+        self.decals_np, self.decal_order = pack_decals(s)
+        self.decals = self.own(ctx.array_buffer(self.decals_np))
+        dm = s.decal_materials
+        dmat = np.zeros((len(dm.roughness), 4), np.float32)
+        dmat[:, 0], dmat[:, 1] = dm.roughness, dm.metalness
+        self.decal_materials = self.own(ctx.array_buffer(dmat))
+        normal_rgba = np.concatenate([dm.normal * 0.5 + 0.5, np.ones(dm.normal.shape[:-1] + (1,), np.float32)], -1)
+        self.decal_albedo = self.own(ctx.texture_array(dm.albedo))
+        self.decal_normal = self.own(ctx.texture_array(normal_rgba))
+        self.sampler = self.own(ctx.sampler(linear=True))
+        self.lights_np = pack_lights(s, cfg.tau)
+        self.lights = self.own(ctx.array_buffer(self.lights_np))
+        self.counters = self.own(ctx.buffer(self.width * self.height * 16 if cfg.counters else 16))
+        w, h = self.width, self.height
+        self.gbuffer = [self.own(ctx.image(w, h, f)) for f in GBUFFER_FORMATS]
+        self.depth = self.own(ctx.image(w, h, cfg.depth_format))
+        self.output = self.own(ctx.image(w, h, "rgba32f"))
+        self.frame_layout = self.own(gpu.SetLayout(ctx, FRAME_BINDINGS))
+        self.frame_group = self.own(gpu.BindGroup(self.frame_layout, {
+            0: self.uniforms, 1: self.vertices, 2: self.materials, 3: self.decals, 4: self.decal_materials,
+            5: (self.decal_albedo, self.sampler), 6: (self.decal_normal, self.sampler), 7: self.lights,
+            8: self.counters, 9: self.gbuffer[0], 10: self.gbuffer[1], 11: self.gbuffer[2], 12: self.gbuffer[3],
+            13: self.output}))
+        self.timestamps = self.own(gpu.TimestampPool(ctx, 32))
+        self.statistics = self.own(gpu.StatisticsPool(ctx)) if ctx.info.has("pipeline_statistics") else None
+
+    def shader_defines(self) -> dict:
+        return {"BLEND_MODE": BLEND_IDS[self.cfg.blend], "FALLOFF": FALLOFF_IDS[self.cfg.falloff],
+                "COUNTERS": int(self.cfg.counters)}
+
+    def technique_group(self, kind: str):
+        """The descriptor set (layout, group) of a technique's own resources (set 1 decals, 2 lights)."""
+        t = self.techniques[kind]
+        b = t.bindings()
+        layout = self.own(gpu.SetLayout(self.ctx, [(i, k) for i, k, _ in b]))
+        group = self.own(gpu.BindGroup(layout, {i: r for i, _, r in b}))
+        return layout, group
+
+    def _build_pipelines(self):
+        ctx = self.ctx
+        defs = self.shader_defines()
+        self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
+            ctx, gpu.compile_file("gbuffer.vert", defs), gpu.compile_file("gbuffer.frag", defs), [self.frame_layout],
+            color_formats=list(GBUFFER_FORMATS), depth_format=self.cfg.depth_format, cull="none"))
+        (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
+        self.groups = [self.frame_group, dg, lg]
+        self.layouts = [self.frame_layout, dl, ll]
+        for t in self.techniques.values():
+            defs.update(t.defines())
+        source = "#version 460\n#extension GL_GOOGLE_include_directive : require\n"
+        source += "".join(f"#define {k} {v}\n" for k, v in sorted(defs.items()))
+        for t in self.techniques.values():
+            source += "".join(f"#extension {e} : require\n" for e in getattr(t, "glsl_extensions", ()))
+        source += ('#include "frame.glsl"\n#include "gbuffer_io.glsl"\n#include "blend.glsl"\n'
+                   '#include "light.glsl"\n')
+        source += f'#include "{self.techniques["decals"].gather_shader}"\n'
+        source += f'#include "{self.techniques["lights"].gather_shader}"\n'
+        source += '#include "shade_main.glsl"\n'
+        name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}"
+        self.shading_pipeline = self.own(gpu.ComputePipeline(ctx, gpu.compile_source(source, "comp", name),
+                                                             self.layouts))
+
+    # -- the frame -----------------------------------------------------------------------------
+    def _record(self):
+        cmd = self.cmd = self.own(self.ctx.commands())
+        ts = self.timestamps
+        cmd.begin()
+        cmd.reset_queries(ts)
+        if self.statistics is not None:
+            cmd.begin_statistics(self.statistics)
+        cmd.timestamp(ts, "frame/begin")
+        if self.cfg.counters:
+            cmd.fill(self.counters, 0)
+        for t in self.techniques.values():
+            t.record_reset(cmd)
+        cmd.barrier()
+        cmd.begin_rendering(self.width, self.height, self.gbuffer, self.depth,
+                            clear_colors=[(0, 0, 0, 0)] * 4, clear_depth=1.0)
+        cmd.bind(self.gbuffer_pipeline, [self.frame_group])
+        cmd.draw(self.vertex_count)
+        cmd.end_rendering()
+        cmd.barrier()
+        cmd.timestamp(ts, "frame/gbuffer")
+        for kind, t in self.techniques.items():
+            for pname, rec in t.passes_before_shading():
+                rec(cmd)
+                cmd.barrier()
+                cmd.timestamp(ts, f"frame/{kind}/{pname}")
+        cmd.bind(self.shading_pipeline, self.groups)
+        cmd.dispatch((self.width + 7) // 8, (self.height + 7) // 8)
+        cmd.barrier()
+        cmd.timestamp(ts, "frame/shading")
+        for kind, t in self.techniques.items():
+            for pname, rec in t.passes_after_shading():
+                rec(cmd)
+                cmd.barrier()
+                cmd.timestamp(ts, f"frame/{kind}/{pname}")
+        if self.statistics is not None:
+            cmd.end_statistics(self.statistics)
+        cmd.end()
+
+    def render(self, frames: int = 1) -> list[dict[str, float]]:
+        """Submit the recorded frame `frames` times; returns per-frame pass times in ms."""
+        out = []
+        for _ in range(frames):
+            self.ctx.submit(self.cmd, wait=True)
+            out.append(pass_times(self.timestamps.read()))
+        return out
+
+    def render_host_overhead(self, frames: int = 100) -> dict[str, float]:
+        """Host time between frames vs GPU frame time (issue 2's 5 % budget)."""
+        gpu_ms, host_gaps = [], []
+        t_prev = None
+        for _ in range(frames):
+            t0 = time.perf_counter()
+            if t_prev is not None:
+                host_gaps.append((t0 - t_prev) * 1e3)
+            self.ctx.submit(self.cmd, wait=True)
+            t1 = time.perf_counter()
+            gpu_ms.append(pass_times(self.timestamps.read())["frame/total"])
+            t_prev = t1
+        return {"frame_ms": float(np.median(gpu_ms)), "host_gap_ms": float(np.median(host_gaps)) if host_gaps else 0.0}
+
+    def image(self) -> np.ndarray:
+        """The last frame's linear radiance, (h, w, 3) float32."""
+        return self.output.read()[..., :3].copy()
+
+    def counter_image(self) -> np.ndarray:
+        """(h, w, 4) uint32: decal candidates, decal true overlaps, light candidates, lights applied."""
+        if not self.cfg.counters:
+            raise TechniqueError("counters were switched off for this render (counters=False)")
+        return self.counters.read(np.uint32).reshape(self.height, self.width, 4)
+
+    def counter_totals(self) -> dict[str, int]:
+        out = {}
+        if self.cfg.counters:
+            c = self.counter_image().reshape(-1, 4).astype(np.int64).sum(0)
+            out = {"decal_candidates": int(c[0]), "decal_overlaps": int(c[1]),
+                   "decal_false_positives": int(c[0] - c[1]),
+                   "light_candidates": int(c[2]), "light_overlaps": int(c[3]),
+                   "light_false_positives": int(c[2] - c[3])}
+        if self.statistics is not None:
+            out.update(self.statistics.read())
+        for kind, t in self.techniques.items():
+            out.update({f"{kind}_{k}": v for k, v in t.stats().items()})
+        return out
+
+    def release(self):
+        for t in self.techniques.values():
+            t.release()
+        self.techniques = {}
+        for res in reversed(getattr(self, "_owned", [])):
+            res.release()
+        self._owned = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+FRAME_BINDINGS = [(0, "uniform_buffer")] + [(i, "storage_buffer") for i in (1, 2, 3, 4)] + \
+    [(5, "sampled_image"), (6, "sampled_image"), (7, "storage_buffer"), (8, "storage_buffer")] + \
+    [(i, "storage_image") for i in range(9, 14)]
+
+
+def pass_times(stamps: dict[str, float]) -> dict[str, float]:
+    """Timestamps (ns since frame/begin) -> per-pass milliseconds plus frame/total."""
+    out, prev = {}, 0.0
+    for label, t in stamps.items():
+        if label == "frame/begin":
+            continue
+        out[label] = (t - prev) / 1e6
+        prev = t
+    out["frame/total"] = prev / 1e6
+    return out

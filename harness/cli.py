@@ -1,0 +1,151 @@
+"""The `decalbench` command line: doctor, render, compare."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from harness import gpu
+from harness.scene import SceneError
+
+
+def _scene_args(p: argparse.ArgumentParser):
+    p.add_argument("--scene", default="floor", help="built-in scene (floor, arena), a .glb/.gltf/.obj or a .toml")
+    p.add_argument("--decals", type=int, default=0, help="number of decals scattered on visible surfaces")
+    p.add_argument("--decal-size", type=float, default=0.5, help="decal footprint edge length (scene units)")
+    p.add_argument("--rotation", type=float, default=None, help="tilt every decal by this angle (degrees)")
+    p.add_argument("--layers", type=int, default=1, help="decals spread over this many blend layers (1-4)")
+    p.add_argument("--lights", type=int, default=0, help="number of point lights above visible surfaces")
+    p.add_argument("--light-intensity", type=float, default=0.05)
+    p.add_argument("--light-height", type=float, default=0.1)
+    p.add_argument("--tau", type=float, default=5 / 256, help="light cut-off threshold: r = sqrt(I / tau)")
+    p.add_argument("--falloff", default="windowed", help="paper | windowed | physical")
+    p.add_argument("--resolution", default="320x180", help="WIDTHxHEIGHT")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--frames", type=int, default=5, help="measured frames (after one warm-up frame)")
+    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+
+
+def _spec(a):
+    from harness.run import SceneSpec, parse_resolution
+    w, h = parse_resolution(a.resolution)
+    return SceneSpec(scene=a.scene, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation,
+                     layers=a.layers, lights=a.lights, light_height=a.light_height,
+                     light_intensity=a.light_intensity, width=w, height=h, seed=a.seed)
+
+
+def cmd_doctor(a) -> int:
+    import techniques
+    devices = gpu.list_devices()
+    print(f"Vulkan devices: {len(devices)}")
+    for d in devices:
+        print(f"  - {d.name} ({d.device_type}; {d.driver_name} {d.driver_info}; Vulkan {d.api_version})")
+    with gpu.Context(device=a.device) as ctx:
+        info = ctx.info
+        print(f"\nSelected: {info.name}\n  driver: {info.driver_name} {info.driver_info}\n  Vulkan: {info.api_version}")
+        for ext in ("VK_KHR_acceleration_structure", "VK_KHR_ray_query", "VK_KHR_ray_tracing_pipeline",
+                    "VK_KHR_deferred_host_operations"):
+            print(f"  {ext:36s} {'yes' if ext in info.extensions else 'no'}")
+        for feat, ok in info.features.items():
+            print(f"  feature {feat:28s} {'yes' if ok else 'no'}")
+        print(f"  timestamps: period {info.timestamp_period_ns} ns, {info.timestamp_valid_bits} valid bits")
+        for k in ("max_primitive_count", "max_instance_count", "max_storage_buffer_range"):
+            if k in info.limits:
+                print(f"  {k}: {info.limits[k]}")
+        print("\nTechniques:")
+        for cls in techniques.all_techniques():
+            reason = cls.why_not(info)
+            modes = cls.blend_modes if cls.kind == "decals" else cls.falloffs
+            status = "runs here" if reason is None else f"cannot run: {reason}"
+            print(f"  {cls.kind:6s} {cls.name:22s} {status}; modes {', '.join(modes)}; "
+                  f"shading paths {', '.join(cls.shading_paths)}")
+    return 0
+
+
+def cmd_render(a) -> int:
+    from harness.metrics import save_heatmap, save_png
+    from harness.run import build_scene, render
+    t0 = time.perf_counter()
+    scene = build_scene(_spec(a))
+    t_scene = time.perf_counter() - t0
+    with gpu.Context(device=a.device) as ctx:
+        res = render(ctx, scene, frames=a.frames, decals=a.technique, lights=a.light_technique, blend=a.blend,
+                     falloff=a.falloff, tau=a.tau)
+        out = Path(a.output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        save_png(out, res.image)
+        if a.heatmap:
+            base = Path(a.heatmap)
+            ci = res.counter_image
+            save_heatmap(base, ci[..., 0], "decal candidates tested per pixel")
+            save_heatmap(base.with_name(base.stem + "-false-positives" + base.suffix), ci[..., 0] - ci[..., 1],
+                         "decal false positives per pixel")
+            print(f"heatmaps: {base} and {base.with_name(base.stem + '-false-positives' + base.suffix)}")
+        print(f"{ctx.info.name} ({ctx.info.driver_info}); scene {scene.name} {scene.camera.width}x"
+              f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
+              f"(built in {t_scene * 1e3:.0f} ms)")
+        print(f"decals: {a.technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g})")
+        print(f"GPU time per pass, median of {a.frames} frames:")
+        for k, v in res.times.items():
+            print(f"  {k:28s} {v:10.3f} ms")
+        for k, v in res.counters.items():
+            print(f"  {k:28s} {v:>12d}")
+        print(f"wrote {out}")
+    return 0
+
+
+def cmd_compare(a) -> int:
+    import pandas as pd
+    from harness.run import build_scene, compare
+    scene = build_scene(_spec(a))
+    with gpu.Context(device=a.device) as ctx:
+        rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff)
+        header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
+                  f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights")
+    df = pd.DataFrame(rows)
+    cols = [c for c in ["kind", "technique", "mode", "status"] if c in df] + \
+        [c for c in df.columns if c.startswith("ms:")] + \
+        [c for c in ["decal_candidates", "decal_overlaps", "decal_false_positives", "light_candidates",
+                     "light_overlaps", "decals_dropped", "lights_dropped", "rmse", "max_abs", "psnr",
+                     "rmse_vs_exact"] if c in df]
+    print(header)
+    with pd.option_context("display.width", 250, "display.max_columns", 40):
+        print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print("error columns: rmse/max_abs/psnr against brute force in the same mode; rmse_vs_exact against "
+          "brute-force `ordered` (decals) or `physical` falloff (lights)")
+    if a.json:
+        Path(a.json).write_text(json.dumps({"header": header, "rows": rows}, indent=1, default=float))
+        print(f"wrote {a.json}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
+    p.add_argument("--device", default=None)
+    p.set_defaults(fn=cmd_doctor)
+    p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
+    _scene_args(p)
+    p.add_argument("--technique", default="brute-force", help="decal technique")
+    p.add_argument("--light-technique", default="brute-force", help="light technique")
+    p.add_argument("--blend", default="ordered", help="ordered | layered-wboit")
+    p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
+    p.add_argument("-o", "--output", default="out/render.png")
+    p.set_defaults(fn=cmd_render)
+    p = sub.add_parser("compare", help="every technique that runs here against the reference")
+    _scene_args(p)
+    p.add_argument("--json", default=None, help="also write the rows as JSON")
+    p.set_defaults(fn=cmd_compare)
+    a = parser.parse_args(argv)
+    try:
+        return a.fn(a)
+    except (SceneError, gpu.GpuError, ValueError) as exc:
+        print(f"decalbench {a.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

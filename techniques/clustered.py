@@ -1,0 +1,141 @@
+"""clustered: Olsson et al. 2012 clustered shading, for decals and for lights.
+
+A froxel grid (screen tiles of `tile` pixels times `slices` exponential depth slices between
+the camera's near and far planes) is built every frame on the GPU:
+  - "binning": one invocation per item (decal oriented box / light cut-off cube) projects its
+    8 corners with frame.view_proj and appends its index with atomicAdd to every cluster its
+    screen rectangle x depth-slice range covers (conservative: margins of 1 pixel and 1e-3
+    relative depth; a box reaching in front of the near plane gets the whole screen for its
+    slices). Each cluster has a fixed-capacity list (`capacity` entries); its count keeps
+    counting past capacity, so overflow is measured (stats: dropped entries, overflowing
+    clusters), never silent.
+  - "sort": one invocation per cluster sorts its stored entries by ascending index, so the
+    shading walk visits decals in (layer, weight, index) order: `ordered` blending is exact.
+The shading pass finds the pixel's cluster from its tile and the view depth of its position.
+The binning and sort shaders (shaders/clustered_bin.comp, clustered_sort.comp) and the grid
+maths (shaders/clustered_common.glsl) are shared by both kinds; ITEM_KIND picks the items.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from harness import gpu
+
+from . import register
+from .base import Technique, TechniqueError
+
+ITEM_KINDS = {"decals": 0, "lights": 1}
+
+
+class ClusteredGrid:
+    """The froxel grid, its buffers and the binning + sort passes for one item kind.
+    Usable by any technique that wants clustered lists of decals or lights."""
+
+    def __init__(self, technique: Technique, kind: str, tile: int, slices: int, capacity: int):
+        r, ctx = technique.r, technique.ctx
+        self.r, self.ctx, self.kind = r, ctx, kind
+        cam = r.scene.camera
+        self.tile, self.slices, self.capacity = tile, slices, capacity
+        self.tiles_x = (r.width + tile - 1) // tile
+        self.tiles_y = (r.height + tile - 1) // tile
+        self.num_clusters = self.tiles_x * self.tiles_y * slices
+        self.num_items = len(r.scene.decals) if kind == "decals" else len(r.scene.lights)
+        limit = ctx.info.limits["max_storage_buffer_range"]
+        if self.num_clusters * capacity * 4 > limit:
+            raise TechniqueError(f"{kind}/clustered: {self.num_clusters} clusters x capacity {capacity} x 4 bytes "
+                                 f"exceeds the device's storage buffer range ({limit} bytes): lower capacity or "
+                                 "slices, or raise tile")
+        near, far = float(cam.near), float(cam.far)
+        u = np.zeros(16, np.float32)
+        u[0:3] = cam.view_rotation()[2]
+        u[3] = near
+        u[4], u[5], u[6] = far, slices / math.log(far / near), math.log(near)
+        u[8:12].view(np.uint32)[:] = (self.tiles_x, self.tiles_y, slices, tile)
+        u[12:16].view(np.uint32)[:] = (capacity, self.num_clusters, 0, 0)
+        self.grid_np = u
+        self.grid = r.own(ctx.uniform_buffer(u))
+        self.counts = r.own(ctx.buffer(self.num_clusters * 4, host_visible=False))
+        self.lists = r.own(ctx.buffer(self.num_clusters * capacity * 4, host_visible=False))
+        self.layout = r.own(gpu.SetLayout(ctx, [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]))
+        self.group = r.own(gpu.BindGroup(self.layout, {0: self.grid, 1: self.counts, 2: self.lists}))
+        layouts = [r.frame_layout, self.layout]
+        self.bin_pipeline = r.own(gpu.ComputePipeline(
+            ctx, gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": ITEM_KINDS[kind]}), layouts))
+        self.sort_pipeline = r.own(gpu.ComputePipeline(ctx, gpu.compile_file("clustered_sort.comp"), layouts))
+
+    def bindings(self):
+        return [(0, "uniform_buffer", self.grid), (1, "storage_buffer", self.counts),
+                (2, "storage_buffer", self.lists)]
+
+    def record_reset(self, cmd):
+        cmd.fill(self.counts, 0)  # entries past a cluster's count are never read: lists need no reset
+
+    def record_binning(self, cmd):
+        cmd.bind(self.bin_pipeline, [self.r.frame_group, self.group])
+        cmd.dispatch((self.num_items + 63) // 64)
+
+    def record_sort(self, cmd):
+        cmd.bind(self.sort_pipeline, [self.r.frame_group, self.group])
+        cmd.dispatch((self.num_clusters + 63) // 64)
+
+    def passes(self):
+        return [("binning", self.record_binning), ("sort", self.record_sort)]
+
+    def cluster_counts(self) -> np.ndarray:
+        """(slices, tiles_y, tiles_x) uint32 per-cluster counts of the last frame (past capacity too)."""
+        return self.counts.read(np.uint32).reshape(self.slices, self.tiles_y, self.tiles_x)
+
+    def stats(self) -> dict[str, float]:
+        c = self.cluster_counts().astype(np.int64)
+        over = np.maximum(c - self.capacity, 0)
+        return {"dropped": int(over.sum()), "overflow_clusters": int((over > 0).sum()),
+                "binned_entries": int(c.sum()), "max_cluster_count": int(c.max(initial=0)),
+                "clusters": int(self.num_clusters)}
+
+
+class _Clustered(Technique):
+    name = "clustered"
+    shading_paths = ("deferred",)
+    capabilities = {"reflections": False}
+    params = {"tile": 16, "slices": 24, "capacity": 64}
+
+    def __init__(self, renderer, params=None):
+        super().__init__(renderer, params)
+        vals = {}
+        for k in ("tile", "slices", "capacity"):
+            v = self.p[k]
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise TechniqueError(f"{self.kind}/clustered: parameter {k} = {v!r}: must be an integer >= 1")
+            vals[k] = int(v)
+        self.cluster = ClusteredGrid(self, self.kind, vals["tile"], vals["slices"], vals["capacity"])
+
+    def bindings(self):
+        return self.cluster.bindings()
+
+    def record_reset(self, cmd):
+        self.cluster.record_reset(cmd)
+
+    def passes_before_shading(self):
+        return self.cluster.passes()
+
+    def stats(self):
+        return self.cluster.stats()
+
+
+@register
+class ClusteredDecals(_Clustered):
+    kind = "decals"
+    description = ("froxel grid (tile x exponential depth slices) of decal boxes binned with atomics each "
+                   "frame, lists sorted by index; ordered blending exact")
+    gather_shader = "decals/clustered.glsl"
+    blend_modes = ("ordered", "layered-wboit")
+
+
+@register
+class ClusteredLights(_Clustered):
+    kind = "lights"
+    description = "froxel grid of light cut-off boxes binned with atomics each frame, lists sorted by index"
+    gather_shader = "lights/clustered.glsl"
+    falloffs = ("paper", "windowed")  # physical has no cut-off: every light reaches every cluster

@@ -1,0 +1,120 @@
+"""The Vulkan layer: buffers, errors, the SPIR-V cache, validation plumbing, leaks."""
+import gc
+import resource
+import shutil
+
+import numpy as np
+import pytest
+
+from harness import gpu
+from harness.gpu import shaders
+
+
+def test_zero_sized_buffer_never_reaches_vulkan(ctx):
+    buf = ctx.array_buffer(np.zeros(0, np.float32))
+    assert buf.size == 0 and buf.alloc_size == 16
+    assert buf.read(np.float32).size == 0
+    buf.release()
+
+
+def test_buffer_roundtrip_and_device_address(ctx):
+    data = np.arange(1000, dtype=np.uint32)
+    buf = ctx.array_buffer(data)
+    assert np.array_equal(buf.read(np.uint32), data)
+    assert buf.address != 0
+    with pytest.raises(gpu.GpuError, match="overflows"):
+        buf.write(np.zeros(2000, np.uint32))
+    buf.release()
+
+
+def test_out_of_memory_is_a_clear_error(ctx):
+    with pytest.raises(gpu.GpuError, match=r"(fewer decals|memory|MiB)"):
+        ctx.buffer(1 << 46, host_visible=False)
+    ctx.validation_errors.clear()  # the layer may also flag the absurd size; that is the point
+
+
+def test_unknown_device_lists_the_available_ones():
+    with pytest.raises(gpu.GpuError, match="available: 'llvmpipe"):
+        gpu.Context(device="no-such-gpu", validation=False)
+
+
+def test_validation_errors_are_raised():
+    with gpu.Context(validation=True) as c:
+        # Recording a dispatch with no pipeline bound is invalid (never submitted).
+        cmd = c.commands()
+        cmd.begin()
+        cmd.dispatch(1)
+        cmd.end()
+        cmd.release()
+        assert c.validation_errors, "the validation layer reported nothing"
+        with pytest.raises(gpu.ValidationError):
+            c.check_validation()
+
+
+def _shader_tree(tmp_path):
+    root = tmp_path / "shaders"
+    (root / "include").mkdir(parents=True)
+    (root / "include" / "value.glsl").write_text("const float VALUE = 1.0;\n")
+    (root / "fill.comp").write_text(
+        '#version 460\n#include "value.glsl"\nlayout(local_size_x = 1) in;\n'
+        "layout(std430, binding = 0) buffer B { float x[]; };\nvoid main() { x[0] = VALUE; }\n")
+    return root
+
+
+def test_spirv_cache_rebuilds_when_an_include_changes(tmp_path, monkeypatch):
+    root = _shader_tree(tmp_path)
+    monkeypatch.setattr(shaders, "SHADER_DIR", root)
+    monkeypatch.setenv("DECALBENCH_SPIRV_CACHE", str(tmp_path / "cache"))
+    a = shaders.compile_file("fill.comp")
+    assert len(list((tmp_path / "cache").iterdir())) == 1
+    assert shaders.compile_file("fill.comp") == a  # cache hit
+    assert len(list((tmp_path / "cache").iterdir())) == 1
+    (root / "include" / "value.glsl").write_text("const float VALUE = 2.0;\n")
+    b = shaders.compile_file("fill.comp")
+    assert b != a, "an edited include must not give a stale module"
+    assert len(list((tmp_path / "cache").iterdir())) == 2
+
+
+def test_shader_compile_error_names_the_file(tmp_path, monkeypatch):
+    root = _shader_tree(tmp_path)
+    (root / "bad.comp").write_text("#version 460\nvoid main() { undefined_thing(); }\n")
+    monkeypatch.setattr(shaders, "SHADER_DIR", root)
+    monkeypatch.setenv("DECALBENCH_SPIRV_CACHE", str(tmp_path / "cache"))
+    with pytest.raises(gpu.GpuError, match="bad.comp"):
+        shaders.compile_file("bad.comp")
+
+
+def test_missing_compiler_with_empty_cache_says_what_to_do(tmp_path, monkeypatch):
+    root = _shader_tree(tmp_path)
+    monkeypatch.setattr(shaders, "SHADER_DIR", root)
+    monkeypatch.setenv("DECALBENCH_SPIRV_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(gpu.GpuError, match="glslang-tools"):
+        shaders.compile_file("fill.comp")
+
+
+def test_contexts_with_scenes_do_not_leak(tmp_path):
+    """50 create/render/release cycles in one process: memory flat, no object left behind
+    (the validation layer reports undestroyed objects at vkDestroyDevice as errors)."""
+    from harness.scene import builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
+    from techniques.frame import FrameConfig, Renderer
+    scene = builtin_scene("floor", width=32, height=24)
+    scene = with_lights(with_decals(scene, scatter_decals(scene, 20, seed=1)), scatter_lights(scene, 20, seed=1))
+
+    def cycle():
+        with gpu.Context(validation=True) as c:
+            with Renderer(c, scene, FrameConfig()) as r:
+                r.render(1)
+            assert c.live_resources == 0, "the renderer left resources in its context"
+            errors = list(c.validation_errors)
+        assert not errors, errors[:3]
+
+    for _ in range(5):  # warm-up: caches, JIT, allocator pools
+        cycle()
+    gc.collect()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for _ in range(45):
+        cycle()
+    gc.collect()
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 64, f"peak RSS grew by {grown_mb:.0f} MB over 45 context cycles"

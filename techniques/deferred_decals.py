@@ -1,0 +1,143 @@
+"""deferred-decals (Kim & Pope 2012, screen-space decals): after the G-buffer pass every decal's
+box is rasterised into the G-buffer's albedo / normal / material attachments with hardware
+"over" blending. One draw, 36 vertices per decal pulled from the decals[] buffer; primitive
+order = buffer order = (layer, weight, index) order, so blending is the shared `ordered` mode.
+
+Depth: test on, write off. Every box is drawn with BACK faces only (cull front) and the depth
+compare reversed (greater_equal): a back face passes wherever the scene surface lies in front of
+it. That is correct with the camera inside a box and for boxes crossing the near plane, and it
+keeps all decals in ONE draw (splitting front-face and back-face boxes into two draws would
+break the blend order). Caveat: a box whose back faces lie beyond the far plane is clipped there
+(pixels behind the clipped part lose the decal); there is no depth clamp in our pipelines.
+
+The fragment shader reads the camera-relative position from gb_position and runs the exact
+oriented-box test + evaluation (decal_eval). The angle fade needs the undecorated G-buffer
+normal, the same one brute force uses, but the normal image is an attachment being blended in
+this pass (reading it would be a feedback loop), so a tiny compute pass ("normal_copy") copies it
+to a scratch rgba16f image first (fp16 -> fp16: bit-exact). Only scenes with angle_fade run it.
+
+Boxes are inflated by a small margin (params) so that rasterisation is conservative: every
+pixel whose point the exact test accepts is covered by a back face that lies measurably behind
+the point (depth precision). The exact test decides; the margin only costs a few fragments.
+
+Counters: the shading pass overwrites counters[] after this pass, so the fragment shader counts
+into a buffer of its own (x: fragments = candidates, y: true overlaps) and a pass after shading
+("counters") adds it into counters[].xy.
+"""
+from __future__ import annotations
+
+from harness import gpu
+
+from . import register
+from .base import Technique, TechniqueError
+
+_HEAD = "#version 460\n#extension GL_GOOGLE_include_directive : require\n"
+
+_COPY_SRC = """
+#include "frame.glsl"
+layout(local_size_x = 8, local_size_y = 8) in;
+layout(set = 0, binding = 10, rgba16f) uniform readonly image2D gb_normal;
+layout(set = 1, binding = 0, rgba16f) uniform writeonly image2D ng_copy;
+void main() {
+    ivec2 ip = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(uvec2(ip), frame.counts.zw))) return;
+    imageStore(ng_copy, ip, imageLoad(gb_normal, ip));
+}
+"""
+
+_MERGE_SRC = """
+#include "frame.glsl"
+layout(local_size_x = 64) in;
+layout(std430, set = 1, binding = 1) readonly buffer DecalCounts { uvec2 dcount[]; };
+void main() {
+    uint i = gl_GlobalInvocationID.x;
+    if (i >= frame.counts.z * frame.counts.w) return;
+    counters[i].xy += dcount[i];
+}
+"""
+
+
+def _defines(d: dict) -> str:
+    return "".join(f"#define {k} {v}\n" for k, v in sorted(d.items()))
+
+
+@register
+class DeferredDecals(Technique):
+    name, kind = "deferred-decals", "decals"
+    description = ("screen-space decal boxes rasterised into the G-buffer with hardware 'over' blending "
+                   "(Kim & Pope 2012); back faces + greater_equal depth, one draw in blend order")
+    requires = ("fragment_stores_and_atomics",)
+    blend_modes = ("ordered",)
+    shading_paths = ("deferred",)
+    capabilities = {"reflections": False}  # decals live in the G-buffer only: reflections can't see them
+    gather_shader = "decals/none.glsl"     # decals are already in the G-buffer at shading time
+    params = {"inflate": 0.01,       # relative box inflation (conservative rasterisation)
+              "inflate_abs": 1e-3}   # plus this, in scene units
+
+    def __init__(self, renderer, params=None):
+        super().__init__(renderer, params)
+        r, ctx = self.r, self.ctx
+        for k in ("inflate", "inflate_abs"):
+            v = self.p[k]
+            if not (isinstance(v, (int, float)) and 0 <= v < 1):
+                raise TechniqueError(f"decals/{self.name}: {k} = {v!r}: must be a number in [0, 1)")
+        w, h = r.width, r.height
+        self.n = len(r.decals_np)
+        self.counting = bool(r.cfg.counters)
+        self.ng = r.own(ctx.image(w, h, "rgba16f"))
+        self.counts = r.own(ctx.buffer(w * h * 8 if self.counting else 16))
+        self.layout = r.own(gpu.SetLayout(ctx, [(0, "storage_image"), (1, "storage_buffer")]))
+        self.group = r.own(gpu.BindGroup(self.layout, {0: self.ng, 1: self.counts}))
+        defs = dict(r.shader_defines())
+        defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
+                    INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})")
+        layouts = [r.frame_layout, self.layout]
+        self.draw_pipeline = r.own(gpu.GraphicsPipeline(
+            ctx, gpu.compile_file("deferred_decals.vert", defs), gpu.compile_file("deferred_decals.frag", defs),
+            layouts, color_formats=["rgba16f", "rgba16f", "rgba16f"], depth_format=r.cfg.depth_format,
+            blend=["over", "over", "over"], depth_test=True, depth_write=False, depth_compare="greater_equal",
+            cull="front"))
+        head = _HEAD + _defines(r.shader_defines())
+        self.copy_pipeline = r.own(gpu.ComputePipeline(
+            ctx, gpu.compile_source(head + _COPY_SRC, "comp", "deferred_decals_normal_copy"), layouts))
+        self.merge_pipeline = None
+        if self.counting:
+            self.merge_pipeline = r.own(gpu.ComputePipeline(
+                ctx, gpu.compile_source(head + _MERGE_SRC, "comp", "deferred_decals_counters"), layouts))
+
+    # -- passes ------------------------------------------------------------------------------------
+    def record_reset(self, cmd):
+        if self.counting:
+            cmd.fill(self.counts, 0)
+
+    def passes_before_shading(self):
+        out = []
+        if self.r.scene.angle_fade and self.n:
+            out.append(("normal_copy", self._record_copy))
+        out.append(("draw", self._record_draw))
+        return out
+
+    def passes_after_shading(self):
+        return [("counters", self._record_merge)] if self.counting else []
+
+    def _record_copy(self, cmd):
+        r = self.r
+        cmd.bind(self.copy_pipeline, [r.frame_group, self.group])
+        cmd.dispatch((r.width + 7) // 8, (r.height + 7) // 8)
+
+    def _record_draw(self, cmd):
+        r = self.r
+        if not self.n:
+            return
+        cmd.begin_rendering(r.width, r.height, list(r.gbuffer[:3]), r.depth, clear_colors=None, clear_depth=None)
+        cmd.bind(self.draw_pipeline, [r.frame_group, self.group])
+        cmd.draw(36 * self.n)
+        cmd.end_rendering()
+
+    def _record_merge(self, cmd):
+        r = self.r
+        cmd.bind(self.merge_pipeline, [r.frame_group, self.group])
+        cmd.dispatch((r.width * r.height + 63) // 64)
+
+    def stats(self):
+        return {"vertices": 36 * self.n}

@@ -1,0 +1,121 @@
+"""light-volumes: classic deferred light volumes. After the shading pass (sun + ambient, decals
+applied and the decorated surface written back into the G-buffer) each light's proxy is
+rasterised in ONE instanced draw (instance = light) and its contribution added with hardware
+additive blending into the output image. No full-screen pass per light: fragments are bounded by
+the proxies' screen footprints.
+
+Proxy: a convex polyhedron that CIRCUMSCRIBES the light's cut-off volume, scaled a little more
+(params) so rasterisation is conservative: windowed falloff (sphere of radius r) -> an
+icosahedron whose in-radius is r (60 vertices; projected area ~1.5x the sphere's, vs ~1.9x
+for the box) or the box; paper falloff (the axis-aligned cube of half-size r) -> the box.
+The exact test (light_inside) runs per fragment.
+
+Depth: test on, write off, BACK faces only with a greater_equal compare: a back face passes
+where the scene surface lies in front of it. That handles the camera inside a volume, and since
+a convex proxy has exactly one back face over each pixel, each pixel gets each light at most
+once. Caveat: back faces beyond the far plane are clipped (lights near the far plane).
+
+Counters: the shading pass writes counters[] first; this pass atomically adds light candidates
+(fragments that passed the depth test) to .z and lights applied to .w.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from harness import gpu
+
+from . import register
+from .base import Technique, TechniqueError
+
+PROXIES = ("auto", "box", "icosahedron")
+
+# Corner c: bit 0 -> +x, bit 1 -> +y, bit 2 -> +z; triangles CCW around the outward normal.
+_BOX = np.array([1, 3, 7, 1, 7, 5, 0, 4, 6, 0, 6, 2, 2, 6, 7, 2, 7, 3,
+                 0, 1, 5, 0, 5, 4, 4, 5, 7, 4, 7, 6, 0, 2, 3, 0, 3, 1])
+
+
+def box_proxy() -> np.ndarray:
+    """(36, 3) unit cube (half-size 1) as a triangle list, CCW around outward normals."""
+    c = np.arange(8)
+    corners = np.stack([(c & 1) > 0, (c & 2) > 0, (c & 4) > 0], 1) * 2.0 - 1.0
+    return corners[_BOX]
+
+
+def icosahedron_proxy() -> np.ndarray:
+    """(60, 3) icosahedron with in-radius 1 (circumscribes the unit sphere), CCW outward."""
+    t = (1.0 + 5 ** 0.5) / 2.0
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], np.float64)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
+                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
+                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    n = np.cross(b - a, c - a)
+    flip = np.einsum("ij,ij->i", n, a + b + c) < 0
+    f[flip] = f[flip][:, [0, 2, 1]]
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    n = np.cross(b - a, c - a)
+    inradius = (np.einsum("ij,ij->i", n, a) / np.linalg.norm(n, axis=1)).min()
+    return (v / inradius)[f.reshape(-1)]
+
+
+@register
+class LightVolumes(Technique):
+    name, kind = "light-volumes", "lights"
+    description = ("deferred light volumes: one instanced draw of convex proxies (icosahedron / box) "
+                   "circumscribing each light's cut-off volume, back faces + greater_equal depth, additive blend")
+    requires = ("fragment_stores_and_atomics",)
+    falloffs = ("paper", "windowed")   # physical: every light everywhere, no bounded volume
+    shading_paths = ("deferred",)
+    capabilities = {"reflections": False}
+    gather_shader = "lights/none.glsl"
+    params = {"proxy": "auto",       # auto: icosahedron for windowed, box for paper
+              "inflate": 0.01,       # relative proxy inflation (conservative rasterisation)
+              "inflate_abs": 1e-3}   # plus this, in scene units
+
+    def __init__(self, renderer, params=None):
+        super().__init__(renderer, params)
+        r, ctx = self.r, self.ctx
+        proxy = self.p["proxy"]
+        if proxy not in PROXIES:
+            raise TechniqueError(f"lights/{self.name}: proxy = {proxy!r}: must be one of {', '.join(PROXIES)}")
+        for k in ("inflate", "inflate_abs"):
+            v = self.p[k]
+            if not (isinstance(v, (int, float)) and 0 <= v < 1):
+                raise TechniqueError(f"lights/{self.name}: {k} = {v!r}: must be a number in [0, 1)")
+        if proxy == "auto":
+            proxy = "box" if r.cfg.falloff == "paper" else "icosahedron"
+        if proxy != "box" and r.cfg.falloff == "paper":
+            raise TechniqueError(f"lights/{self.name}: proxy {proxy!r} does not contain the paper falloff's cube; "
+                                 "use proxy 'box'")
+        self.proxy = proxy
+        verts = box_proxy() if proxy == "box" else icosahedron_proxy()
+        arr = np.zeros((len(verts), 4), np.float32)
+        arr[:, :3] = verts
+        self.proxy_vertices = len(verts)
+        self.n = len(r.lights_np)
+        self.proxy_buf = r.own(ctx.array_buffer(arr))
+        self.layout = r.own(gpu.SetLayout(ctx, [(0, "storage_buffer")]))
+        self.group = r.own(gpu.BindGroup(self.layout, {0: self.proxy_buf}))
+        defs = dict(r.shader_defines())
+        defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
+                    INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})")
+        self.pipeline = r.own(gpu.GraphicsPipeline(
+            ctx, gpu.compile_file("light_volumes.vert", defs), gpu.compile_file("light_volumes.frag", defs),
+            [r.frame_layout, self.layout], color_formats=["rgba32f"], depth_format=r.cfg.depth_format,
+            blend=["add"], depth_test=True, depth_write=False, depth_compare="greater_equal", cull="front"))
+
+    def passes_after_shading(self):
+        return [("volumes", self._record)]
+
+    def _record(self, cmd):
+        r = self.r
+        if not self.n:
+            return
+        cmd.begin_rendering(r.width, r.height, [r.output], r.depth, clear_colors=None, clear_depth=None)
+        cmd.bind(self.pipeline, [r.frame_group, self.group])
+        cmd.draw(self.proxy_vertices, self.n)
+        cmd.end_rendering()
+
+    def stats(self):
+        return {"proxy_vertices": self.proxy_vertices * self.n}

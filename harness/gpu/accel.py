@@ -17,7 +17,6 @@ Everything above this package sees numpy arrays:
 from __future__ import annotations
 
 import numpy as np
-import vulkan as vk
 
 from .context import (BUFFER_USAGE_AS_BUILD_INPUT, BUFFER_USAGE_AS_STORAGE, Context, Resource, call, ffi, lib)
 from .errors import GpuError, UnsupportedError

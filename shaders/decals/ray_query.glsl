@@ -13,7 +13,7 @@ layout(std430, set = 1, binding = 1) readonly buffer RqdMap { uint rqd_map[]; };
 layout(std430, set = 1, binding = 2) buffer RqdStats { uint rqd_overflow_pixels; uint rqd_dropped; };
 
 // tmax = 0 makes boxes half-open on lavapipe; any tiny positive value gives closed boxes.
-#define RQ_TMAX 1e-30
+#define RQD_TMAX 1e-30
 
 uint rqd_candidate_index(rayQueryEXT rq) {
 #if RQD_LAYOUT == 1
@@ -26,7 +26,7 @@ uint rqd_candidate_index(rayQueryEXT rq) {
 void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 pix) {
     if (frame.counts.x == 0u) return;  // no decals: the structure is an empty placeholder
     rayQueryEXT rq;
-    rayQueryInitializeEXT(rq, rqd_accel, gl_RayFlagsNoOpaqueEXT, 0xFFu, p, 0.0, vec3(0.0, 0.0, 1.0), RQ_TMAX);
+    rayQueryInitializeEXT(rq, rqd_accel, gl_RayFlagsNoOpaqueEXT, 0xFFu, p, 0.0, vec3(0.0, 0.0, 1.0), RQD_TMAX);
 #if BLEND_MODE == BLEND_ORDERED
     uint kb[RQD_K];
     uint nk = 0u, dropped = 0u;

@@ -1,0 +1,196 @@
+"""ray-query: decals and lights found through an acceleration structure and an inline ray query
+(Hansen & Peters, "Ray-traced decals and lights", i3D 2021 poster).
+
+At every shading point a zero-length ray query (origin p, tmin 0, tmax 1e-30) enumerates every
+box that contains p: each candidate is counted, tested exactly (decal_eval / light_inside) and,
+when it really overlaps, blended (layered-wboit, order independent) or lit.
+
+Decal layouts (param `layout`):
+  "aabb" (the paper's): one BLAS of one geometry holding every decal's world AABB, one TLAS with
+      one instance. lavapipe's builder keeps input order, so the AABBs are sorted by the Morton
+      code of their centres and a buffer maps primitive index -> packed decal index.
+  "instances": a shared unit-box BLAS instanced once per decal with the decal's own 3x4
+      transform (axes * half extents, camera-relative centre), so traversal tests the oriented
+      box itself; instanceCustomIndex = packed decal index (24 bits).
+The structures are rebuilt every frame in the "build" pass (frame/decals/build,
+frame/lights/build), so their cost is measured. With zero decals or lights nothing is built per
+frame: an empty TLAS keeps the descriptor valid and the shader returns before traversing.
+
+`ordered` blending is supported through a per-pixel k-buffer (param `k`) of the k topmost true
+hits, sorted by packed index (= (layer, weight, index) order); pixels with more hits drop the
+lowest ones and are counted (stats: kbuffer_overflow_pixels, kbuffer_dropped).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from harness.gpu.accel import (IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instance_records, instance_tlas,
+                               morton_order)
+
+from . import register
+from .base import Technique, TechniqueError
+
+# Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
+# the padded box is conservative so the true-overlap count equals the brute-force one exactly.
+REL_PAD = 1e-4
+ABS_PAD = 4e-7
+
+
+def _padded(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N, 6) float32 AABBs from float64 bounds, padded outward and rounded outward."""
+    ext = np.maximum(hi - lo, 0.0)
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    pad = REL_PAD * ext + ABS_PAD * mag + 1e-7
+    lo32 = np.nextafter((lo - pad).astype(np.float32), np.float32(-np.inf))
+    hi32 = np.nextafter((hi + pad).astype(np.float32), np.float32(np.inf))
+    return np.concatenate([lo32, hi32], axis=1).astype(np.float32)
+
+
+class _RayQueryBase(Technique):
+    requires = ("acceleration_structure", "ray_query")
+    shading_paths = ("deferred",)
+    glsl_extensions = ("GL_EXT_ray_query",)
+
+    def _own(self, res):
+        return self.r.own(res)
+
+    def _empty_tlas(self):
+        """A valid, built, empty TLAS for the descriptor when there is nothing to find."""
+        tlas = self._own(instance_tlas(self.ctx, instance_records(np.zeros((0, 3, 4), np.float32), _NullBlas)))
+        return tlas.build_now()
+
+    def _aabb_structures(self, aabbs: np.ndarray):
+        """Morton-sort the AABBs; returns (blas, tlas, map) with map[primitive] = packed index."""
+        centres = 0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64))
+        perm = morton_order(centres)
+        blas = self._own(aabb_blas(self.ctx, aabbs[perm]))
+        tlas = self._own(instance_tlas(self.ctx, instance_records(IDENTITY_3x4, blas, [0])))
+        return blas, tlas, perm.astype(np.uint32)
+
+
+class _NullBlas:
+    address = 0
+
+
+@register
+class RayQueryDecals(_RayQueryBase):
+    name, kind = "ray-query", "decals"
+    description = ("decal boxes in an acceleration structure, enumerated by a zero-length ray query at "
+                   "each shading point (Hansen & Peters 2021)")
+    blend_modes = ("layered-wboit", "ordered")
+    gather_shader = "decals/ray_query.glsl"
+    params = {"layout": "aabb", "k": 8}
+    LAYOUTS = ("aabb", "instances")
+
+    def __init__(self, renderer, params=None):
+        super().__init__(renderer, params)
+        if self.p["layout"] not in self.LAYOUTS:
+            raise TechniqueError(f"decals/ray-query: layout {self.p['layout']!r}: must be one of "
+                                 f"{', '.join(self.LAYOUTS)}")
+        k = self.p["k"]
+        if not (isinstance(k, (int, np.integer)) and 1 <= k <= 64):
+            raise TechniqueError(f"decals/ray-query: k = {k!r}: must be an integer in [1, 64]")
+        ctx, r = self.ctx, renderer
+        d = r.decals_np
+        n = len(d)
+        self.n = n
+        self.stats_buf = self._own(ctx.buffer(16))
+        self.blas = self.tlas = None
+        self._passes = []
+        if n == 0:
+            self.tlas = self._empty_tlas()
+            self.map = self._own(ctx.buffer(16))
+            return
+        if self.p["layout"] == "aabb":
+            order = r.decal_order
+            lo, hi = r.scene.decals.aabbs()
+            cam = r.scene.camera.position
+            aabbs = _padded(lo[order] - cam, hi[order] - cam)
+            self.blas, self.tlas, prim_map = self._aabb_structures(aabbs)
+            self.map = self._own(ctx.array_buffer(prim_map))
+            self._passes = [("build", self._record_build_both)]
+        else:
+            limit = min(MAX_CUSTOM_INDEX + 1, int(ctx.info.limits.get("max_instance_count") or MAX_CUSTOM_INDEX + 1))
+            if n > limit:
+                raise TechniqueError(f"decals/ray-query layout 'instances': {n} decals exceed {limit} instances "
+                                     f"(24-bit instanceCustomIndex / maxInstanceCount on {ctx.info.name}); "
+                                     "use layout 'aabb'")
+            e = 1.0 + REL_PAD
+            self.blas = self._own(aabb_blas(ctx, np.array([[-e, -e, -e, e, e, e]], np.float32))).build_now()
+            centre = d[:, 0:3].astype(np.float64)
+            axes = np.stack([d[:, 4:7], d[:, 8:11], d[:, 12:15]], axis=2).astype(np.float64)  # columns
+            half = np.stack([d[:, 7], d[:, 11], d[:, 15]], axis=1).astype(np.float64)
+            m = np.zeros((n, 3, 4))
+            m[:, :, :3] = axes * half[:, None, :]
+            m[:, :, 3] = centre
+            perm = morton_order(centre)
+            self.tlas = self._own(instance_tlas(ctx, instance_records(m[perm], self.blas, custom_index=perm)))
+            self.map = self._own(ctx.buffer(16))
+            self._passes = [("build", self._record_build_tlas)]
+
+    def _record_build_both(self, cmd):
+        self.blas.record_build(cmd)
+        cmd.barrier()
+        self.tlas.record_build(cmd)
+
+    def _record_build_tlas(self, cmd):
+        self.tlas.record_build(cmd)
+
+    def bindings(self):
+        return [(0, "accel", self.tlas), (1, "storage_buffer", self.map), (2, "storage_buffer", self.stats_buf)]
+
+    def defines(self):
+        return {"RQD_LAYOUT": self.LAYOUTS.index(self.p["layout"]), "RQD_K": int(self.p["k"])}
+
+    def record_reset(self, cmd):
+        cmd.fill(self.stats_buf, 0)
+
+    def passes_before_shading(self):
+        return list(self._passes)
+
+    def stats(self):
+        if self.r.cfg.blend != "ordered":
+            return {}
+        s = self.stats_buf.read(np.uint32, 2)
+        return {"kbuffer_overflow_pixels": int(s[0]), "kbuffer_dropped": int(s[1])}
+
+
+@register
+class RayQueryLights(_RayQueryBase):
+    name, kind = "ray-query", "lights"
+    description = ("light bounding cubes in an acceleration structure, enumerated by a zero-length ray "
+                   "query at each shading point (Hansen & Peters 2021)")
+    falloffs = ("paper", "windowed")
+    gather_shader = "lights/ray_query.glsl"
+    params = {"paper_cube": False}
+
+    def __init__(self, renderer, params=None):
+        super().__init__(renderer, params)
+        ctx, r = self.ctx, renderer
+        li = r.lights_np
+        self.n = len(li)
+        self.blas = self.tlas = None
+        self._passes = []
+        if self.n == 0:
+            self.tlas = self._empty_tlas()
+            self.map = self._own(ctx.buffer(16))
+            return
+        c = li[:, 0:3].astype(np.float64)
+        rad = li[:, 3:4].astype(np.float64)
+        self.blas, self.tlas, prim_map = self._aabb_structures(_padded(c - rad, c + rad))
+        self.map = self._own(ctx.array_buffer(prim_map))
+        self._passes = [("build", self._record_build)]
+
+    def _record_build(self, cmd):
+        self.blas.record_build(cmd)
+        cmd.barrier()
+        self.tlas.record_build(cmd)
+
+    def bindings(self):
+        return [(0, "accel", self.tlas), (1, "storage_buffer", self.map)]
+
+    def defines(self):
+        return {"RQL_PAPER_CUBE": int(bool(self.p["paper_cube"]))}
+
+    def passes_before_shading(self):
+        return list(self._passes)

@@ -1,0 +1,38 @@
+"""Compile every shader variant the registered techniques use into the SPIR-V cache, by
+rendering a tiny scene with every decal × light technique, blend mode and falloff that runs
+here. `scripts/pack_offline.sh` runs it to carry SPIR-V to machines without glslang."""
+from __future__ import annotations
+
+import itertools
+import sys
+
+import techniques
+from harness import gpu
+from harness.run import SceneSpec, build_scene, render
+from techniques.base import BLEND_MODES, FALLOFFS
+
+
+def main() -> int:
+    scene = build_scene(SceneSpec(decals=4, lights=4, decal_size=2.0, width=16, height=16))
+    done = failed = 0
+    with gpu.Context() as ctx:
+        dec = [techniques.get("decals", n) for n in techniques.names("decals")]
+        lig = [techniques.get("lights", n) for n in techniques.names("lights")]
+        for d, l, blend, falloff, counters in itertools.product(dec, lig, BLEND_MODES, FALLOFFS, (True, False)):
+            if blend not in d.blend_modes or falloff not in l.falloffs:
+                continue
+            if d.why_not(ctx.info) or l.why_not(ctx.info):
+                continue
+            try:
+                render(ctx, scene, frames=1, warmup=0, decals=d.name, lights=l.name, blend=blend,
+                       falloff=falloff, counters=counters)
+                done += 1
+            except Exception as exc:  # report and go on: one broken variant must not stop the rest
+                failed += 1
+                print(f"warm-up {d.name}/{l.name}/{blend}/{falloff}: {exc}", file=sys.stderr)
+    print(f"compiled the shaders of {done} configurations ({failed} failed)")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

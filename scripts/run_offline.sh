@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Runs a decalbench command on an offline machine prepared by scripts/pack_offline.sh:
+#   bash scripts/run_offline.sh decalbench doctor
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if ! ldconfig -p | grep -q libvulkan.so.1; then
+  for f in .offline/gl/*.deb; do dpkg -x "$f" /; done
+  ldconfig
+fi
+if [ ! -d /tmp/decalbench-site ]; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/decalbench-site .offline/whl/*.whl
+fi
+export PYTHONPATH="/tmp/decalbench-site:$PWD${PYTHONPATH:+:$PYTHONPATH}"
+export DECALBENCH_SPIRV_CACHE="$PWD/.offline/spv"
+if [ -z "${VK_DRIVER_FILES:-}" ] && [ -f /usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json ] \
+   && [ ! -f /usr/share/vulkan/icd.d/nvidia_icd.json ]; then
+  export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+fi
+cmd=$1; shift
+case "$cmd" in
+  decalbench) exec python3 -m harness.cli "$@" ;;
+  *) exec "$cmd" "$@" ;;
+esac

@@ -11,7 +11,8 @@ struct ClusterGrid {
     vec4 fwd_near;   // xyz: camera forward (row 2 of the view rotation), w: near
     vec4 slicing;    // x: far, y: S / log(far / near), z: log(near), w: unused
     uvec4 dims;      // tiles_x, tiles_y, slices S, tile size in pixels
-    uvec4 cap;       // x: capacity per cluster, y: number of clusters
+    uvec4 cap;       // x: capacity per cluster, y: number of clusters, z: longest list the
+                     // per-invocation insertion sort handles (clustered_sort.comp)
 };
 
 // Depth slice of a view depth, clamped to [0, S-1] (depths below near go to slice 0).

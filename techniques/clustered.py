@@ -9,7 +9,9 @@ the camera's near and far planes) is built every frame on the GPU:
     slices). Each cluster has a fixed-capacity list (`capacity` entries); its count keeps
     counting past capacity, so overflow is measured (stats: dropped entries, overflowing
     clusters), never silent.
-  - "sort": one invocation per cluster sorts its stored entries by ascending index, so the
+  - "sort": each cluster's stored entries are sorted by ascending index (lists of <= 64 by an
+    insertion sort per invocation, longer ones by a bitonic sort per workgroup in shared
+    memory up to capacity 4096, beyond that by the insertion sort), so the
     shading walk visits decals in (layer, weight, index) order: `ordered` blending is exact.
 The shading pass finds the pixel's cluster from its tile and the view depth of its position.
 The binning and sort shaders (shaders/clustered_bin.comp, clustered_sort.comp) and the grid
@@ -27,6 +29,8 @@ from . import register
 from .base import Technique, TechniqueError
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
+SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
+SORT_SHARED_MAX = 4096  # longest list the shared-memory bitonic sort holds (16 KiB)
 
 
 class ClusteredGrid:
@@ -53,7 +57,8 @@ class ClusteredGrid:
         u[3] = near
         u[4], u[5], u[6] = far, slices / math.log(far / near), math.log(near)
         u[8:12].view(np.uint32)[:] = (self.tiles_x, self.tiles_y, slices, tile)
-        u[12:16].view(np.uint32)[:] = (capacity, self.num_clusters, 0, 0)
+        small_max = capacity if capacity > SORT_SHARED_MAX else min(capacity, SORT_SMALL_MAX)
+        u[12:16].view(np.uint32)[:] = (capacity, self.num_clusters, small_max, 0)
         self.grid_np = u
         self.grid = r.own(ctx.uniform_buffer(u))
         self.counts = r.own(ctx.buffer(self.num_clusters * 4, host_visible=False))
@@ -63,7 +68,16 @@ class ClusteredGrid:
         layouts = [r.frame_layout, self.layout]
         self.bin_pipeline = r.own(gpu.ComputePipeline(
             ctx, gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": ITEM_KINDS[kind]}), layouts))
-        self.sort_pipeline = r.own(gpu.ComputePipeline(ctx, gpu.compile_file("clustered_sort.comp"), layouts))
+        # Sort: lists of <= small_max entries by an insertion sort per invocation; longer ones
+        # (capacity 65..4096) by a bitonic sort per workgroup in shared memory.
+        self.sort_small = r.own(gpu.ComputePipeline(ctx, gpu.compile_file(
+            "clustered_sort.comp", {"SORT_LARGE": 0}), layouts))
+        # compiled always (so a SPIR-V cache warmed with default parameters holds it), built only
+        # when some list can be longer than small_max
+        large_spv = gpu.compile_file("clustered_sort.comp", {"SORT_LARGE": 1})
+        self.sort_large = r.own(gpu.ComputePipeline(ctx, large_spv, layouts)) if capacity > small_max else None
+        # one workgroup per cluster, 2D beyond 65535 clusters
+        self.sort_groups = (min(self.num_clusters, 65535), (self.num_clusters + 65534) // 65535)
 
     def bindings(self):
         return [(0, "uniform_buffer", self.grid), (1, "storage_buffer", self.counts),
@@ -77,8 +91,12 @@ class ClusteredGrid:
         cmd.dispatch((self.num_items + 63) // 64)
 
     def record_sort(self, cmd):
-        cmd.bind(self.sort_pipeline, [self.r.frame_group, self.group])
+        # the two variants sort disjoint clusters: no barrier between them
+        cmd.bind(self.sort_small, [self.r.frame_group, self.group])
         cmd.dispatch((self.num_clusters + 63) // 64)
+        if self.sort_large is not None:
+            cmd.bind(self.sort_large, [self.r.frame_group, self.group])
+            cmd.dispatch(*self.sort_groups)
 
     def passes(self):
         return [("binning", self.record_binning), ("sort", self.record_sort)]

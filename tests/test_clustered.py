@@ -89,14 +89,51 @@ def test_decals_equal_brute_force(ctx, which, blend):
     assert tot["decal_candidates"] < tref["decal_candidates"] / 4
 
 
-def test_decals_other_grid_sizes(ctx):
+@pytest.mark.parametrize("params", [{"tile": 8, "slices": 5, "capacity": 256},
+                                    {"tile": 32, "slices": 3, "capacity": 5000}],  # > 4096: insertion-sort path
+                         ids=["tile8-slices5", "tile32-slices3-cap5000"])
+def test_decals_other_grid_sizes(ctx, params):
     scene = scene_rotated()
     ref, tref, _ = render(ctx, scene, decals="brute-force", lights="none")
-    img, tot, _ = render(ctx, scene, decals="clustered", lights="none",
-                         decal_params={"tile": 8, "slices": 5, "capacity": 256})
+    img, tot, _ = render(ctx, scene, decals="clustered", lights="none", decal_params=params)
     assert tot["decals_dropped"] == 0
     assert image_error(img, ref)["max_abs"] <= TOL
     assert tot["decal_overlaps"] == tref["decal_overlaps"]
+
+
+@pytest.mark.parametrize("which", ["rotated-45", "overlapping-100"])
+def test_lists_sorted_and_conservative(ctx, which):
+    """Read the grid back: every stored list is strictly ascending (the sort pass ran) and holds
+    every decal whose box contains a G-buffer point of that cluster (numpy float64 test).
+    overlapping-100 has lists longer than 64, sorted by the bitonic (shared-memory) variant."""
+    scene = scene_rotated() if which == "rotated-45" else scene_overlapping(100)
+    cam = scene.camera
+    with Renderer(ctx, scene, FrameConfig(decals="clustered", lights="none", decal_params=BIG)) as r:
+        r.render(1)
+        g = r.techniques["decals"].cluster
+        counts = g.cluster_counts().reshape(-1).astype(np.int64)
+        lists = g.lists.read(np.uint32).reshape(g.num_clusters, g.capacity).astype(np.int64)
+        pos = r.gbuffer[3].read()
+        order = r.decal_order
+    assert counts.max() <= g.capacity and counts.sum() > 0
+    assert (counts.max() > 64) == (which == "overlapping-100")
+    j = np.arange(g.capacity)
+    stored = j[None, :] < counts[:, None]
+    asc = lists[:, 1:] > lists[:, :-1]
+    assert np.all(asc[stored[:, 1:]])
+    member = np.zeros((g.num_clusters, len(order)), bool)
+    rows = np.broadcast_to(np.arange(g.num_clusters)[:, None], lists.shape)
+    member[rows[stored], lists[stored]] = True
+    # cluster of every geometry pixel, as the shader computes it
+    ys, xs = np.nonzero(pos[..., 3] != 0)
+    p = pos[ys, xs, :3].astype(np.float64)
+    z = p @ cam.view_rotation()[2]
+    k = np.clip(np.floor(np.log(np.maximum(z, 1e-30) / cam.near) * g.slices / math.log(cam.far / cam.near)),
+                0, g.slices - 1).astype(np.int64)
+    cl = (k * g.tiles_y + ys // g.tile) * g.tiles_x + xs // g.tile
+    hit = scene.decals.contains(p + cam.position)[:, order]  # columns in packed (blend) order
+    assert hit.sum() > 100
+    assert np.all(member[cl][hit])
 
 
 def lights_floor():
@@ -122,11 +159,9 @@ def lights_camera_inside():
 LIGHT_SCENES = {"floor": lights_floor, "arena": lights_arena, "camera-inside": lights_camera_inside}
 
 
-@pytest.mark.parametrize("falloff", ["windowed", "paper"])
-@pytest.mark.parametrize("which", list(LIGHT_SCENES))
+@pytest.mark.parametrize("which,falloff", [("floor", "windowed"), ("arena", "windowed"), ("camera-inside", "windowed"),
+                                           ("camera-inside", "paper"), ("arena", "paper")])
 def test_lights_equal_brute_force(ctx, which, falloff):
-    if falloff == "paper" and which != "camera-inside":
-        pytest.skip("paper falloff checked on one scene (keeps the suite short)")
     scene = LIGHT_SCENES[which]()
     ref, tref, cref = render(ctx, scene, decals="none", lights="brute-force", falloff=falloff)
     img, tot, cnt = render(ctx, scene, decals="none", lights="clustered", falloff=falloff, light_params=BIG)

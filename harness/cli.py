@@ -139,6 +139,10 @@ def main(argv=None) -> int:
     _scene_args(p)
     p.add_argument("--json", default=None, help="also write the rows as JSON")
     p.set_defaults(fn=cmd_compare)
+    from harness import paper, plots, sweep
+    sweep.add_cli(sub)
+    plots.add_cli(sub)
+    paper.add_cli(sub)
     a = parser.parse_args(argv)
     try:
         return a.fn(a)

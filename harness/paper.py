@@ -1,0 +1,356 @@
+"""`decalbench paper`: the poster's two experiments as sweeps, their tables, plots, and a
+check of its three claims against our own numbers.
+
+(a) decals with deferred shading: deferred-decals vs ray-query (plus clustered and brute
+    force where registered and affordable) over decal counts and sizes;
+(b) many small lights: ray-query vs brute-force vs clustered vs light-volumes.
+
+Claims (Hansen & Peters, i3D 2021 poster):
+  1. the ray-query method is slower overall than deferred decals;
+  2. its overhead grows with decal / light size;
+  3. it scales well to many small decals and lights.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from harness import sweep
+from harness.plots import prepare
+
+EXPERIMENTS = ("decals", "lights")
+TOTAL = "frame/total"
+# Baselines the ray-query method is compared with, in order of preference.
+BASELINES = {"decals": ("deferred-decals", "clustered", "brute-force"),
+             "lights": ("light-volumes", "clustered", "brute-force")}
+RQ = "ray-query"
+
+
+# -- specs ---------------------------------------------------------------------------------------------
+def paper_specs(quick: bool = False, resolution: str | None = None) -> tuple[dict[str, sweep.Spec], list[str]]:
+    """The two sweeps; technique names not registered here are dropped (and listed)."""
+    import techniques
+    path = sweep.SPECS_DIR / ("paper-quick.toml" if quick else "paper.toml")
+    data = tomllib.loads(path.read_text())
+    specs, missing = {}, []
+    for exp in EXPERIMENTS:
+        d = json.loads(json.dumps(data[exp]))
+        key, kind = ("decal_technique", "decals") if exp == "decals" else ("light_technique", "lights")
+        have = techniques.names(kind)
+        wanted = d["axes"][key]
+        d["axes"][key] = [t for t in wanted if t in have]
+        missing += [f"{kind}/{t}" for t in wanted if t not in have]
+        if resolution:
+            d["fixed"]["resolution"] = resolution
+        specs[exp] = sweep.parse_spec(d, f"{path}[{exp}]")
+    return specs, missing
+
+
+# -- the numbers that decide -----------------------------------------------------------------------------
+def _ok(df):
+    d = df[(df["status"] == "ok") & (df["pass"] == TOTAL)]
+    return d
+
+
+def _series(df, kind: str, tech: str, blend_pref=("layered-wboit", "ordered")):
+    """Median frame time of one technique by (size, count): (Series, mode used) or (None, None)."""
+    d = _ok(df)
+    if kind == "decals":
+        d = d[(d["decal_technique"] == tech) & (d["decals"] > 0)]
+        for b in blend_pref:
+            g = d[d["blend"] == b]
+            if len(g):
+                return g.groupby(["decal_size", "decals"])["median"].median(), b
+        return None, None
+    d = d[(d["light_technique"] == tech) & (d["lights"] > 0)]
+    if not len(d):
+        return None, None
+    return d.groupby(["light_radius", "lights"])["median"].median(), str(d["falloff"].iloc[0])
+
+
+def _baseline(df, kind):
+    for b in BASELINES[kind]:
+        s, mode = _series(df, kind, b, blend_pref=("ordered", "layered-wboit"))
+        if s is not None:
+            return b, s, mode
+    return None, None, None
+
+
+def _slope(counts, times) -> float:
+    x, y = np.log(np.asarray(counts, float)), np.log(np.asarray(times, float))
+    if len(x) < 2:
+        return float("nan")
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def _gmean(v) -> float:
+    v = np.asarray(v, float)
+    return float(np.exp(np.mean(np.log(v))))
+
+
+def _missing(kind, techs, registered):
+    return [t for t in techs if t not in registered.get(kind, ())]
+
+
+def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
+    """tables: {'decals': df, 'lights': df} (results.csv tables; either may be missing).
+    registered: {'decals': [...], 'lights': [...]} for 'not measured' reasons.
+    Returns one dict per claim: claim, verdict (supported / not supported / not measured), evidence."""
+    registered = registered or {}
+    tables = {k: prepare(v) for k, v in tables.items() if v is not None and len(v)}
+    out = []
+
+    # 1. slower overall than deferred decals
+    claim = "the ray-query method is slower overall than deferred decals"
+    d = tables.get("decals")
+    rq, rq_mode = _series(d, "decals", RQ) if d is not None else (None, None)
+    dd, _ = _series(d, "decals", "deferred-decals", ("ordered",)) if d is not None else (None, None)
+    if rq is None or dd is None:
+        miss = [t for t, s in ((RQ, rq), ("deferred-decals", dd)) if s is None]
+        out.append({"claim": claim, "verdict": "not measured",
+                    "evidence": f"no measurements of {', '.join(miss)} (technique missing or could not run)"})
+    else:
+        j = (rq / dd).dropna()
+        if not len(j):
+            out.append({"claim": claim, "verdict": "not measured", "evidence": "no workload measured with both"})
+        else:
+            g = _gmean(j)
+            slower = int((j > 1).sum())
+            out.append({"claim": claim, "verdict": "supported" if g > 1 else "not supported",
+                        "evidence": f"frame time ray-query ({rq_mode}) / deferred-decals (ordered): geometric mean "
+                                    f"{g:.2f}x over {len(j)} workloads (range {j.min():.2f}-{j.max():.2f}x); "
+                                    f"ray-query slower at {slower}/{len(j)}"})
+
+    # 2. overhead grows with size
+    claim = "its overhead grows with decal/light size"
+    parts, verdicts = [], []
+    for kind in EXPERIMENTS:
+        t = tables.get(kind)
+        if t is None:
+            parts.append(f"{kind}: not measured")
+            continue
+        rq, _ = _series(t, kind, RQ)
+        bname, base, _ = _baseline(t, kind)
+        if rq is None or base is None:
+            parts.append(f"{kind}: not measured ({RQ if rq is None else 'no baseline'} missing)")
+            continue
+        ratio = (rq / base).dropna()
+        sizes = sorted(ratio.index.get_level_values(0).unique())
+        if len(sizes) < 2:
+            parts.append(f"{kind}: not measured (one size only)")
+            continue
+        small, large = sizes[0], sizes[-1]
+        counts = sorted(set(ratio.loc[small].index) & set(ratio.loc[large].index))
+        if not counts:
+            parts.append(f"{kind}: not measured (no count measured at both sizes)")
+            continue
+        rs = np.array([ratio.loc[(small, c)] for c in counts])
+        rl = np.array([ratio.loc[(large, c)] for c in counts])
+        grows = int((rl > rs).sum())
+        ok = grows * 2 > len(counts)
+        verdicts.append(ok)
+        unit = "size" if kind == "decals" else "radius"
+        parts.append(f"{kind}: ray-query/{bname} time ratio {_gmean(rs):.2f}x at {unit} {small:.3g} -> "
+                     f"{_gmean(rl):.2f}x at {unit} {large:.3g} (geometric mean over counts; grows at "
+                     f"{grows}/{len(counts)} counts)")
+    if not verdicts:
+        out.append({"claim": claim, "verdict": "not measured", "evidence": "; ".join(parts)})
+    else:
+        out.append({"claim": claim, "verdict": "supported" if all(verdicts) else "not supported",
+                    "evidence": "; ".join(parts)})
+
+    # 3. scales well to many small decals and lights
+    claim = "it scales well to many small decals and lights"
+    parts, verdicts = [], []
+    for kind in EXPERIMENTS:
+        t = tables.get(kind)
+        if t is None:
+            parts.append(f"{kind}: not measured")
+            continue
+        rq, _ = _series(t, kind, RQ)
+        if rq is None:
+            parts.append(f"{kind}: not measured ({RQ} missing)")
+            continue
+        small = sorted(rq.index.get_level_values(0).unique())[0]
+        s = rq.loc[small].sort_index()
+        if len(s) < 2:
+            parts.append(f"{kind}: not measured (one count only)")
+            continue
+        slope_all = _slope(s.index, s.values)
+        slope_top = _slope(s.index[-2:], s.values[-2:])
+        txt = (f"{kind}: ray-query time ~ count^{slope_top:.2f} over the largest counts "
+               f"({s.index[-2]}->{s.index[-1]}; ^{slope_all:.2f} over {s.index[0]}-{s.index[-1]}) at "
+               f"{'size' if kind == 'decals' else 'radius'} {small:.3g}")
+        ok = slope_top < 1
+        bf, _ = _series(t, kind, "brute-force", ("ordered", "layered-wboit"))
+        if bf is not None and small in bf.index.get_level_values(0):
+            b = bf.loc[small].sort_index()
+            common = [c for c in s.index if c in b.index]
+            if len(common) >= 2:
+                bslope = _slope(common[-2:], b.loc[common[-2:]].values)
+                txt += f"; brute-force ^{bslope:.2f} over {common[-2]}->{common[-1]}"
+                ok = ok and slope_top <= bslope + 0.05
+        verdicts.append(ok)
+        parts.append(txt)
+    if not verdicts:
+        out.append({"claim": claim, "verdict": "not measured", "evidence": "; ".join(parts)})
+    else:
+        out.append({"claim": claim, "verdict": "supported" if all(verdicts) else "not supported",
+                    "evidence": "; ".join(parts) + " (supported: sub-linear, and no steeper than brute force "
+                                                   "where measured)"})
+    return out
+
+
+# -- tables ---------------------------------------------------------------------------------------------------
+def _cell(r):
+    if r is None:
+        return "—"
+    if r["status"] != "ok":
+        s = str(r["status"])
+        return "skipped" if s.startswith("skipped") else ("n/a" if s.startswith("unsupported") else s.split(":")[0])
+    if not np.isfinite(r["median"]):
+        return "—"
+    return f"{r['median']:.3g} ({r['p5']:.3g}–{r['p95']:.3g})"
+
+
+def time_table(df, kind: str) -> str:
+    """Markdown: rows = (size, count), columns = technique/mode, cells = median (p5–p95) ms."""
+    df = prepare(df)
+    if kind == "decals":
+        df = df[df["decals"] > 0]
+        size, count, cfg = "decal_size", "decals", ["decal_technique", "blend"]
+        head = ["decal size", "decals"]
+    else:
+        df = df[df["lights"] > 0]
+        size, count, cfg = "light_radius", "lights", ["light_technique", "falloff"]
+        head = ["light radius", "lights"]
+    rows = df[(df["pass"] == TOTAL) | (df["status"] != "ok")]
+    configs = list(dict.fromkeys(tuple(x) for x in df[cfg].itertuples(index=False, name=None)))
+    # drop configurations that never ran (e.g. unsupported blend) from the columns, note them instead
+    ran = [c for c in configs if ((rows[cfg[0]] == c[0]) & (rows[cfg[1]] == c[1]) & (rows["status"] == "ok")).any()]
+    lines = ["| " + " | ".join(head + ["/".join(c) for c in ran]) + " |",
+             "|" + "---|" * (len(head) + len(ran))]
+    for s in sorted(df[size].unique()):
+        for n in sorted(df[count].unique()):
+            cells = [f"{s:.3g}", str(int(n))]
+            for c in ran:
+                m = rows[(rows[size] == s) & (rows[count] == n) & (rows[cfg[0]] == c[0]) & (rows[cfg[1]] == c[1])]
+                cells.append(_cell(m.iloc[0]) if len(m) else "—")
+            lines.append("| " + " | ".join(cells) + " |")
+    never = [c for c in configs if c not in ran]
+    text = "\n".join(lines)
+    if never:
+        reasons = []
+        for c in never:
+            st = df[(df[cfg[0]] == c[0]) & (df[cfg[1]] == c[1])]["status"]
+            reasons.append(f"{'/'.join(c)}: {st.iloc[0] if len(st) else 'not run'}")
+        text += "\n\nNot run: " + "; ".join(dict.fromkeys(reasons)) + "."
+    return text
+
+
+def error_table(df, kind: str) -> str:
+    """Markdown: image error (rmse_vs_exact) per configuration at the largest count and smallest size."""
+    df = prepare(df)
+    d = df[(df["status"] == "ok") & (df["pass"] == TOTAL)]
+    if not len(d) or "rmse_vs_exact" not in d:
+        return "(no error measurements)"
+    count = "decals" if kind == "decals" else "lights"
+    size = "decal_size" if kind == "decals" else "light_radius"
+    lines = [f"| configuration | {size} | {count} | rmse (same mode) | rmse vs exact | psnr vs exact (dB) |",
+             "|---|---|---|---|---|---|"]
+    for s in sorted(d[size].unique()):
+        g = d[d[size] == s]
+        g = g[g[count] == g[count].max()]
+        for _, r in g.sort_values("config").iterrows():
+            rm = r.get("rmse", float("nan"))
+            lines.append(f"| {r['config']} | {s:.3g} | {int(r[count])} | {rm:.3g} | {r['rmse_vs_exact']:.3g} | "
+                         f"{r.get('psnr_vs_exact', float('nan')):.1f} |")
+    return "\n".join(lines)
+
+
+def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], plots: dict, quick: bool,
+                 registered: dict) -> Path:
+    claims = check_claims(tables, registered)
+    dev = run_info.get("device", "unknown device")
+    drv = run_info.get("driver", "unknown driver")
+    res = ", ".join(run_info.get("resolutions", []))
+    L = [f"# The poster's experiments reproduced{' (quick)' if quick else ''}", "",
+         f"Device **{dev}**, driver {drv}, Vulkan {run_info.get('vulkan', '?')}; resolution {res}; "
+         f"commit {run_info.get('commit', 'unknown')}; {run_info.get('date', '')}.", "",
+         "GPU time per frame (`frame/total`, ms): median (p5–p95) over all measured frames of every round. "
+         "n/a: the technique does not support that mode; skipped: brute force over the work limit.", ""]
+    if missing:
+        L += [f"Not registered in this build (not measured): {', '.join(missing)}.", ""]
+    for kind, title in (("decals", "(a) Decals with deferred shading"), ("lights", "(b) Many lights")):
+        t = tables.get(kind)
+        L += [f"## {title}", ""]
+        if t is None or not len(t):
+            L += ["Not measured.", ""]
+            continue
+        L += [f"Table {'1' if kind == 'decals' else '2'}: frame time (ms) on {dev} ({drv}).", "",
+              time_table(t, kind), "", f"Image error at the largest count on {dev}:", "", error_table(t, kind), ""]
+        for p in plots.get(kind, []):
+            L.append(f"![{p.stem}]({p.relative_to(out).as_posix()})")
+        L.append("")
+    L += ["## Claims check", "", "| # | claim | verdict | deciding numbers |", "|---|---|---|---|"]
+    for i, c in enumerate(claims, 1):
+        L.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
+    L.append("")
+    path = out / "table.md"
+    path.write_text("\n".join(L))
+    (out / "claims.json").write_text(json.dumps(claims, indent=1))
+    return path
+
+
+def run_paper(out, quick: bool = False, resolution: str | None = None, device: str | None = None,
+              progress: bool = True, only: tuple[str, ...] = EXPERIMENTS, log=print) -> Path:
+    import pandas as pd
+    import techniques
+    from harness import gpu
+    from harness import plots as plotmod
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    specs, missing = paper_specs(quick, resolution)
+    registered = {k: techniques.names(k) for k in EXPERIMENTS}
+    tables, plots, run_info = {}, {}, {}
+    with gpu.Context(device=device) as ctx:
+        for exp in only:
+            spec = specs[exp]
+            path = sweep.run_sweep(spec, out / exp, ctx=ctx, progress=progress, make_plots=False, log=log)
+            tables[exp] = pd.read_csv(path, dtype={"point_id": str})
+            try:
+                plots[exp] = plotmod.make_plots(out / exp)
+            except Exception as exc:
+                log(f"plots for {exp} failed: {type(exc).__name__}: {exc}")
+            run_info = json.loads((out / exp / "run.json").read_text())
+    resolutions = sorted({r for t in tables.values() for r in t["resolution"].unique()})
+    run_info["resolutions"] = resolutions
+    return write_report(out, tables, run_info, missing, plots, quick, registered)
+
+
+def cmd_paper(a) -> int:
+    t0 = time.perf_counter()
+    only = tuple(a.only) if a.only else EXPERIMENTS
+    path = run_paper(a.out, quick=a.quick, resolution=a.resolution, device=a.device,
+                     progress=not a.no_progress, only=only)
+    print(path.read_text().split("## Claims check", 1)[-1].strip())
+    print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def add_cli(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("paper", help="reproduce the poster's two experiments; tables, plots, claims check")
+    p.add_argument("--quick", action="store_true", help="small version (320x180, fewer counts) for a CPU device")
+    p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
+    p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
+    p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
+    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(fn=cmd_paper)
+    return p

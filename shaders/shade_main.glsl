@@ -1,11 +1,15 @@
-// The full-screen shading pass (compute). The generated top-level source includes frame.glsl,
-// the shared evaluation, then the decal and light techniques' gather functions, then this:
+// The full-screen shading pass. The generated top-level source includes frame.glsl, the shared
+// evaluation, then the decal and light techniques' gather functions, then this:
 //   void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 pix);
 //   vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix);
-layout(local_size_x = 8, local_size_y = 8) in;
+// shade_pixel is the whole pass for one pixel. It runs as a compute dispatch (the main() below)
+// or, with SHADE_RAYGEN 1, from a ray-generation shader (rt/shade_raygen.glsl) when a plugged
+// technique traces rays through a ray-tracing pipeline.
+#ifndef SHADE_RAYGEN
+#define SHADE_RAYGEN 0
+#endif
 
-void main() {
-    uvec2 pix = gl_GlobalInvocationID.xy;
+void shade_pixel(uvec2 pix) {
     uint w = frame.counts.z, h = frame.counts.w;
     if (pix.x >= w || pix.y >= h) return;
     ivec2 ip = ivec2(pix);
@@ -45,3 +49,11 @@ void main() {
     counters[pix.y * w + pix.x] = cnt;
 #endif
 }
+
+#if !SHADE_RAYGEN
+layout(local_size_x = 8, local_size_y = 8) in;
+
+void main() {
+    shade_pixel(gl_GlobalInvocationID.xy);
+}
+#endif

@@ -26,6 +26,10 @@ class Technique:
     capabilities: dict[str, bool] = {}  # e.g. {"reflections": False}
     # Shader file (under shaders/) defining gather_decals / gather_lights for the shading pass.
     gather_shader: str = ""
+    # "compute": gather functions run in the compute shading pass; "raygen": the shading pass is a
+    # ray-generation shader of a ray-tracing pipeline, with this technique's hit shaders.
+    shading_stage: str = "compute"
+    hit_shaders: dict[str, str] = {}
     # Parameters the technique accepts, with defaults (a configuration is data).
     params: dict[str, object] = {}
 

@@ -194,20 +194,54 @@ class Renderer:
         (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
         self.groups = [self.frame_group, dg, lg]
         self.layouts = [self.frame_layout, dl, ll]
+        rt = [t for t in self.techniques.values() if getattr(t, "shading_stage", "compute") == "raygen"]
+        for i, t in enumerate(rt):  # hit group i of the shading pipeline (traceRayEXT's sbtRecordOffset)
+            t.hit_group = i
         for t in self.techniques.values():
             defs.update(t.defines())
+        exts = [e for t in self.techniques.values() for e in getattr(t, "glsl_extensions", ())]
+        name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}"
+        if not rt:
+            self.shading_pipeline = self.own(gpu.ComputePipeline(
+                ctx, gpu.compile_source(self._shading_source(defs, exts), "comp", name), self.layouts))
+            return
+        # The shading pass as a ray-generation shader (ray-tracing-pipeline techniques).
+        if "GL_EXT_ray_query" in exts:
+            names = {k: t.name for k, t in self.techniques.items()}
+            raise TechniqueError(f"decals {names['decals']!r} with lights {names['lights']!r}: a ray-tracing-pipeline "
+                                 "technique cannot be mixed with a ray-query one in one shading pass; use the same "
+                                 "flavour for both, or a non-ray-traced technique for the other kind")
+        from harness.gpu.rt_pipeline import HitGroup, RayTracingPipeline
+        defs["SHADE_RAYGEN"] = 1
+        exts = list(dict.fromkeys(["GL_EXT_ray_tracing", *exts]))
+        raygen = gpu.compile_source(self._shading_source(defs, exts, tail='#include "rt/shade_raygen.glsl"\n'),
+                                    "rgen", name)
+        groups = []
+        for t in rt:
+            stages = {}
+            for stage, glsl in (("rint", "intersection"), ("rahit", "any_hit"), ("rchit", "closest_hit")):
+                if t.hit_shaders.get(glsl):
+                    src = self._shading_source(defs, exts, gather=False,
+                                               tail=f'#include "{t.hit_shaders[glsl]}"\n')
+                    stages[glsl] = gpu.compile_source(src, stage, f"{name}-{t.kind}-{glsl}")
+            groups.append(HitGroup(**stages))
+        self.shading_pipeline = self.own(RayTracingPipeline(
+            ctx, raygen, [gpu.compile_file("rt/miss.rmiss")], groups, self.layouts, name=name))
+
+    def _shading_source(self, defs: dict, extensions: list[str], gather: bool = True,
+                        tail: str = "") -> str:
+        """The generated shading source: defines, extensions, the shared includes, then (gather)
+        both techniques' gather functions and shade_main.glsl, then `tail`."""
         source = "#version 460\n#extension GL_GOOGLE_include_directive : require\n"
         source += "".join(f"#define {k} {v}\n" for k, v in sorted(defs.items()))
-        for t in self.techniques.values():
-            source += "".join(f"#extension {e} : require\n" for e in getattr(t, "glsl_extensions", ()))
+        source += "".join(f"#extension {e} : require\n" for e in extensions)
         source += ('#include "frame.glsl"\n#include "gbuffer_io.glsl"\n#include "blend.glsl"\n'
                    '#include "light.glsl"\n')
-        source += f'#include "{self.techniques["decals"].gather_shader}"\n'
-        source += f'#include "{self.techniques["lights"].gather_shader}"\n'
-        source += '#include "shade_main.glsl"\n'
-        name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}"
-        self.shading_pipeline = self.own(gpu.ComputePipeline(ctx, gpu.compile_source(source, "comp", name),
-                                                             self.layouts))
+        if gather:
+            source += f'#include "{self.techniques["decals"].gather_shader}"\n'
+            source += f'#include "{self.techniques["lights"].gather_shader}"\n'
+            source += '#include "shade_main.glsl"\n'
+        return source + tail
 
     # -- the frame -----------------------------------------------------------------------------
     def _record(self):
@@ -236,7 +270,11 @@ class Renderer:
                 cmd.barrier()
                 cmd.timestamp(ts, f"frame/{kind}/{pname}")
         cmd.bind(self.shading_pipeline, self.groups)
-        cmd.dispatch((self.width + 7) // 8, (self.height + 7) // 8)
+        if self.shading_pipeline.bind_point == gpu.ComputePipeline.bind_point:
+            cmd.dispatch((self.width + 7) // 8, (self.height + 7) // 8)
+        else:
+            from harness.gpu.rt_pipeline import trace_rays
+            trace_rays(cmd, self.shading_pipeline, self.width, self.height)
         cmd.barrier()
         cmd.timestamp(ts, "frame/shading")
         for kind, t in self.techniques.items():

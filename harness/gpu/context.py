@@ -54,9 +54,11 @@ def call(what: str, fn, *args, **kwargs):
 
 
 # ----------------------------------------------------------------------------------------------
-# Validation messages: the package stores one debug callback per process, so it dispatches to
-# every live context.
+# Validation messages: the package stores one debug callback per process; each messenger passes
+# its context's key as pUserData, so a message lands only in the context that caused it.
 _live_contexts: "weakref.WeakSet[Context]" = weakref.WeakSet()
+_contexts_by_key: "weakref.WeakValueDictionary[int, Context]" = weakref.WeakValueDictionary()
+_next_key = [1]
 
 # Known, harmless messages of the validation layers shipped with Debian 12 (1.3.239) when they
 # meet a 1.4 driver; matched by message-id name.
@@ -68,11 +70,14 @@ def _debug_callback(severity, types, data, user_data):
     msg_id = ffi.string(data.pMessageIdName).decode(errors="replace") if data.pMessageIdName else ""
     if any(msg_id.startswith(i) for i in _IGNORED_MESSAGE_IDS):
         return 0
+    key = int(ffi.cast("uintptr_t", user_data)) if user_data else 0
+    owner = _contexts_by_key.get(key)
+    targets = [owner] if owner is not None else list(_live_contexts)
     if severity & lib.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT:
-        for ctx in list(_live_contexts):
+        for ctx in targets:
             ctx.validation_errors.append(f"{msg_id}: {msg}")
     elif severity & lib.VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT:
-        for ctx in list(_live_contexts):
+        for ctx in targets:
             ctx.validation_warnings.append(f"{msg_id}: {msg}")
     return 0
 
@@ -424,8 +429,12 @@ class Context(Resource):
             create = vk.vkGetInstanceProcAddr(self.instance, "vkCreateDebugUtilsMessengerEXT")
             sev = (lib.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT | lib.VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT)
             typ = (lib.VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT | lib.VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT)
+            self._key = _next_key[0]
+            _next_key[0] += 1
+            _contexts_by_key[self._key] = self
             self._messenger = create(self.instance, vk.VkDebugUtilsMessengerCreateInfoEXT(
-                messageSeverity=sev, messageType=typ, pfnUserCallback=_debug_callback), None)
+                messageSeverity=sev, messageType=typ, pfnUserCallback=_debug_callback,
+                pUserData=ffi.cast("void *", self._key)), None)
 
     def _select_device(self, wanted: str | None):
         phys = call("vkEnumeratePhysicalDevices", vk.vkEnumeratePhysicalDevices, self.instance)

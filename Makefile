@@ -5,12 +5,11 @@ PY := .venv/bin/python
 setup:
 	@bash scripts/setup.sh
 
-# The suite's main job on a built-in scene: render it with the reference technique, write a
-# PNG and print the GPU time per pass.
+# The suite's main job: the paper reproduction, quick version, on the built-in scene;
+# writes results/paper/lavapipe/table.md (tables, claims check) and its plots.
 bench: setup
 	.venv/bin/decalbench doctor
-	.venv/bin/decalbench render --scene floor --decals 1000 --lights 1000 --layers 2 \
-	  --resolution 320x180 --frames 10 -o out/bench-floor.png --heatmap out/bench-floor-candidates.png
+	.venv/bin/decalbench paper --quick --out results/paper/lavapipe
 
 test: setup
 	$(PY) -m pytest -q

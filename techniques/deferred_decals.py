@@ -96,7 +96,7 @@ class DeferredDecals(Technique):
             ctx, gpu.compile_file("deferred_decals.vert", defs), gpu.compile_file("deferred_decals.frag", defs),
             layouts, color_formats=["rgba16f", "rgba16f", "rgba16f"], depth_format=r.cfg.depth_format,
             blend=["over", "over", "over"], depth_test=True, depth_write=False, depth_compare="greater_equal",
-            cull="front"))
+            cull="front", depth_clamp=ctx.info.has("depth_clamp")))
         head = _HEAD + _defines(r.shader_defines())
         self.copy_pipeline = r.own(gpu.ComputePipeline(
             ctx, gpu.compile_source(head + _COPY_SRC, "comp", "deferred_decals_normal_copy"), layouts))

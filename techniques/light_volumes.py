@@ -103,7 +103,8 @@ class LightVolumes(Technique):
         self.pipeline = r.own(gpu.GraphicsPipeline(
             ctx, gpu.compile_file("light_volumes.vert", defs), gpu.compile_file("light_volumes.frag", defs),
             [r.frame_layout, self.layout], color_formats=["rgba32f"], depth_format=r.cfg.depth_format,
-            blend=["add"], depth_test=True, depth_write=False, depth_compare="greater_equal", cull="front"))
+            blend=["add"], depth_test=True, depth_write=False, depth_compare="greater_equal", cull="front",
+            depth_clamp=ctx.info.has("depth_clamp")))
 
     def passes_after_shading(self):
         return [("volumes", self._record)]

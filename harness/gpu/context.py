@@ -180,6 +180,7 @@ def _probe(phys) -> DeviceInfo:
         "fragment_stores_and_atomics": bool(core.fragmentStoresAndAtomics),
         "independent_blend": bool(core.independentBlend),
         "shader_int64": bool(core.shaderInt64),
+        "depth_clamp": bool(core.depthClamp),
     }
     lim = props.limits
     limits = {
@@ -311,7 +312,8 @@ class Image(Resource):
     """A 2D (array) image in device memory, kept in VK_IMAGE_LAYOUT_GENERAL for its whole life so
     that passes can use it as attachment, storage and sampled image without layout bookkeeping."""
 
-    def __init__(self, ctx: "Context", width: int, height: int, fmt: str, usage: int, layers: int = 1):
+    def __init__(self, ctx: "Context", width: int, height: int, fmt: str, usage: int, layers: int = 1,
+                 array: bool = False):
         if width < 1 or height < 1:
             raise GpuError(f"image size {width}x{height}: must be at least 1x1")
         self.ctx, self.width, self.height, self.fmt, self.layers = ctx, int(width), int(height), fmt, int(layers)
@@ -330,7 +332,8 @@ class Image(Resource):
         self.aspect = lib.VK_IMAGE_ASPECT_DEPTH_BIT if self.is_depth else lib.VK_IMAGE_ASPECT_COLOR_BIT
         self.view = call("vkCreateImageView", vk.vkCreateImageView, dev, vk.VkImageViewCreateInfo(
             image=self.handle,
-            viewType=lib.VK_IMAGE_VIEW_TYPE_2D_ARRAY if self.layers > 1 else lib.VK_IMAGE_VIEW_TYPE_2D,
+            # An array texture keeps an array view even with one layer: shaders sample it as one.
+            viewType=lib.VK_IMAGE_VIEW_TYPE_2D_ARRAY if (array or self.layers > 1) else lib.VK_IMAGE_VIEW_TYPE_2D,
             format=FORMATS[fmt], subresourceRange=self.range()), None)
         with ctx.one_shot() as cmd:
             cmd.to_general(self)
@@ -481,7 +484,8 @@ class Context(Resource):
         core = vk.VkPhysicalDeviceFeatures(
             pipelineStatisticsQuery=info.has("pipeline_statistics"),
             fragmentStoresAndAtomics=info.has("fragment_stores_and_atomics"),
-            independentBlend=info.has("independent_blend"), shaderInt64=info.has("shader_int64"))
+            independentBlend=info.has("independent_blend"), shaderInt64=info.has("shader_int64"),
+            depthClamp=info.has("depth_clamp"))
         f2 = vk.VkPhysicalDeviceFeatures2(sType=lib.VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2,
                                           features=core, pNext=ffi.addressof(_link(chain)))
         queue_info = vk.VkDeviceQueueCreateInfo(queueFamilyIndex=self.queue_family, queueCount=1,
@@ -554,19 +558,20 @@ class Context(Resource):
     def uniform_buffer(self, array: np.ndarray) -> Buffer:
         return self.array_buffer(array, lib.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
 
-    def image(self, width: int, height: int, fmt: str, usage: int | None = None, layers: int = 1) -> Image:
+    def image(self, width: int, height: int, fmt: str, usage: int | None = None, layers: int = 1,
+              array: bool = False) -> Image:
         if usage is None:
             if fmt.startswith("d"):
                 usage = lib.VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT | lib.VK_IMAGE_USAGE_SAMPLED_BIT
             else:
                 usage = (lib.VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | lib.VK_IMAGE_USAGE_STORAGE_BIT
                          | lib.VK_IMAGE_USAGE_SAMPLED_BIT)
-        return self._track(Image(self, width, height, fmt, usage, layers))
+        return self._track(Image(self, width, height, fmt, usage, layers, array))
 
     def texture_array(self, texels: np.ndarray, fmt: str = "rgba8") -> Image:
         """An array texture from (layers, h, w, 4) floats in [0,1] (rgba8) or any floats (rgba16f)."""
         layers, h, w, _ = texels.shape
-        img = self.image(w, h, fmt, lib.VK_IMAGE_USAGE_SAMPLED_BIT, layers=max(layers, 1))
+        img = self.image(w, h, fmt, lib.VK_IMAGE_USAGE_SAMPLED_BIT, layers=max(layers, 1), array=True)
         data = np.clip(texels, 0, 1) * 255 + 0.5 if fmt == "rgba8" else texels
         if layers:
             img.write(data.astype(_NUMPY_OF[fmt]))

@@ -147,7 +147,12 @@ class GraphicsPipeline(_Pipeline):
     def __init__(self, ctx: Context, vert_spv: bytes, frag_spv: bytes, set_layouts: list[SetLayout],
                  color_formats: list[str], depth_format: str | None = None, blend: list[str] | None = None,
                  depth_test: bool = True, depth_write: bool = True, depth_compare: str = "less",
-                 cull: str = "back", push_bytes: int = 0):
+                 cull: str = "back", push_bytes: int = 0, depth_clamp: bool = False):
+        """depth_clamp: clamp instead of clipping at the near/far planes (needs the depthClamp
+        feature), so a proxy volume reaching past the far plane still covers its pixels."""
+        if depth_clamp and not ctx.info.has("depth_clamp"):
+            from .errors import UnsupportedError
+            raise UnsupportedError(f"{ctx.info.name} lacks the depthClamp feature")
         self._make_layout(ctx, set_layouts, push_bytes)
         vmod, fmod = _shader_module(ctx, vert_spv), _shader_module(ctx, frag_spv)
         blend = blend or ["none"] * len(color_formats)
@@ -168,7 +173,7 @@ class GraphicsPipeline(_Pipeline):
                     topology=lib.VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST),
                 pViewportState=vk.VkPipelineViewportStateCreateInfo(viewportCount=1, scissorCount=1),
                 pRasterizationState=vk.VkPipelineRasterizationStateCreateInfo(
-                    polygonMode=lib.VK_POLYGON_MODE_FILL, cullMode=CULL[cull],
+                    depthClampEnable=depth_clamp, polygonMode=lib.VK_POLYGON_MODE_FILL, cullMode=CULL[cull],
                     frontFace=lib.VK_FRONT_FACE_COUNTER_CLOCKWISE, lineWidth=1.0),
                 pMultisampleState=vk.VkPipelineMultisampleStateCreateInfo(
                     rasterizationSamples=lib.VK_SAMPLE_COUNT_1_BIT),

@@ -29,7 +29,19 @@ TOTAL = "frame/total"
 # Baselines the ray-query method is compared with, in order of preference.
 BASELINES = {"decals": ("deferred-decals", "clustered", "brute-force"),
              "lights": ("light-volumes", "clustered", "brute-force")}
-RQ = "ray-query"
+# The acceleration-structure method: its ray-query flavour (the paper's) where the device has ray
+# queries, else its ray-tracing-pipeline flavour (e.g. the H100, which has no ray queries).
+AS_FLAVOURS = ("ray-query", "ray-tracing-pipeline")
+RQ = AS_FLAVOURS[0]
+
+
+def _as_series(df, kind, blend_pref=("layered-wboit", "ordered")):
+    """(series, mode, flavour name) of the first AS flavour with measurements."""
+    for name in AS_FLAVOURS:
+        s, mode = _series(df, kind, name, blend_pref) if df is not None else (None, None)
+        if s is not None:
+            return s, mode, name
+    return None, None, RQ
 
 
 # -- specs ---------------------------------------------------------------------------------------------
@@ -109,10 +121,10 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
     # 1. slower overall than deferred decals
     claim = "the ray-query method is slower overall than deferred decals"
     d = tables.get("decals")
-    rq, rq_mode = _series(d, "decals", RQ) if d is not None else (None, None)
+    rq, rq_mode, rqn = _as_series(d, "decals")
     dd, _ = _series(d, "decals", "deferred-decals", ("ordered",)) if d is not None else (None, None)
     if rq is None or dd is None:
-        miss = [t for t, s in ((RQ, rq), ("deferred-decals", dd)) if s is None]
+        miss = [t for t, s in (("/".join(AS_FLAVOURS), rq), ("deferred-decals", dd)) if s is None]
         out.append({"claim": claim, "verdict": "not measured",
                     "evidence": f"no measurements of {', '.join(miss)} (technique missing or could not run)"})
     else:
@@ -123,9 +135,9 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
             g = _gmean(j)
             slower = int((j > 1).sum())
             out.append({"claim": claim, "verdict": "supported" if g > 1 else "not supported",
-                        "evidence": f"frame time ray-query ({rq_mode}) / deferred-decals (ordered): geometric mean "
+                        "evidence": f"frame time {rqn} ({rq_mode}) / deferred-decals (ordered): geometric mean "
                                     f"{g:.2f}x over {len(j)} workloads (range {j.min():.2f}-{j.max():.2f}x); "
-                                    f"ray-query slower at {slower}/{len(j)}"})
+                                    f"{rqn} slower at {slower}/{len(j)}"})
 
     # 2. overhead grows with size
     claim = "its overhead grows with decal/light size"
@@ -135,10 +147,10 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
         if t is None:
             parts.append(f"{kind}: not measured")
             continue
-        rq, _ = _series(t, kind, RQ)
+        rq, _, rqn = _as_series(t, kind)
         bname, base, _ = _baseline(t, kind)
         if rq is None or base is None:
-            parts.append(f"{kind}: not measured ({RQ if rq is None else 'no baseline'} missing)")
+            parts.append(f"{kind}: not measured ({rqn if rq is None else 'no baseline'} missing)")
             continue
         ratio = (rq / base).dropna()
         sizes = sorted(ratio.index.get_level_values(0).unique())
@@ -156,7 +168,7 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
         ok = grows * 2 > len(counts)
         verdicts.append(ok)
         unit = "size" if kind == "decals" else "radius"
-        parts.append(f"{kind}: ray-query/{bname} time ratio {_gmean(rs):.2f}x at {unit} {small:.3g} -> "
+        parts.append(f"{kind}: {rqn}/{bname} time ratio {_gmean(rs):.2f}x at {unit} {small:.3g} -> "
                      f"{_gmean(rl):.2f}x at {unit} {large:.3g} (geometric mean over counts; grows at "
                      f"{grows}/{len(counts)} counts)")
     if not verdicts:
@@ -173,9 +185,9 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
         if t is None:
             parts.append(f"{kind}: not measured")
             continue
-        rq, _ = _series(t, kind, RQ)
+        rq, _, rqn = _as_series(t, kind)
         if rq is None:
-            parts.append(f"{kind}: not measured ({RQ} missing)")
+            parts.append(f"{kind}: not measured ({rqn} missing)")
             continue
         small = sorted(rq.index.get_level_values(0).unique())[0]
         s = rq.loc[small].sort_index()
@@ -184,7 +196,7 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
             continue
         slope_all = _slope(s.index, s.values)
         slope_top = _slope(s.index[-2:], s.values[-2:])
-        txt = (f"{kind}: ray-query time ~ count^{slope_top:.2f} over the largest counts "
+        txt = (f"{kind}: {rqn} time ~ count^{slope_top:.2f} over the largest counts "
                f"({s.index[-2]}->{s.index[-1]}; ^{slope_all:.2f} over {s.index[0]}-{s.index[-1]}) at "
                f"{'size' if kind == 'decals' else 'radius'} {small:.3g}")
         ok = slope_top < 1

@@ -2,7 +2,8 @@
 # Packs what decalbench needs to run on an offline x86-64 Linux machine with an NVIDIA (or any
 # Vulkan) driver and Python 3.12 but no internet and no glslang: the Vulkan loader (Debian
 # debs), the Python dependencies as wheels, and the SPIR-V of every shader variant the suite
-# uses (compiled here by running the SPIR-V warm-up). Output: .offline/ (git-ignored).
+# uses (compiled here by running the SPIR-V warm-up), and a snapshot of HEAD to run.
+# Output: .offline/ (git-ignored).
 # On the offline machine, from the repository root:  bash scripts/run_offline.sh decalbench doctor
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +24,10 @@ if [ -z "$(ls "$out/whl" 2>/dev/null)" ]; then
       -d "$out/whl" "$req" || .venv/bin/pip download -q --no-deps -d "$out/whl" "$req"
   done
 fi
-# SPIR-V: every shader variant the registered techniques compile, for the default configurations.
-DECALBENCH_SPIRV_CACHE="$out/spv" .venv/bin/python -m harness.warm_spirv
+# The code: a snapshot of the committed tree (HEAD), so edits in progress here never travel.
+rm -rf "$out/src" && mkdir -p "$out/src" && git archive HEAD | tar -x -C "$out/src"
+# SPIR-V: every shader variant the registered techniques compile, for the default configurations,
+# compiled from the snapshot's shaders.
+rm -rf "$out/spv" && mkdir -p "$out/spv"
+(cd "$out/src" && DECALBENCH_SPIRV_CACHE="$PWD/../spv" ../../.venv/bin/python -m harness.warm_spirv)
 du -sh "$out"/*

@@ -7,15 +7,22 @@ from .base import Technique
 class BruteForceDecals(Technique):
     name, kind = "brute-force", "decals"
     description = "every decal tested at every pixel in (layer, weight, index) order; the reference"
-    shading_paths = ("deferred",)
+    shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": True}
     gather_shader = "decals/brute_force.glsl"
+    # extra_work: dummy ALU iterations per pixel and decal (0 = none, the shader is unchanged). Only
+    # for experiments (the regression gate's injected-slowdown test).
+    params = {"extra_work": 0}
+
+    def defines(self):
+        n = int(self.p["extra_work"])
+        return {"BF_EXTRA_WORK": n} if n > 0 else {}
 
 
 @register
 class BruteForceLights(Technique):
     name, kind = "brute-force", "lights"
     description = "every light evaluated at every pixel; the reference"
-    shading_paths = ("deferred",)
+    shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": True}
     gather_shader = "lights/brute_force.glsl"

@@ -115,7 +115,7 @@ class ClusteredGrid:
 
 class _Clustered(Technique):
     name = "clustered"
-    shading_paths = ("deferred",)
+    shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": False}
     params = {"tile": 16, "slices": 24, "capacity": 64}
 

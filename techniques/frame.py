@@ -1,6 +1,24 @@
-"""The shared passes: scene upload, the G-buffer pass and the full-screen shading pass, with a
-decal technique and a light technique plugged in. The frame's command buffer is recorded once
-and re-submitted; GPU timestamps name every pass as a path (frame/gbuffer, frame/decals/...).
+"""The shared passes: scene upload, the geometry pass and the shading pass, with a decal
+technique and a light technique plugged in. The frame's command buffer is recorded once and
+re-submitted; GPU timestamps name every pass as a path (frame/gbuffer, frame/decals/...).
+
+Shading paths (FrameConfig.shading):
+  "deferred": G-buffer pass (frame/gbuffer), then a full-screen compute (or ray-generation) pass
+      that shades from the G-buffer (frame/shading).
+  "forward": depth pre-pass (frame/depth_prepass), then the geometry again with depth test EQUAL
+      and a fragment shader that applies decals and lights per fragment (frame/shading): the same
+      generated source as the compute pass with a fragment main (shaders/forward.glsl).
+  "visibility-buffer" (Burns & Hunt 2013): a pass writing only triangle id + 1 and depth
+      (frame/vbuffer), then a full-screen pass that fetches the triangle's vertices, intersects the
+      camera ray with its plane for barycentrics and shades with the same code (frame/shading).
+A technique lists the paths it supports in `shading_paths`; other combinations are refused.
+
+Reflections (FrameConfig.reflections): a triangle acceleration structure of the scene (built
+once), and in the shading pass surfaces with roughness below reflection_roughness trace up to
+reflection_bounces reflection rays with a ray query (shaders/include/reflect.glsl). At a hit,
+decals and lights come from the same techniques where their capabilities["reflections"] says they
+can find items at an arbitrary point; otherwise the hit gets none (the error that shows in the
+reflective pixels, `reflective_mask()`).
 """
 from __future__ import annotations
 
@@ -19,6 +37,10 @@ FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
 BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
 D2_CLAMP = 1e-4   # d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite
 GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # albedo, normal, material, position
+SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
+SHADE_PATH_IDS = {"deferred": 0, "forward": 1, "visibility-buffer": 2}
+SKY = (0.55, 0.65, 0.8)  # shade_main.glsl sky_color() at sky brightness 1
+MAX_REFLECTION_BOUNCES = 8
 
 
 @dataclass
@@ -32,6 +54,10 @@ class FrameConfig:
     depth_format: str = "d32"
     decal_params: dict | None = None
     light_params: dict | None = None
+    shading: str = "deferred"           # "deferred" | "forward" | "visibility-buffer"
+    reflections: bool = False           # ray-traced reflections (needs ray queries)
+    reflection_roughness: float = 0.1   # surfaces with roughness below this reflect
+    reflection_bounces: int = 2         # reflection rays per pixel at most
 
 
 def pack_decals(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -104,6 +130,23 @@ class Renderer:
             raise TechniqueError(f"falloff {cfg.falloff!r}: must be one of {', '.join(FALLOFFS)}")
         if not (np.isfinite(cfg.tau) and cfg.tau > 0):
             raise TechniqueError(f"tau = {cfg.tau}: must be a positive number")
+        if cfg.shading not in SHADING_PATHS:
+            raise TechniqueError(f"shading path {cfg.shading!r}: must be one of {', '.join(SHADING_PATHS)}")
+        if cfg.shading == "forward" and not ctx.info.has("fragment_stores_and_atomics"):
+            raise gpu.UnsupportedError(f"shading path 'forward' cannot run on {ctx.info.name}: its fragment shader "
+                                       "writes the work counters (needs fragmentStoresAndAtomics)")
+        if cfg.reflections:
+            rr, rb = cfg.reflection_roughness, cfg.reflection_bounces
+            if isinstance(rr, bool) or not isinstance(rr, (int, float)) or not (np.isfinite(rr) and 0 < rr <= 1):
+                raise TechniqueError(f"reflection_roughness = {rr!r}: must be a number in (0, 1]")
+            if isinstance(rb, bool) or not isinstance(rb, (int, np.integer)) or not 1 <= rb <= MAX_REFLECTION_BOUNCES:
+                raise TechniqueError(f"reflection_bounces = {rb!r}: must be an integer in [1, {MAX_REFLECTION_BOUNCES}]")
+            for f in ("acceleration_structure", "ray_query"):
+                reason = ctx.info.why_not(f)
+                if reason:
+                    raise gpu.UnsupportedError(
+                        f"reflections cannot run here: they trace reflection rays with ray queries ({reason}); "
+                        "reflections through a ray-tracing pipeline are not implemented")
         limits = {"max_decals": ctx.info.limits["max_storage_buffer_range"] // 80,
                   "max_lights": ctx.info.limits["max_storage_buffer_range"] // 32,
                   "max_triangles": ctx.info.limits["max_storage_buffer_range"] // 96}
@@ -125,6 +168,13 @@ class Renderer:
                 if kind == "lights" and cfg.falloff not in cls.falloffs:
                     raise TechniqueError(f"lights technique {name!r} does not support falloff {cfg.falloff!r} "
                                          f"(supports: {', '.join(cls.falloffs)})")
+                if cfg.shading not in cls.shading_paths:
+                    raise TechniqueError(f"{kind} technique {name!r} does not support shading path {cfg.shading!r} "
+                                         f"(supports: {', '.join(cls.shading_paths)})")
+                if cfg.reflections and cls.shading_stage == "raygen":
+                    raise gpu.UnsupportedError(
+                        f"{kind} technique {name!r} with reflections: reflections use ray queries in the compute "
+                        "shading pass; a ray-generation shading pass with reflection rays is not implemented")
                 self.techniques[kind] = cls(self, params)
             self._build_pipelines()
             self._record()
@@ -164,18 +214,42 @@ class Renderer:
         self.gbuffer = [self.own(ctx.image(w, h, f)) for f in GBUFFER_FORMATS]
         self.depth = self.own(ctx.image(w, h, cfg.depth_format))
         self.output = self.own(ctx.image(w, h, "rgba32f"))
-        self.frame_layout = self.own(gpu.SetLayout(ctx, FRAME_BINDINGS))
-        self.frame_group = self.own(gpu.BindGroup(self.frame_layout, {
+        vb = cfg.shading == "visibility-buffer"
+        self.vbuffer = self.own(ctx.image(w if vb else 1, h if vb else 1, "r32ui"))
+        self.refl_mask = self.own(ctx.image(w if cfg.reflections else 1, h if cfg.reflections else 1, "r32ui"))
+        bindings = list(FRAME_BINDINGS) + [(14, "storage_image"), (15, "storage_image")]
+        resources = {
             0: self.uniforms, 1: self.vertices, 2: self.materials, 3: self.decals, 4: self.decal_materials,
             5: (self.decal_albedo, self.sampler), 6: (self.decal_normal, self.sampler), 7: self.lights,
             8: self.counters, 9: self.gbuffer[0], 10: self.gbuffer[1], 11: self.gbuffer[2], 12: self.gbuffer[3],
-            13: self.output}))
+            13: self.output, 14: self.vbuffer, 15: self.refl_mask}
+        self.scene_blas = self.scene_tlas = None
+        if cfg.reflections:
+            from harness.gpu.accel import IDENTITY_3x4, instance_records, instance_tlas
+            from harness.gpu.accel_triangles import triangle_blas
+            self.scene_blas = self.own(triangle_blas(ctx, self.vertices_np[:, 0:3])).build_now()
+            self.scene_tlas = self.own(instance_tlas(ctx, instance_records(IDENTITY_3x4, self.scene_blas))).build_now()
+            bindings.append((16, "accel"))
+            resources[16] = self.scene_tlas
+        self.frame_layout = self.own(gpu.SetLayout(ctx, bindings))
+        self.frame_group = self.own(gpu.BindGroup(self.frame_layout, resources))
         self.timestamps = self.own(gpu.TimestampPool(ctx, 32))
         self.statistics = self.own(gpu.StatisticsPool(ctx)) if ctx.info.has("pipeline_statistics") else None
 
     def shader_defines(self) -> dict:
         return {"BLEND_MODE": BLEND_IDS[self.cfg.blend], "FALLOFF": FALLOFF_IDS[self.cfg.falloff],
                 "COUNTERS": int(self.cfg.counters)}
+
+    def _shading_defines(self) -> dict:
+        """Defines of the shading pass only: path, reflections, and what techniques do at reflection hits."""
+        cfg = self.cfg
+        defs = {"SHADE_PATH": SHADE_PATH_IDS[cfg.shading], "REFLECTIONS": int(bool(cfg.reflections))}
+        if cfg.reflections:
+            caps = {k: bool(t.capabilities.get("reflections", False)) for k, t in self.techniques.items()}
+            defs.update(REFL_ROUGHNESS=f"float({float(cfg.reflection_roughness)!r})",
+                        REFL_BOUNCES=int(cfg.reflection_bounces),
+                        DECALS_AT_HITS=int(caps["decals"]), LIGHTS_AT_HITS=int(caps["lights"]))
+        return defs
 
     def technique_group(self, kind: str):
         """The descriptor set (layout, group) of a technique's own resources (set 1 decals, 2 lights)."""
@@ -188,9 +262,20 @@ class Renderer:
     def _build_pipelines(self):
         ctx = self.ctx
         defs = self.shader_defines()
-        self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
-            ctx, gpu.compile_file("gbuffer.vert", defs), gpu.compile_file("gbuffer.frag", defs), [self.frame_layout],
-            color_formats=list(GBUFFER_FORMATS), depth_format=self.cfg.depth_format, cull="none"))
+        shading = self.cfg.shading
+        vert = gpu.compile_file("gbuffer.vert", defs)
+        if shading == "deferred":
+            self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
+                ctx, vert, gpu.compile_file("gbuffer.frag", defs), [self.frame_layout],
+                color_formats=list(GBUFFER_FORMATS), depth_format=self.cfg.depth_format, cull="none"))
+        elif shading == "forward":
+            self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
+                ctx, vert, gpu.compile_file("forward.depth.frag", defs), [self.frame_layout],
+                color_formats=[], depth_format=self.cfg.depth_format, cull="none"))
+        else:
+            self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
+                ctx, vert, gpu.compile_file("vbuffer.frag", defs), [self.frame_layout],
+                color_formats=["r32ui"], depth_format=self.cfg.depth_format, cull="none"))
         (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
         self.groups = [self.frame_group, dg, lg]
         self.layouts = [self.frame_layout, dl, ll]
@@ -199,8 +284,22 @@ class Renderer:
             t.hit_group = i
         for t in self.techniques.values():
             defs.update(t.defines())
+        defs.update(self._shading_defines())
         exts = [e for t in self.techniques.values() for e in getattr(t, "glsl_extensions", ())]
-        name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}"
+        if self.cfg.reflections:
+            exts = list(dict.fromkeys([*exts, "GL_EXT_ray_query"]))
+        name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}-{shading}"
+        if shading == "forward":
+            if rt:
+                names = ", ".join(f"{t.kind} {t.name!r}" for t in rt)
+                raise TechniqueError(f"{names}: a ray-tracing-pipeline technique cannot shade on the forward path "
+                                     "(traceRayEXT exists only in ray-tracing stages, not in fragment shaders)")
+            frag = gpu.compile_source(self._shading_source(defs, exts, tail='#include "forward.glsl"\n'),
+                                      "frag", name)
+            self.shading_pipeline = self.own(gpu.GraphicsPipeline(
+                ctx, vert, frag, self.layouts, color_formats=["rgba32f"], depth_format=self.cfg.depth_format,
+                depth_test=True, depth_write=False, depth_compare="equal", cull="none"))
+            return
         if not rt:
             self.shading_pipeline = self.own(gpu.ComputePipeline(
                 ctx, gpu.compile_source(self._shading_source(defs, exts), "comp", name), self.layouts))
@@ -256,24 +355,36 @@ class Renderer:
             cmd.fill(self.counters, 0)
         for t in self.techniques.values():
             t.record_reset(cmd)
+        if self.cfg.reflections:
+            cmd.clear_color(self.refl_mask, (0, 0, 0, 0))  # forward: sky pixels run no fragment
         cmd.barrier()
-        cmd.begin_rendering(self.width, self.height, self.gbuffer, self.depth,
-                            clear_colors=[(0, 0, 0, 0)] * 4, clear_depth=1.0)
+        shading = self.cfg.shading
+        colors = {"deferred": self.gbuffer, "forward": [], "visibility-buffer": [self.vbuffer]}[shading]
+        cmd.begin_rendering(self.width, self.height, colors, self.depth,
+                            clear_colors=[(0, 0, 0, 0)] * len(colors), clear_depth=1.0)
         cmd.bind(self.gbuffer_pipeline, [self.frame_group])
         cmd.draw(self.vertex_count)
         cmd.end_rendering()
         cmd.barrier()
-        cmd.timestamp(ts, "frame/gbuffer")
+        cmd.timestamp(ts, {"deferred": "frame/gbuffer", "forward": "frame/depth_prepass",
+                           "visibility-buffer": "frame/vbuffer"}[shading])
         for kind, t in self.techniques.items():
             for pname, rec in t.passes_before_shading():
                 rec(cmd)
                 cmd.barrier()
                 cmd.timestamp(ts, f"frame/{kind}/{pname}")
-        cmd.bind(self.shading_pipeline, self.groups)
-        if self.shading_pipeline.bind_point == gpu.ComputePipeline.bind_point:
+        if shading == "forward":
+            cmd.begin_rendering(self.width, self.height, [self.output], self.depth,
+                                clear_colors=[(*SKY, 1.0)], clear_depth=None)
+            cmd.bind(self.shading_pipeline, self.groups)
+            cmd.draw(self.vertex_count)
+            cmd.end_rendering()
+        elif self.shading_pipeline.bind_point == gpu.ComputePipeline.bind_point:
+            cmd.bind(self.shading_pipeline, self.groups)
             cmd.dispatch((self.width + 7) // 8, (self.height + 7) // 8)
         else:
             from harness.gpu.rt_pipeline import trace_rays
+            cmd.bind(self.shading_pipeline, self.groups)
             trace_rays(cmd, self.shading_pipeline, self.width, self.height)
         cmd.barrier()
         cmd.timestamp(ts, "frame/shading")
@@ -311,6 +422,18 @@ class Renderer:
     def image(self) -> np.ndarray:
         """The last frame's linear radiance, (h, w, 3) float32."""
         return self.output.read()[..., :3].copy()
+
+    def reflective_mask(self) -> np.ndarray:
+        """(h, w) bool: pixels whose shading traced at least one reflection ray (last frame)."""
+        if not self.cfg.reflections:
+            return np.zeros((self.height, self.width), bool)
+        return self.refl_mask.read().reshape(self.height, self.width) > 0
+
+    def reflection_rays(self) -> np.ndarray:
+        """(h, w) uint32: reflection rays traced per pixel (0 .. reflection_bounces), last frame."""
+        if not self.cfg.reflections:
+            return np.zeros((self.height, self.width), np.uint32)
+        return self.refl_mask.read().reshape(self.height, self.width).copy()
 
     def counter_image(self) -> np.ndarray:
         """(h, w, 4) uint32: decal candidates, decal true overlaps, light candidates, lights applied."""

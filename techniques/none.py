@@ -7,7 +7,7 @@ from .base import Technique
 class NoDecals(Technique):
     name, kind = "none", "decals"
     description = "no decals"
-    shading_paths = ("deferred",)
+    shading_paths = ("deferred", "forward", "visibility-buffer")
     gather_shader = "decals/none.glsl"
 
 
@@ -15,5 +15,5 @@ class NoDecals(Technique):
 class NoLights(Technique):
     name, kind = "none", "lights"
     description = "no local lights (sun and ambient only)"
-    shading_paths = ("deferred",)
+    shading_paths = ("deferred", "forward", "visibility-buffer")
     gather_shader = "lights/none.glsl"

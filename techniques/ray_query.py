@@ -48,8 +48,9 @@ def _padded(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 class _RayQueryBase(Technique):
     requires = ("acceleration_structure", "ray_query")
-    shading_paths = ("deferred",)
+    shading_paths = ("deferred", "forward", "visibility-buffer")
     glsl_extensions = ("GL_EXT_ray_query",)
+    capabilities = {"reflections": True}  # the zero-length query works at any point, e.g. a reflection hit
 
     def _own(self, res):
         return self.r.own(res)
@@ -79,7 +80,9 @@ class RayQueryDecals(_RayQueryBase):
                    "each shading point (Hansen & Peters 2021)")
     blend_modes = ("layered-wboit", "ordered")
     gather_shader = "decals/ray_query.glsl"
-    params = {"layout": "aabb", "k": 8}
+    # aabb_scale: multiplies the decal AABBs' half sizes (layout "aabb"); 1.0 = tight boxes. Only
+    # for experiments (the regression gate's injected-regression test doubles the candidates).
+    params = {"layout": "aabb", "k": 8, "aabb_scale": 1.0}
     LAYOUTS = ("aabb", "instances")
 
     def __init__(self, renderer, params=None):
@@ -104,6 +107,12 @@ class RayQueryDecals(_RayQueryBase):
         if self.p["layout"] == "aabb":
             order = r.decal_order
             lo, hi = r.scene.decals.aabbs()
+            scale = float(self.p["aabb_scale"])
+            if not (np.isfinite(scale) and scale >= 1.0):
+                raise TechniqueError(f"decals/ray-query: aabb_scale = {scale!r}: must be >= 1 (boxes stay conservative)")
+            if scale != 1.0:
+                mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
+                lo, hi = mid - half, mid + half
             cam = r.scene.camera.position
             aabbs = _padded(lo[order] - cam, hi[order] - cam)
             self.blas, self.tlas, prim_map = self._aabb_structures(aabbs)

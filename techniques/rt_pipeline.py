@@ -39,6 +39,7 @@ class RtPipelineDecals(RayQueryDecals):
     requires = _REQUIRES
     glsl_extensions = _RT_EXTENSIONS
     shading_stage = "raygen"
+    shading_paths = ("deferred", "visibility-buffer")  # no traceRayEXT in fragment shaders: no forward
     gather_shader = "rt/decals_gather.glsl"
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/decals_anyhit.glsl"}
     hit_group = 0  # set by the renderer
@@ -57,6 +58,7 @@ class RtPipelineLights(RayQueryLights):
     requires = _REQUIRES
     glsl_extensions = _RT_EXTENSIONS
     shading_stage = "raygen"
+    shading_paths = ("deferred", "visibility-buffer")  # no traceRayEXT in fragment shaders: no forward
     gather_shader = "rt/lights_gather.glsl"
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/lights_anyhit.glsl"}
     hit_group = 0

@@ -48,4 +48,9 @@ struct Surface { vec3 albedo; vec3 normal; float roughness; float metalness; };
 // Work counters per pixel: decal candidates, decal true overlaps, light candidates, lights applied.
 layout(std430, set = 0, binding = 8) buffer Counters { uvec4 counters[]; };
 
+// Bindings 9-13: the G-buffer and output images (gbuffer_io.glsl). Declared where used:
+//   14: vb_id, r32ui visibility buffer, triangle id + 1 (shade_main.glsl, SHADE_PATH 2);
+//   15: refl_mask, r32ui reflection rays traced per pixel (reflect.glsl, REFLECTIONS);
+//   16: scene_accel, the scene's triangle TLAS (reflect.glsl; only in the layout with reflections).
+
 #endif

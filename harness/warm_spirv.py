@@ -9,7 +9,7 @@ import sys
 import techniques
 from harness import gpu
 from harness.run import SceneSpec, build_scene, render
-from techniques.base import BLEND_MODES, FALLOFFS
+from techniques.base import BLEND_MODES, FALLOFFS, TechniqueError
 
 
 def main() -> int:
@@ -27,6 +27,8 @@ def main() -> int:
                 render(ctx, scene, frames=1, warmup=0, decals=d.name, lights=l.name, blend=blend,
                        falloff=falloff, counters=counters)
                 done += 1
+            except TechniqueError:
+                continue  # a combination the renderer refuses by design (e.g. mixing AS flavours)
             except Exception as exc:  # report and go on: one broken variant must not stop the rest
                 failed += 1
                 print(f"warm-up {d.name}/{l.name}/{blend}/{falloff}: {exc}", file=sys.stderr)

@@ -26,6 +26,9 @@ def _scene_args(p: argparse.ArgumentParser):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames", type=int, default=5, help="measured frames (after one warm-up frame)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    p.add_argument("--reflections", action="store_true", help="ray-traced reflections (needs ray queries)")
+    p.add_argument("--reflection-roughness", type=float, default=0.1, help="surfaces below this roughness reflect")
+    p.add_argument("--reflection-bounces", type=int, default=2)
 
 
 def _spec(a):
@@ -72,7 +75,8 @@ def cmd_render(a) -> int:
     t_scene = time.perf_counter() - t0
     with gpu.Context(device=a.device) as ctx:
         res = render(ctx, scene, frames=a.frames, decals=a.technique, lights=a.light_technique, blend=a.blend,
-                     falloff=a.falloff, tau=a.tau)
+                     falloff=a.falloff, tau=a.tau, shading=a.shading, reflections=a.reflections,
+                     reflection_roughness=a.reflection_roughness, reflection_bounces=a.reflection_bounces)
         out = Path(a.output)
         out.parent.mkdir(parents=True, exist_ok=True)
         save_png(out, res.image)
@@ -86,7 +90,8 @@ def cmd_render(a) -> int:
         print(f"{ctx.info.name} ({ctx.info.driver_info}); scene {scene.name} {scene.camera.width}x"
               f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
               f"(built in {t_scene * 1e3:.0f} ms)")
-        print(f"decals: {a.technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g})")
+        print(f"decals: {a.technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "
+              f"shading path {a.shading}{', reflections' if a.reflections else ''}")
         print(f"GPU time per pass, median of {a.frames} frames:")
         for k, v in res.times.items():
             print(f"  {k:28s} {v:10.3f} ms")
@@ -101,15 +106,19 @@ def cmd_compare(a) -> int:
     from harness.run import build_scene, compare
     scene = build_scene(_spec(a))
     with gpu.Context(device=a.device) as ctx:
-        rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff)
+        from techniques.frame import SHADING_PATHS
+        paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
+        rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
+                       reflections=a.reflections)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
                   f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights")
     df = pd.DataFrame(rows)
-    cols = [c for c in ["kind", "technique", "mode", "status"] if c in df] + \
+    cols = [c for c in ["kind", "technique", "mode", "shading", "status"] if c in df] + \
         [c for c in df.columns if c.startswith("ms:")] + \
         [c for c in ["decal_candidates", "decal_overlaps", "decal_false_positives", "light_candidates",
                      "light_overlaps", "decals_dropped", "lights_dropped", "rmse", "max_abs", "psnr",
-                     "rmse_vs_exact"] if c in df]
+                     "rmse_vs_exact", "reflective_pixels", "rmse_reflective", "max_abs_reflective",
+                     "rmse_primary"] if c in df]
     print(header)
     with pd.option_context("display.width", 250, "display.max_columns", 40):
         print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
@@ -132,12 +141,15 @@ def main(argv=None) -> int:
     p.add_argument("--technique", default="brute-force", help="decal technique")
     p.add_argument("--light-technique", default="brute-force", help="light technique")
     p.add_argument("--blend", default="ordered", help="ordered | layered-wboit")
+    p.add_argument("--shading", default="deferred", help="deferred | forward | visibility-buffer")
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("-o", "--output", default="out/render.png")
     p.set_defaults(fn=cmd_render)
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
     _scene_args(p)
     p.add_argument("--json", default=None, help="also write the rows as JSON")
+    p.add_argument("--shading", default="deferred",
+                   help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
     from harness import paper, plots, sweep
     sweep.add_cli(sub)

@@ -61,6 +61,7 @@ class RenderResult:
     counters: dict[str, int]
     counter_image: np.ndarray | None = None
     config: dict = field(default_factory=dict)
+    reflective_mask: np.ndarray | None = None  # pixels that traced a reflection ray
 
 
 def render(ctx: gpu.Context, scene: Scene, frames: int = 5, warmup: int = 1, **cfg) -> RenderResult:
@@ -72,55 +73,65 @@ def render(ctx: gpu.Context, scene: Scene, frames: int = 5, warmup: int = 1, **c
         keys = samples[0].keys()
         times = {k: float(np.median([s[k] for s in samples])) for k in keys}
         return RenderResult(r.image(), times, samples, r.counter_totals(),
-                            r.counter_image() if config.counters else None, config=cfg)
+                            r.counter_image() if config.counters else None, config=cfg,
+                            reflective_mask=r.reflective_mask() if config.reflections else None)
 
 
 def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 256, falloff: str = "windowed",
-            technique_params: dict | None = None) -> list[dict]:
-    """Every technique that can run here against the reference: one row per technique x mode."""
+            technique_params: dict | None = None, shading=("deferred",), reflections: bool = False) -> list[dict]:
+    """Every technique that can run here against the reference: one row per technique x mode x
+    shading path. References are brute force on the deferred path with the same reflections."""
     import techniques
-    from techniques.base import BLEND_MODES
+    from techniques.base import BLEND_MODES, TechniqueError
     technique_params = technique_params or {}
     rows = []
     has_decals, has_lights = len(scene.decals) > 0, len(scene.lights) > 0
+    common = dict(falloff=falloff, tau=tau, reflections=reflections)
+
+    def run_row(row, cls, ref, exact, **cfg):
+        if row["shading"] not in cls.shading_paths:
+            return {**row, "status": f"unsupported: shading path (supports {', '.join(cls.shading_paths)})"}
+        try:
+            res = render(ctx, scene, frames, shading=row["shading"], **common, **cfg)
+        except (gpu.UnsupportedError, TechniqueError) as exc:
+            return {**row, "status": f"unsupported: {exc}"}
+        return _row(row, res, ref, exact)
+
     # Decals: lights fixed to the reference so only the decal technique varies.
     light_ref = "brute-force" if has_lights else "none"
-    refs = {}
     if has_decals or not has_lights:
-        for mode in BLEND_MODES:
-            refs[mode] = render(ctx, scene, frames, decals="brute-force", lights=light_ref, blend=mode,
-                                falloff=falloff, tau=tau)
-        exact = refs["ordered"]
+        refs = {mode: render(ctx, scene, frames, decals="brute-force", lights=light_ref, blend=mode, **common)
+                for mode in BLEND_MODES}
         for cls in techniques.all_techniques():
             if cls.kind != "decals" or cls.name == "none":
                 continue
             for mode in BLEND_MODES:
-                row = {"kind": "decals", "technique": cls.name, "mode": mode}
-                reason = cls.why_not(ctx.info) or (None if mode in cls.blend_modes else "blend mode not supported")
-                if reason:
-                    if mode in cls.blend_modes:
-                        rows.append({**row, "status": f"unsupported: {reason}"})
+                if mode not in cls.blend_modes:
                     continue
-                res = refs[mode] if cls.name == "brute-force" else render(
-                    ctx, scene, frames, decals=cls.name, lights=light_ref, blend=mode, falloff=falloff, tau=tau,
-                    decal_params=technique_params.get(cls.name))
-                rows.append(_row(row, res, refs[mode], exact))
+                for path in shading:
+                    row = {"kind": "decals", "technique": cls.name, "mode": mode, "shading": path}
+                    reason = cls.why_not(ctx.info)
+                    if reason:
+                        rows.append({**row, "status": f"unsupported: {reason}"})
+                        continue
+                    rows.append(run_row(row, cls, refs[mode], refs["ordered"], decals=cls.name, lights=light_ref,
+                                        blend=mode, decal_params=technique_params.get(cls.name)))
     if has_lights:
         decal_ref = "brute-force" if has_decals else "none"
-        ref = render(ctx, scene, frames, decals=decal_ref, lights="brute-force", falloff=falloff, tau=tau)
-        physical = render(ctx, scene, frames, decals=decal_ref, lights="brute-force", falloff="physical", tau=tau)
+        ref = render(ctx, scene, frames, decals=decal_ref, lights="brute-force", **common)
+        physical = render(ctx, scene, frames, decals=decal_ref, lights="brute-force",
+                          **{**common, "falloff": "physical"})
         for cls in techniques.all_techniques():
             if cls.kind != "lights" or cls.name == "none":
                 continue
-            row = {"kind": "lights", "technique": cls.name, "mode": falloff}
-            reason = cls.why_not(ctx.info) or (None if falloff in cls.falloffs else "falloff not supported")
-            if reason:
-                rows.append({**row, "status": f"unsupported: {reason}"})
-                continue
-            res = ref if cls.name == "brute-force" else render(
-                ctx, scene, frames, decals=decal_ref, lights=cls.name, falloff=falloff, tau=tau,
-                light_params=technique_params.get(cls.name))
-            rows.append(_row(row, res, ref, physical))
+            for path in shading:
+                row = {"kind": "lights", "technique": cls.name, "mode": falloff, "shading": path}
+                reason = cls.why_not(ctx.info) or (None if falloff in cls.falloffs else "falloff not supported")
+                if reason:
+                    rows.append({**row, "status": f"unsupported: {reason}"})
+                    continue
+                rows.append(run_row(row, cls, ref, physical, decals=decal_ref, lights=cls.name,
+                                    light_params=technique_params.get(cls.name)))
     return rows
 
 
@@ -128,8 +139,16 @@ def _row(row: dict, res: RenderResult, ref: RenderResult, exact: RenderResult) -
     err = image_error(res.image, ref.image)
     err_exact = image_error(res.image, exact.image)
     out = {**row, "status": "ok"}
-    out.update({f"ms:{k.removeprefix('frame/')}": round(v, 3) for k, v in res.times.items()})
+    # The geometry pass is named by path (gbuffer, depth_prepass, vbuffer): one column for all.
+    for k, v in res.times.items():
+        k = k.removeprefix("frame/")
+        out["ms:geometry" if k in ("gbuffer", "depth_prepass", "vbuffer") else f"ms:{k}"] = round(v, 3)
     out.update(res.counters)
     out.update({"rmse": err["rmse"], "max_abs": err["max_abs"], "psnr": err["psnr"],
                 "rmse_vs_exact": err_exact["rmse"], "psnr_vs_exact": err_exact["psnr"]})
+    mask = ref.reflective_mask
+    if mask is not None:
+        refl, prim = image_error(res.image, ref.image, mask), image_error(res.image, ref.image, ~mask)
+        out.update({"reflective_pixels": int(mask.sum()), "rmse_reflective": refl["rmse"],
+                    "max_abs_reflective": refl["max_abs"], "rmse_primary": prim["rmse"]})
     return out

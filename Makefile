@@ -14,5 +14,9 @@ bench: setup
 test: setup
 	$(PY) -m pytest -q
 
+# The performance regression gate (work counters exact, time ratios, image error).
+regress: setup
+	.venv/bin/decalbench regress
+
 clean-cache:
 	rm -rf $${DECALBENCH_SPIRV_CACHE:-$$HOME/.cache/decalbench/spirv}

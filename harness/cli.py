@@ -151,10 +151,11 @@ def main(argv=None) -> int:
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
-    from harness import paper, plots, sweep
+    from harness import paper, plots, regress, sweep
     sweep.add_cli(sub)
     plots.add_cli(sub)
     paper.add_cli(sub)
+    regress.add_cli(sub)
     a = parser.parse_args(argv)
     try:
         return a.fn(a)

@@ -177,11 +177,14 @@ def _needs_ray_query(ctx):
         pytest.skip("reflections need ray queries")
 
 
-def test_reflections_refused_without_ray_query(ctx):
-    if ctx.info.has("ray_query"):
-        pytest.skip("this device has ray queries")
+def test_reflections_refused_without_ray_query(ctx, monkeypatch):
+    """On a device without ray queries (the H100) reflections are refused with the reason; here
+    the device's feature table is patched to look like one."""
+    monkeypatch.setitem(ctx.info.features, "ray_query", False)
+    before = ctx.live_resources
     with pytest.raises(gpu.UnsupportedError, match="ray queries"):
-        Renderer(ctx, mirror_scene(), FrameConfig(reflections=True))
+        Renderer(ctx, mirror_scene(), FrameConfig(reflections=True, decals="brute-force", lights="brute-force"))
+    assert ctx.live_resources == before
 
 
 def test_decal_seen_only_in_the_mirror(ctx):

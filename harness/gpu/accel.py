@@ -101,6 +101,15 @@ class AccelerationStructure(Resource):
             geom.geometry.aabbs.sType = lib.VK_STRUCTURE_TYPE_ACCELERATION_STRUCTURE_GEOMETRY_AABBS_DATA_KHR
             geom.geometry.aabbs.data.deviceAddress = self.input.address
             geom.geometry.aabbs.stride = stride
+        elif geometry_type == lib.VK_GEOMETRY_TYPE_TRIANGLES_KHR:
+            # Non-indexed float32 xyz vertices: triangle t = vertices 3t..3t+2.
+            tri = geom.geometry.triangles
+            tri.sType = lib.VK_STRUCTURE_TYPE_ACCELERATION_STRUCTURE_GEOMETRY_TRIANGLES_DATA_KHR
+            tri.vertexFormat = lib.VK_FORMAT_R32G32B32_SFLOAT
+            tri.vertexData.deviceAddress = self.input.address
+            tri.vertexStride = stride
+            tri.maxVertex = max(3 * self.count - 1, 0)
+            tri.indexType = lib.VK_INDEX_TYPE_NONE_KHR
         else:
             geom.geometry.instances.sType = lib.VK_STRUCTURE_TYPE_ACCELERATION_STRUCTURE_GEOMETRY_INSTANCES_DATA_KHR
             geom.geometry.instances.arrayOfPointers = 0

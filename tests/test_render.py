@@ -140,4 +140,5 @@ def test_host_time_between_frames_is_small(ctx):
     with Renderer(ctx, small(w=160, h=90, decals=200, lights=100), FrameConfig()) as r:
         r.render(2)
         o = r.render_host_overhead(20)
+    print(f"host gap {o['host_gap_ms']:.3f} ms between frames of {o['frame_ms']:.1f} ms GPU time")
     assert o["host_gap_ms"] < 0.05 * o["frame_ms"], o

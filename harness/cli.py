@@ -26,7 +26,7 @@ def _scene_args(p: argparse.ArgumentParser):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames", type=int, default=5, help="measured frames (after one warm-up frame)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
-    p.add_argument("--reflections", action="store_true", help="ray-traced reflections (needs ray queries)")
+    p.add_argument("--reflections", action="store_true", help="ray-traced reflections (ray queries, or a ray-tracing pipeline where there are none)")
     p.add_argument("--reflection-roughness", type=float, default=0.1, help="surfaces below this roughness reflect")
     p.add_argument("--reflection-bounces", type=int, default=2)
 

@@ -12,15 +12,20 @@
 //       are fetched and interpolated at the camera ray's intersection with its plane.
 // shade_surface is the common part (decals, lights, reflections). shade_pixel (deferred,
 // visibility buffer) runs as a compute dispatch (the main() below) or, with SHADE_RAYGEN 1, from
-// a ray-generation shader (rt/shade_raygen.glsl).
+// a ray-generation shader (rt/shade_raygen.glsl): for ray-tracing-pipeline techniques, for
+// reflections on devices without ray queries, or forced (FrameConfig.shading_stage).
 //
 // Reflections (REFLECTIONS 1, include/reflect.glsl): surfaces with roughness below
-// REFL_ROUGHNESS trace up to REFL_BOUNCES reflection rays. At a reflection hit the techniques'
+// REFL_ROUGHNESS trace up to REFL_BOUNCES reflection rays, with a ray query or (REFL_RT_PIPELINE 1,
+// ray-generation pass only) with traceRayEXT. At a reflection hit the techniques'
 // gathers run only where the technique can find its items at an arbitrary point
 // (DECALS_AT_HITS / LIGHTS_AT_HITS, from the technique's capabilities["reflections"]); screen-space
 // and froxel techniques cannot, and their hits get no decals / no point lights.
 #ifndef SHADE_RAYGEN
 #define SHADE_RAYGEN 0
+#endif
+#if defined(REFL_RT_PIPELINE) && REFL_RT_PIPELINE && !SHADE_RAYGEN
+#error "REFL_RT_PIPELINE: reflection rays with traceRayEXT need the ray-generation shading pass (SHADE_RAYGEN 1)"
 #endif
 #define SHADE_DEFERRED 0
 #define SHADE_FORWARD 1

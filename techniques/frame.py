@@ -13,9 +13,22 @@ Shading paths (FrameConfig.shading):
       camera ray with its plane for barycentrics and shades with the same code (frame/shading).
 A technique lists the paths it supports in `shading_paths`; other combinations are refused.
 
+Shading stage (FrameConfig.shading_stage, the result in Renderer.shading_stage): the deferred and
+visibility-buffer shading pass is a compute dispatch ("compute") or a ray-generation shader of a
+ray-tracing pipeline ("raygen"; the same shade_pixel, shaders/rt/shade_raygen.glsl). "auto" picks
+raygen when a technique needs it (ray-tracing-pipeline techniques, `shading_stage = "raygen"`) or
+when reflections are on and the device has no ray queries (the H100); "raygen" forces it (tests
+on lavapipe); "compute" refuses techniques that need raygen. The forward path shades in a
+fragment shader ("fragment") and cannot be raygen.
+
 Reflections (FrameConfig.reflections): a triangle acceleration structure of the scene (built
 once), and in the shading pass surfaces with roughness below reflection_roughness trace up to
-reflection_bounces reflection rays with a ray query (shaders/include/reflect.glsl). At a hit,
+reflection_bounces reflection rays (shaders/include/reflect.glsl): with a ray query in a compute
+or fragment pass, or with traceRayEXT from the ray-generation pass (REFL_RT_PIPELINE 1): the
+pipeline then has a triangle hit group (closest-hit rt/reflect_hit.rchit) AFTER the techniques'
+AABB hit groups, hit group index = the reflection rays' sbtRecordOffset (stride 0; the scene TLAS
+instance has sbt offset 0), and a second miss shader (rt/reflect_miss.rmiss, miss index 1). Only
+the closest-hit query differs between the two; the shading of the hit is the same code. At a hit,
 decals and lights come from the same techniques where their capabilities["reflections"] says they
 can find items at an arbitrary point; otherwise the hit gets none (the error that shows in the
 reflective pixels, `reflective_mask()`).
@@ -39,6 +52,8 @@ D2_CLAMP = 1e-4   # d^2 is clamped to (1 cm)^2 in scene units: a light on a surf
 GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # albedo, normal, material, position
 SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
 SHADE_PATH_IDS = {"deferred": 0, "forward": 1, "visibility-buffer": 2}
+SHADING_STAGES = ("auto", "compute", "raygen")
+REFL_MISS_INDEX = 1  # miss shader of reflection rays in the ray-generation shading pipeline
 SKY = (0.55, 0.65, 0.8)  # shade_main.glsl sky_color() at sky brightness 1
 MAX_REFLECTION_BOUNCES = 8
 
@@ -55,9 +70,10 @@ class FrameConfig:
     decal_params: dict | None = None
     light_params: dict | None = None
     shading: str = "deferred"           # "deferred" | "forward" | "visibility-buffer"
-    reflections: bool = False           # ray-traced reflections (needs ray queries)
+    reflections: bool = False           # ray-traced reflections (ray queries, or a ray-tracing pipeline)
     reflection_roughness: float = 0.1   # surfaces with roughness below this reflect
     reflection_bounces: int = 2         # reflection rays per pixel at most
+    shading_stage: str = "auto"         # "auto" | "compute" | "raygen" (deferred / visibility-buffer)
 
 
 def pack_decals(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -141,12 +157,32 @@ class Renderer:
                 raise TechniqueError(f"reflection_roughness = {rr!r}: must be a number in (0, 1]")
             if isinstance(rb, bool) or not isinstance(rb, (int, np.integer)) or not 1 <= rb <= MAX_REFLECTION_BOUNCES:
                 raise TechniqueError(f"reflection_bounces = {rb!r}: must be an integer in [1, {MAX_REFLECTION_BOUNCES}]")
-            for f in ("acceleration_structure", "ray_query"):
+        if cfg.shading_stage not in SHADING_STAGES:
+            raise TechniqueError(f"shading_stage {cfg.shading_stage!r}: must be one of {', '.join(SHADING_STAGES)}")
+        classes = {kind: get(kind, name or "none") for kind, name in (("decals", cfg.decals), ("lights", cfg.lights))}
+        self.shading_stage = stage = self._choose_stage(ctx, cfg, classes)
+        if stage == "raygen":
+            reason = ctx.info.why_not("ray_tracing_pipeline")
+            if reason:
+                raise gpu.UnsupportedError(f"a ray-generation shading pass cannot run here: {reason}")
+        if cfg.reflections:
+            need = ("acceleration_structure", "ray_tracing_pipeline" if stage == "raygen" else "ray_query")
+            for f in need:
                 reason = ctx.info.why_not(f)
-                if reason:
-                    raise gpu.UnsupportedError(
-                        f"reflections cannot run here: they trace reflection rays with ray queries ({reason}); "
-                        "reflections through a ray-tracing pipeline are not implemented")
+                if not reason:
+                    continue
+                if stage == "raygen":
+                    msg = f"reflections cannot run here: they trace reflection rays with traceRayEXT ({reason})"
+                elif f == "acceleration_structure":
+                    msg = f"reflections cannot run here: they trace the scene's acceleration structure ({reason})"
+                elif stage == "fragment":
+                    msg = (f"reflections on the forward path trace reflection rays with ray queries ({reason}); "
+                           "use deferred or visibility-buffer shading: there they go through a ray-tracing "
+                           "pipeline's ray-generation pass")
+                else:
+                    msg = (f"reflections in a compute shading pass trace reflection rays with ray queries ({reason}); "
+                           "shading_stage 'auto' or 'raygen' traces them through a ray-tracing pipeline")
+                raise gpu.UnsupportedError(msg)
         limits = {"max_decals": ctx.info.limits["max_storage_buffer_range"] // 80,
                   "max_lights": ctx.info.limits["max_storage_buffer_range"] // 32,
                   "max_triangles": ctx.info.limits["max_storage_buffer_range"] // 96}
@@ -158,7 +194,7 @@ class Renderer:
             self._upload()
             for kind, name, params in (("decals", cfg.decals, cfg.decal_params), ("lights", cfg.lights, cfg.light_params)):
                 name = name or "none"
-                cls = get(kind, name)
+                cls = classes[kind]
                 reason = cls.why_not(ctx.info)
                 if reason:
                     raise gpu.UnsupportedError(f"{kind} technique {name!r} cannot run here: {reason}")
@@ -171,16 +207,39 @@ class Renderer:
                 if cfg.shading not in cls.shading_paths:
                     raise TechniqueError(f"{kind} technique {name!r} does not support shading path {cfg.shading!r} "
                                          f"(supports: {', '.join(cls.shading_paths)})")
-                if cfg.reflections and cls.shading_stage == "raygen":
-                    raise gpu.UnsupportedError(
-                        f"{kind} technique {name!r} with reflections: reflections use ray queries in the compute "
-                        "shading pass; a ray-generation shading pass with reflection rays is not implemented")
+                if (stage == "raygen" and "ray_query" in cls.requires
+                        and not any(c.shading_stage == "raygen" for c in classes.values())):
+                    why = ("shading_stage 'raygen'" if cfg.shading_stage == "raygen" else
+                           "reflections without ray queries")
+                    raise TechniqueError(
+                        f"{kind} technique {name!r} enumerates with ray queries, but the shading pass is a "
+                        f"ray-generation shader ({why}): use its 'ray-tracing-pipeline' flavour")
                 self.techniques[kind] = cls(self, params)
             self._build_pipelines()
             self._record()
         except BaseException:
             self.release()
             raise
+
+    @staticmethod
+    def _choose_stage(ctx, cfg: FrameConfig, classes: dict) -> str:
+        """What the shading pass runs in: "compute", "raygen" or (forward) "fragment"."""
+        rt = [f"{k} technique {c.name!r}" for k, c in classes.items() if c.shading_stage == "raygen"]
+        if cfg.shading == "forward":
+            if cfg.shading_stage == "raygen":
+                raise TechniqueError("shading_stage 'raygen' with shading path 'forward': the forward path shades "
+                                     "in a fragment shader (traceRayEXT exists only in ray-tracing stages)")
+            return "fragment"  # ray-tracing-pipeline techniques are refused by their shading_paths
+        if cfg.shading_stage == "compute":
+            if rt:
+                raise TechniqueError(f"{' and '.join(rt)} shades in a ray-generation shader: shading_stage "
+                                     "'compute' cannot run it (use 'auto' or 'raygen')")
+            return "compute"
+        if cfg.shading_stage == "raygen" or rt:
+            return "raygen"
+        if cfg.reflections and not ctx.info.has("ray_query"):
+            return "raygen"  # the H100: reflection rays through the ray-tracing pipeline
+        return "compute"
 
     # -- resources -----------------------------------------------------------------------------
     def own(self, res):
@@ -248,7 +307,10 @@ class Renderer:
             caps = {k: bool(t.capabilities.get("reflections", False)) for k, t in self.techniques.items()}
             defs.update(REFL_ROUGHNESS=f"float({float(cfg.reflection_roughness)!r})",
                         REFL_BOUNCES=int(cfg.reflection_bounces),
-                        DECALS_AT_HITS=int(caps["decals"]), LIGHTS_AT_HITS=int(caps["lights"]))
+                        DECALS_AT_HITS=int(caps["decals"]), LIGHTS_AT_HITS=int(caps["lights"]),
+                        REFL_RT_PIPELINE=int(self.shading_stage == "raygen"))
+            if self.shading_stage == "raygen":
+                defs.update(REFL_HIT_GROUP=self.reflection_hit_group, REFL_MISS=REFL_MISS_INDEX)
         return defs
 
     def technique_group(self, kind: str):
@@ -282,13 +344,17 @@ class Renderer:
         rt = [t for t in self.techniques.values() if getattr(t, "shading_stage", "compute") == "raygen"]
         for i, t in enumerate(rt):  # hit group i of the shading pipeline (traceRayEXT's sbtRecordOffset)
             t.hit_group = i
+        # raygen + reflections: the scene's triangle hit group comes after the techniques' AABB groups
+        self.reflection_hit_group = len(rt)
         for t in self.techniques.values():
             defs.update(t.defines())
         defs.update(self._shading_defines())
         exts = [e for t in self.techniques.values() for e in getattr(t, "glsl_extensions", ())]
-        if self.cfg.reflections:
+        if self.cfg.reflections and self.shading_stage != "raygen":
             exts = list(dict.fromkeys([*exts, "GL_EXT_ray_query"]))
         name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}-{shading}"
+        if self.shading_stage == "raygen":
+            name += "-raygen"
         if shading == "forward":
             if rt:
                 names = ", ".join(f"{t.kind} {t.name!r}" for t in rt)
@@ -300,11 +366,12 @@ class Renderer:
                 ctx, vert, frag, self.layouts, color_formats=["rgba32f"], depth_format=self.cfg.depth_format,
                 depth_test=True, depth_write=False, depth_compare="equal", cull="none"))
             return
-        if not rt:
+        if self.shading_stage == "compute":
             self.shading_pipeline = self.own(gpu.ComputePipeline(
                 ctx, gpu.compile_source(self._shading_source(defs, exts), "comp", name), self.layouts))
             return
-        # The shading pass as a ray-generation shader (ray-tracing-pipeline techniques).
+        # The shading pass as a ray-generation shader (ray-tracing-pipeline techniques, reflections
+        # without ray queries, or forced).
         if "GL_EXT_ray_query" in exts:
             names = {k: t.name for k, t in self.techniques.items()}
             raise TechniqueError(f"decals {names['decals']!r} with lights {names['lights']!r}: a ray-tracing-pipeline "
@@ -324,8 +391,12 @@ class Renderer:
                                                tail=f'#include "{t.hit_shaders[glsl]}"\n')
                     stages[glsl] = gpu.compile_source(src, stage, f"{name}-{t.kind}-{glsl}")
             groups.append(HitGroup(**stages))
-        self.shading_pipeline = self.own(RayTracingPipeline(
-            ctx, raygen, [gpu.compile_file("rt/miss.rmiss")], groups, self.layouts, name=name))
+        miss = [gpu.compile_file("rt/miss.rmiss")]
+        if self.cfg.reflections:
+            assert len(groups) == self.reflection_hit_group and len(miss) == REFL_MISS_INDEX
+            groups.append(HitGroup(closest_hit=gpu.compile_file("rt/reflect_hit.rchit"), triangles=True))
+            miss.append(gpu.compile_file("rt/reflect_miss.rmiss"))
+        self.shading_pipeline = self.own(RayTracingPipeline(ctx, raygen, miss, groups, self.layouts, name=name))
 
     def _shading_source(self, defs: dict, extensions: list[str], gather: bool = True,
                         tail: str = "") -> str:

@@ -111,9 +111,8 @@ def test_bad_shading_and_reflection_parameters(ctx, floor):
             Renderer(ctx, floor, FrameConfig(reflections=True, reflection_bounces=0))
         with pytest.raises(TechniqueError, match="reflection_roughness"):
             Renderer(ctx, floor, FrameConfig(reflections=True, reflection_roughness=float("nan")))
-        if ctx.info.has("ray_tracing_pipeline"):
-            with pytest.raises(gpu.UnsupportedError, match="not implemented"):
-                Renderer(ctx, floor, FrameConfig(decals="ray-tracing-pipeline", reflections=True))
+    with pytest.raises(TechniqueError, match="shading_stage 'tiled'"):
+        Renderer(ctx, floor, FrameConfig(shading_stage="tiled"))
 
 
 # -- triangle 0 in the visibility buffer ---------------------------------------------------------
@@ -178,12 +177,14 @@ def _needs_ray_query(ctx):
 
 
 def test_reflections_refused_without_ray_query(ctx, monkeypatch):
-    """On a device without ray queries (the H100) reflections are refused with the reason; here
-    the device's feature table is patched to look like one."""
+    """On a device without ray queries (the H100) forward reflections are refused with the reason
+    (deferred / visibility-buffer ones go through the ray-tracing pipeline: test_reflections_rt.py);
+    here the device's feature table is patched to look like one."""
     monkeypatch.setitem(ctx.info.features, "ray_query", False)
     before = ctx.live_resources
     with pytest.raises(gpu.UnsupportedError, match="ray queries"):
-        Renderer(ctx, mirror_scene(), FrameConfig(reflections=True, decals="brute-force", lights="brute-force"))
+        Renderer(ctx, mirror_scene(), FrameConfig(reflections=True, decals="brute-force", lights="brute-force",
+                                                  shading="forward"))
     assert ctx.live_resources == before
 
 

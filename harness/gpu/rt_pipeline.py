@@ -1,6 +1,7 @@
-"""Ray-tracing pipelines (VK_KHR_ray_tracing_pipeline) with their shader binding table, for
-enumerating boxes: one ray-generation shader, miss shaders, and procedural hit groups
-(intersection + any-hit [+ closest-hit]) over AABB geometry.
+"""Ray-tracing pipelines (VK_KHR_ray_tracing_pipeline) with their shader binding table: one
+ray-generation shader, miss shaders, and hit groups: procedural ones (intersection + any-hit
+[+ closest-hit]) for enumerating AABBs, and triangle ones (closest-hit [+ any-hit], no
+intersection shader; HitGroup(triangles=True)) for rays against triangle geometry (reflections).
 
 Facts this file relies on (shared/design/vulkan-stack.md, "Ray-tracing pipelines for
 enumeration" and the package traps): the package's VK_* constants and default sTypes of the RT
@@ -32,10 +33,13 @@ SHADER_UNUSED = 0xFFFFFFFF  # VK_SHADER_UNUSED_KHR
 
 @dataclass
 class HitGroup:
-    """A procedural (AABB) hit group: SPIR-V of its shaders; any of them may be None."""
+    """A hit group: SPIR-V of its shaders; any of them may be None. Procedural (AABB geometry,
+    the default) needs an intersection shader; triangles=True (triangle geometry: the built-in
+    intersection) must have none."""
     intersection: bytes | None = None
     any_hit: bytes | None = None
     closest_hit: bytes | None = None
+    triangles: bool = False
 
 
 @dataclass(frozen=True)
@@ -72,7 +76,9 @@ def sbt_layout(handle_size: int, handle_alignment: int, base_alignment: int, n_m
 class RayTracingPipeline(_Pipeline):
     """A ray-tracing pipeline and its shader binding table: group 0 = raygen, then the miss
     shaders (miss index i = group 1 + i), then the hit groups (hit group j = SBT hit record j,
-    selected by instance sbt offset + traceRayEXT's sbtRecordOffset)."""
+    selected by instance sbt offset + traceRayEXT's sbtRecordOffset + geometry index x
+    sbtRecordStride). The record's group type must match the geometry the ray hits (procedural
+    for AABBs, triangles for triangles): a mismatch is undefined behaviour."""
     bind_point = lib.VK_PIPELINE_BIND_POINT_RAY_TRACING_KHR
 
     def __init__(self, ctx: Context, raygen: bytes, miss: list[bytes], hit_groups: list[HitGroup],
@@ -117,10 +123,17 @@ class RayTracingPipeline(_Pipeline):
             group(general, general=stage(raygen, lib.VK_SHADER_STAGE_RAYGEN_BIT_KHR))
             for m in miss:
                 group(general, general=stage(m, lib.VK_SHADER_STAGE_MISS_BIT_KHR))
-            for hg in hit_groups:
-                if hg.intersection is None:
-                    raise GpuError(f"{name}: a procedural hit group needs an intersection shader")
-                group(lib.VK_RAY_TRACING_SHADER_GROUP_TYPE_PROCEDURAL_HIT_GROUP_KHR,
+            for j, hg in enumerate(hit_groups):
+                if hg.triangles:
+                    if hg.intersection is not None:
+                        raise GpuError(f"{name}: hit group {j} is a triangle hit group: it takes no intersection "
+                                       "shader (triangles use the built-in intersection)")
+                    kind = lib.VK_RAY_TRACING_SHADER_GROUP_TYPE_TRIANGLES_HIT_GROUP_KHR
+                elif hg.intersection is None:
+                    raise GpuError(f"{name}: hit group {j}: a procedural hit group needs an intersection shader")
+                else:
+                    kind = lib.VK_RAY_TRACING_SHADER_GROUP_TYPE_PROCEDURAL_HIT_GROUP_KHR
+                group(kind,
                       intersection=stage(hg.intersection, lib.VK_SHADER_STAGE_INTERSECTION_BIT_KHR),
                       any_hit=stage(hg.any_hit, lib.VK_SHADER_STAGE_ANY_HIT_BIT_KHR),
                       closest=stage(hg.closest_hit, lib.VK_SHADER_STAGE_CLOSEST_HIT_BIT_KHR))

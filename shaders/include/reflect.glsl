@@ -1,12 +1,20 @@
 // Ray-traced reflections (FrameConfig.reflections), included by shade_main.glsl with
-// REFLECTIONS 1. Needs GL_EXT_ray_query (the renderer refuses reflections without it).
+// REFLECTIONS 1.
 //   REFL_ROUGHNESS: surfaces with (decorated) roughness below this reflect;
 //   REFL_BOUNCES: at most this many reflection rays per pixel (a chain of mirrors).
 // The scene's triangles live in one opaque triangle BLAS (harness/gpu/accel_triangles.py) whose
 // primitive index t is the vertices[] triangle 3t..3t+2, so the hit is fetched and interpolated
-// exactly like the visibility-buffer path (triangle_surface), at the query's barycentrics.
+// exactly like the visibility-buffer path (triangle_surface), at the hit's barycentrics.
 // At a hit the point is decorated and lit by the SAME techniques where they can work at any point
 // (DECALS_AT_HITS / LIGHTS_AT_HITS); a miss returns the constant sky.
+//
+// Only the closest-hit query (trace_scene) has two implementations, selected by REFL_RT_PIPELINE:
+//   0: GL_EXT_ray_query (compute or fragment shading pass);
+//   1: GL_EXT_ray_tracing, traceRayEXT from the ray-generation shading pass (devices without ray
+//      queries, e.g. the H100, or ray-tracing-pipeline techniques): the scene's triangle hit group
+//      REFL_HIT_GROUP (sbtRecordOffset, stride 0; the TLAS instance has sbt offset 0) has the
+//      closest-hit shader rt/reflect_hit.rchit, miss index REFL_MISS is rt/reflect_miss.rmiss.
+// Everything else (coefficients, offsets, the bounce chain, shading at the hit) is shared.
 #ifndef REFLECT_GLSL
 #define REFLECT_GLSL
 
@@ -18,6 +26,9 @@ layout(set = 0, binding = 16) uniform accelerationStructureEXT scene_accel;
 #endif
 #ifndef REFL_BOUNCES
 #define REFL_BOUNCES 2
+#endif
+#ifndef REFL_RT_PIPELINE
+#define REFL_RT_PIPELINE 0
 #endif
 #define REFL_TMAX 1e20
 
@@ -44,6 +55,27 @@ float ray_offset(vec3 p) {
 }
 
 // Closest opaque triangle along the ray; false on a miss.
+#if REFL_RT_PIPELINE
+#include "rt/reflect_common.glsl"
+#ifndef REFL_HIT_GROUP
+#define REFL_HIT_GROUP 0
+#endif
+#ifndef REFL_MISS
+#define REFL_MISS 1
+#endif
+layout(location = REFL_PAYLOAD_LOCATION) rayPayloadEXT ReflPayload refl_pl;
+
+bool trace_scene(vec3 o, vec3 d, out uint prim, out vec2 bary) {
+    refl_pl.hit = 0u;
+    refl_pl.prim = 0u;
+    refl_pl.bary = vec2(0.0);
+    traceRayEXT(scene_accel, gl_RayFlagsOpaqueEXT, 0xFFu, REFL_HIT_GROUP, 0u, REFL_MISS,
+                o, 0.0, d, REFL_TMAX, REFL_PAYLOAD_LOCATION);
+    prim = refl_pl.hit != 0u ? refl_pl.prim : 0u;
+    bary = refl_pl.hit != 0u ? refl_pl.bary : vec2(0.0);
+    return refl_pl.hit != 0u;
+}
+#else
 bool trace_scene(vec3 o, vec3 d, out uint prim, out vec2 bary) {
     rayQueryEXT rq;
     rayQueryInitializeEXT(rq, scene_accel, gl_RayFlagsOpaqueEXT, 0xFFu, o, 0.0, d, REFL_TMAX);
@@ -55,6 +87,7 @@ bool trace_scene(vec3 o, vec3 d, out uint prim, out vec2 bary) {
     bary = rayQueryGetIntersectionBarycentricsEXT(rq, true);
     return true;
 }
+#endif
 
 // color = sum over the chain of (prod k) (1 - k_i) local_i, ending in the last local colour (or
 // the sky on a miss). `local` is the primary surface's shaded colour; bounces = rays traced.

@@ -22,6 +22,11 @@ Spec (TOML, or the same as a dict):
     k = 8
     [light_params.clustered]
     tile = 16
+    capacity = [16, 64, 512]              # a list: this parameter is an axis, for this technique only
+    [decal_axes.deferred-decals]          # optional extra axes swept only with that decal technique
+    depth_format = ["d32", "d24s8", "d16"]
+    [light_axes.light-volumes]            # ... or with that light technique
+    tau = [0.02, 0.005]
 
 Files in the output folder:
     samples.csv   raw GPU times: point_id, round, frame, pass, ms (appended as points finish)
@@ -101,7 +106,12 @@ AXES: dict[str, tuple] = {
     "light_technique": (_str, "brute-force", "lights"),
     "blend": (_str, "ordered", "blend"),
     "seed": (_int, 0, None),
+    "depth_format": (_str, "d32", "depth_format"),
 }
+DEPTH_FORMATS = ("d32", "d24s8", "d16")
+# Axes added after results were committed: left out of point_id at their default value, so that
+# existing output folders keep their point ids (and resume).
+LATE_AXES = ("depth_format",)
 PROTOCOL: dict[str, tuple] = {
     "warmup": (_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
     "frames": (_int, 10, lambda v: None if v >= 1 else "must be >= 1"),
@@ -113,7 +123,8 @@ PROTOCOL: dict[str, tuple] = {
     "max_reference_work": (_float, 2e9, lambda v: None if v >= 0 else "must be >= 0"),
     "max_work": (_float_or_none, None, lambda v: None if v is None or v >= 0 else "must be >= 0"),
 }
-TOP_KEYS = {"name", "description", "protocol", "fixed", "axes", "decal_params", "light_params"}
+TOP_KEYS = {"name", "description", "protocol", "fixed", "axes", "decal_params", "light_params", "decal_axes",
+            "light_axes"}
 # Columns that name a configuration (technique + mode) rather than a workload.
 CONFIG_KEYS = ("decal_technique", "blend", "light_technique", "falloff")
 ERROR_COLUMNS = ("rmse", "max_abs", "psnr", "bad_pixels", "rmse_vs_exact", "max_abs_vs_exact", "psnr_vs_exact")
@@ -127,9 +138,11 @@ class Spec:
     protocol: dict
     fixed: dict
     axes: dict                 # key -> list of values (spec order)
-    decal_params: dict = field(default_factory=dict)
+    decal_params: dict = field(default_factory=dict)   # technique -> {param: value or list of values}
     light_params: dict = field(default_factory=dict)
     raw: dict = field(default_factory=dict)
+    decal_axes: dict = field(default_factory=dict)     # technique -> {axis key: list of values}
+    light_axes: dict = field(default_factory=dict)
 
     def points(self) -> list[dict]:
         """Every point of the cartesian product, each a full parameter dict with a point_id."""
@@ -139,10 +152,7 @@ class Spec:
             p = {k: AXES[k][1] for k in AXES}
             p.update(self.fixed)
             p.update(zip(keys, combo))
-            p["decal_params"] = dict(self.decal_params.get(p["decal_technique"], {}))
-            p["light_params"] = dict(self.light_params.get(p["light_technique"], {}))
-            p["point_id"] = point_id(p)
-            out.append(p)
+            out.extend(self._technique_points(p))
         seen = set()
         unique = []
         for p in out:  # an axis repeated a value: keep one
@@ -151,14 +161,40 @@ class Spec:
                 unique.append(p)
         return unique
 
+    def _technique_points(self, p: dict) -> list[dict]:
+        """One point per combination of the point's techniques' own axes: list-valued technique
+        parameters and [decal_axes.TECH] / [light_axes.TECH] keys."""
+        dt, lt = p["decal_technique"], p["light_technique"]
+        dp, lp = self.decal_params.get(dt, {}), self.light_params.get(lt, {})
+        extra = [(("decal_params", k), v) for k, v in dp.items() if isinstance(v, list)]
+        extra += [(("light_params", k), v) for k, v in lp.items() if isinstance(v, list)]
+        extra += [((None, k), v) for k, v in {**self.decal_axes.get(dt, {}), **self.light_axes.get(lt, {})}.items()]
+        out = []
+        for combo in itertools.product(*(v for _, v in extra)):
+            q = dict(p)
+            q["decal_params"] = {k: v for k, v in dp.items() if not isinstance(v, list)}
+            q["light_params"] = {k: v for k, v in lp.items() if not isinstance(v, list)}
+            for ((where, k), _), v in zip(extra, combo):
+                if where is None:
+                    q[k] = v
+                else:
+                    q[where][k] = v
+            q["point_id"] = point_id(q)
+            out.append(q)
+        return out
+
     def to_dict(self) -> dict:
-        return {"name": self.name, "source": self.source, "protocol": self.protocol, "fixed": self.fixed,
-                "axes": self.axes, "decal_params": self.decal_params, "light_params": self.light_params}
+        d = {"name": self.name, "source": self.source, "protocol": self.protocol, "fixed": self.fixed,
+             "axes": self.axes, "decal_params": self.decal_params, "light_params": self.light_params}
+        for k in ("decal_axes", "light_axes"):  # only when used: run.json of older specs stays the same
+            if getattr(self, k):
+                d[k] = getattr(self, k)
+        return d
 
 
 def point_id(p: dict) -> str:
     """Stable hash of a point's parameters (not of the protocol: more rounds extend a point)."""
-    key = {k: p[k] for k in AXES}
+    key = {k: p[k] for k in AXES if not (k in LATE_AXES and p[k] == AXES[k][1])}
     key["decal_params"] = p.get("decal_params") or {}
     key["light_params"] = p.get("light_params") or {}
     text = json.dumps(key, sort_keys=True, default=str)
@@ -187,6 +223,10 @@ def _check_value(src: str, where: str, key: str, v, table: dict):
             raise SweepError(f"{src}: {where} {key} = {v!r}: expected WIDTHxHEIGHT, e.g. 320x180 "
                              "(each 1..16384)") from None
         return v
+    if check == "depth_format":
+        if v not in DEPTH_FORMATS:
+            raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(DEPTH_FORMATS)}")
+        return v
     from techniques.base import BLEND_MODES, FALLOFFS
     if check == "falloff" and v not in FALLOFFS:
         raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(FALLOFFS)}")
@@ -209,7 +249,7 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
     if unknown:
         raise SweepError(f"{source}: unknown top-level key(s) {', '.join(sorted(unknown))}; "
                          f"known: {', '.join(sorted(TOP_KEYS))}")
-    for sect in ("protocol", "fixed", "axes", "decal_params", "light_params"):
+    for sect in ("protocol", "fixed", "axes", "decal_params", "light_params", "decal_axes", "light_axes"):
         if sect in data and not isinstance(data[sect], dict):
             raise SweepError(f"{source}: [{sect}] must be a table, got {data[sect]!r}")
     protocol = {}
@@ -251,11 +291,36 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
             if bad:
                 raise SweepError(f"{source}: [{sect}.{tech}] unknown parameter(s) {', '.join(sorted(bad))}; "
                                  f"known: {', '.join(sorted(known)) or 'none'}")
+            for k, v in table.items():
+                if isinstance(v, list) and not v:
+                    raise SweepError(f"{source}: [{sect}.{tech}] {k} = []: a parameter axis needs at least one value")
             params[sect][tech] = dict(table)
+    tech_axes = {}
+    for sect, kind in (("decal_axes", "decals"), ("light_axes", "lights")):
+        tech_axes[sect] = {}
+        for tech, table in data.get(sect, {}).items():
+            import techniques
+            if tech not in techniques.names(kind):
+                raise SweepError(f"{source}: [{sect}.{tech}]: unknown {kind} technique; "
+                                 f"registered: {', '.join(techniques.names(kind))}")
+            if not isinstance(table, dict):
+                raise SweepError(f"{source}: [{sect}.{tech}] must be a table, got {table!r}")
+            tech_axes[sect][tech] = {}
+            for k, vals in table.items():
+                if k not in AXES or k in ("decal_technique", "light_technique"):
+                    raise SweepError(f"{source}: [{sect}.{tech}] unknown key {k!r} (= {vals!r}); known: "
+                                     f"{', '.join(a for a in AXES if a not in ('decal_technique', 'light_technique'))}")
+                if k in axes or k in fixed:
+                    raise SweepError(f"{source}: [{sect}.{tech}] {k}: already in [{'axes' if k in axes else 'fixed'}]; "
+                                     "a technique axis must be a key the main sweep leaves at its default")
+                if not isinstance(vals, list) or not vals:
+                    raise SweepError(f"{source}: [{sect}.{tech}] {k} = {vals!r}: expected a non-empty list of values")
+                tech_axes[sect][tech][k] = [_check_value(source, f"[{sect}.{tech}]", k, v, AXES) for v in vals]
     name = data.get("name", Path(source).stem if source != "<spec>" else "sweep")
     if not isinstance(name, str):
         raise SweepError(f"{source}: name = {name!r}: expected a string")
-    return Spec(source, name, protocol, fixed, axes, params["decal_params"], params["light_params"], raw=data)
+    return Spec(source, name, protocol, fixed, axes, params["decal_params"], params["light_params"], raw=data,
+                decal_axes=tech_axes["decal_axes"], light_axes=tech_axes["light_axes"])
 
 
 def resolve_spec_path(path: str | os.PathLike) -> Path:
@@ -340,6 +405,8 @@ def _frame_config(p: dict, counters: bool, **override) -> dict:
     cfg = dict(decals=p["decal_technique"], lights=p["light_technique"], blend=p["blend"], falloff=p["falloff"],
                tau=p["tau"], counters=counters, decal_params=p["decal_params"] or None,
                light_params=p["light_params"] or None)
+    if p.get("depth_format", "d32") != "d32":  # only when set: FrameConfig before depth_format still works
+        cfg["depth_format"] = p["depth_format"]
     cfg.update(override)
     return cfg
 
@@ -543,6 +610,11 @@ def _label(p: dict) -> str:
         parts.append(f"{p['light_technique']}/{p['falloff']} {p['lights']}l@r{math.sqrt(p['light_intensity'] / p['tau']):.2g}")
     if not parts:
         parts.append(f"{p['decal_technique']}+{p['light_technique']} (empty)")
+    for k in ("decal_params", "light_params"):
+        if p.get(k):
+            parts.append(json.dumps(p[k], sort_keys=True))
+    if p.get("depth_format", "d32") != "d32":
+        parts.append(p["depth_format"])
     return f"{p['resolution']} " + ", ".join(parts)
 
 
@@ -567,7 +639,7 @@ def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs: _Refs, scen
 
     def ref_image(blend, falloff):
         if (p["decal_technique"], p["light_technique"], p["blend"], p["falloff"]) == (dref, lref, blend, falloff) \
-                and not p["decal_params"] and not p["light_params"]:
+                and not p["decal_params"] and not p["light_params"] and p["depth_format"] == AXES["depth_format"][1]:
             return res.image
         key = (scene_key, dref, lref, blend, falloff, p["tau"])
         return refs.get(key, lambda: render(ctx, scene, frames=1, warmup=0, decals=dref, lights=lref, blend=blend,

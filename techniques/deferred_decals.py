@@ -10,8 +10,11 @@ keeps all decals in ONE draw (splitting front-face and back-face boxes into two 
 break the blend order). Caveat: a box whose back faces lie beyond the far plane is clipped there
 (pixels behind the clipped part lose the decal); there is no depth clamp in our pipelines.
 
-The fragment shader reads the camera-relative position from gb_position and runs the exact
-oriented-box test + evaluation (decal_eval). The angle fade needs the undecorated G-buffer
+The fragment shader reads the camera-relative position from gb_position (param position =
+"gbuffer", the default) or reconstructs it from the depth buffer with frame.inv_view_proj
+(position = "depth", the classic Kim & Pope way; the depth image is this pass's read-only depth
+attachment, in GENERAL layout, sampled with texelFetch: then FrameConfig.depth_format sets the
+precision, docs/accuracy.md), and runs the exact oriented-box test + evaluation (decal_eval). The angle fade needs the undecorated G-buffer
 normal, the same one brute force uses, but the normal image is an attachment being blended in
 this pass (reading it would be a feedback loop), so a tiny compute pass ("normal_copy") copies it
 to a scratch rgba16f image first (fp16 -> fp16: bit-exact). Only scenes with angle_fade run it.
@@ -72,7 +75,10 @@ class DeferredDecals(Technique):
     capabilities = {"reflections": False}  # decals live in the G-buffer only: reflections can't see them
     gather_shader = "decals/none.glsl"     # decals are already in the G-buffer at shading time
     params = {"inflate": 0.01,       # relative box inflation (conservative rasterisation)
-              "inflate_abs": 1e-3}   # plus this, in scene units
+              "inflate_abs": 1e-3,   # plus this, in scene units
+              "position": "gbuffer"}  # "gbuffer": read gb_position (fp32, camera-relative);
+    #                                   "depth": reconstruct from the depth buffer (Kim & Pope)
+    POSITIONS = ("gbuffer", "depth")
 
     def __init__(self, renderer, params=None):
         super().__init__(renderer, params)
@@ -81,16 +87,27 @@ class DeferredDecals(Technique):
             v = self.p[k]
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
                 raise TechniqueError(f"decals/{self.name}: {k} = {v!r}: must be a number in [0, 1)")
+        if self.p["position"] not in self.POSITIONS:
+            raise TechniqueError(f"decals/{self.name}: position = {self.p['position']!r}: must be one of "
+                                 f"{', '.join(map(repr, self.POSITIONS))} (where the decal pass gets the "
+                                 "surface point: the G-buffer position image, or the depth buffer)")
+        self.from_depth = self.p["position"] == "depth"
         w, h = r.width, r.height
         self.n = len(r.decals_np)
         self.counting = bool(r.cfg.counters)
         self.ng = r.own(ctx.image(w, h, "rgba16f"))
         self.counts = r.own(ctx.buffer(w * h * 8 if self.counting else 16))
-        self.layout = r.own(gpu.SetLayout(ctx, [(0, "storage_image"), (1, "storage_buffer")]))
-        self.group = r.own(gpu.BindGroup(self.layout, {0: self.ng, 1: self.counts}))
+        bindings, resources = [(0, "storage_image"), (1, "storage_buffer")], {0: self.ng, 1: self.counts}
+        if self.from_depth:  # the pass's own (read-only) depth attachment, sampled with texelFetch
+            self.depth_sampler = r.own(ctx.sampler(linear=False))
+            bindings.append((2, "sampled_image"))
+            resources[2] = (r.depth, self.depth_sampler)
+        self.layout = r.own(gpu.SetLayout(ctx, bindings))
+        self.group = r.own(gpu.BindGroup(self.layout, resources))
         defs = dict(r.shader_defines())
         defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
-                    INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})")
+                    INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})",
+                    POSITION_FROM_DEPTH=int(self.from_depth))
         layouts = [r.frame_layout, self.layout]
         self.draw_pipeline = r.own(gpu.GraphicsPipeline(
             ctx, gpu.compile_file("deferred_decals.vert", defs), gpu.compile_file("deferred_decals.frag", defs),

@@ -22,6 +22,8 @@ X_AXES = {
 WORKLOAD_KEYS = ("scene", "pixels", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_radius",
                  "light_height", "seed")
 COUNT_KEYS = ("decals", "lights", "pixels", "layers")
+# Knobs that trade accuracy for speed: in speed-vs-error plots they make configurations, not workloads.
+QUALITY_KEYS = ("depth_format", "tau")
 
 
 def _plt():
@@ -91,6 +93,8 @@ def config_labels(df):
         if "light_technique" in keys or "falloff" in keys:
             parts.append("lights " + "/".join(str(r[k]) for k in ("light_technique", "falloff") if k in keys))
         parts += [str(r[c]) for c in extra if r[c]]
+        # Accuracy knobs are part of a configuration (a speed-vs-error marker each).
+        parts += [f"{c}={_fmt(r[c])}" for c in QUALITY_KEYS if c in df and _varies(df, c)]
         return " ".join(parts) or "default"
     if not len(df):
         return []
@@ -166,13 +170,13 @@ def plot_vs(df, x: str, pass_: str = "frame/total", path=None):
     return fig
 
 
-def chosen_point(df, at: dict | None = None) -> dict:
+def chosen_point(df, at: dict | None = None, exclude=()) -> dict:
     """The workload the breakdown / error plots show: `at` where given, else the largest
     count and the first value of every other varying axis."""
     at = dict(at or {})
     d = ok_rows(df)
     out = {}
-    for k in workload_keys(df):
+    for k in workload_keys(df, exclude):
         if k in at:
             v = at[k]
             vals = d[k].unique()
@@ -247,12 +251,16 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
     Pareto front (nothing both faster and more accurate) drawn as a step line."""
     plt = _plt()
     ecol = error_column(df)
-    point = chosen_point(df, at)
+    # The light radius follows tau (r = sqrt(I/tau)): with tau a configuration, so is the radius.
+    point = chosen_point(df, at, exclude=("light_radius",) if _varies(ok_rows(df), "tau") else ())
     d = _at(ok_rows(df, pass_), point).dropna(subset=[ecol])
-    fig, ax = plt.subplots(figsize=(7, 4.8), dpi=110)
+    fig, ax = plt.subplots(figsize=(11, 5.2), dpi=110)
     pts = d[[ecol, "median"]].to_numpy(float)
+    markers = "os^Dv<>P*Xh"
     for i, (cfg, g) in enumerate(d.groupby("config")):
-        ax.scatter(g[ecol], g["median"], s=40, marker="os^Dv<>P*X"[i % 10], color=f"C{i % 10}", label=cfg, zorder=3)
+        # Colour and marker cycle at different periods (10 and 11), so no two configurations share both.
+        ax.scatter(g[ecol], g["median"], s=40, marker=markers[i % len(markers)], color=f"C{i % 10}", label=cfg,
+                   zorder=3)
     if len(pts):
         f = pts[pareto_front(pts)]
         ax.step(f[:, 0], f[:, 1], where="post", color="k", lw=1, alpha=0.6, label="Pareto front", zorder=2)
@@ -267,7 +275,7 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
     ax.set_ylabel(f"GPU time, {pass_} (ms, median)")
     ax.set_title(_title(d, "speed vs error", ", ".join(f"{k}={_fmt(v)}" for k, v in point.items())), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)  # beside, not over, the markers
     fig.tight_layout()
     if path:
         fig.savefig(path)

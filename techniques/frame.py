@@ -51,6 +51,7 @@ BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
 D2_CLAMP = 1e-4   # d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite
 GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # albedo, normal, material, position
 SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
+DEPTH_FORMATS = ("d32", "d24s8", "d16")
 SHADE_PATH_IDS = {"deferred": 0, "forward": 1, "visibility-buffer": 2}
 SHADING_STAGES = ("auto", "compute", "raygen")
 REFL_MISS_INDEX = 1  # miss shader of reflection rays in the ray-generation shading pipeline
@@ -146,6 +147,8 @@ class Renderer:
             raise TechniqueError(f"falloff {cfg.falloff!r}: must be one of {', '.join(FALLOFFS)}")
         if not (np.isfinite(cfg.tau) and cfg.tau > 0):
             raise TechniqueError(f"tau = {cfg.tau}: must be a positive number")
+        if cfg.depth_format not in DEPTH_FORMATS:
+            raise TechniqueError(f"depth_format {cfg.depth_format!r}: must be one of {', '.join(DEPTH_FORMATS)}")
         if cfg.shading not in SHADING_PATHS:
             raise TechniqueError(f"shading path {cfg.shading!r}: must be one of {', '.join(SHADING_PATHS)}")
         if cfg.shading == "forward" and not ctx.info.has("fragment_stores_and_atomics"):

@@ -10,9 +10,8 @@ reference) always uses the fp32 position image. Tolerances, display values after
   - far from the origin (scene translated by 1e3 / 1e5, camera near the decals): camera-relative
     reconstruction is as good as at the origin (same tolerance as d32, against brute force of the
     translated scene).
-d24s8 is not tested here: creating a D24_UNORM_S8_UINT image fails validation in
-harness/gpu/context.py (its layout barrier names only the depth aspect; VUID-VkImageMemoryBarrier-
-image-03320). Without validation it renders (the committed sweep measures it).
+  - d24s8 + depth: between the two (24-bit fixed point), under the validation layers (its layout
+    barrier once named only the depth aspect: VUID-VkImageMemoryBarrier-image-03320).
 """
 from __future__ import annotations
 
@@ -51,6 +50,13 @@ def test_depth_reconstruction_d32_matches_brute_force(ctx, scene):
     # The exact test on the reconstructed point accepts (almost) the same pixels.
     assert np.count_nonzero(c[..., 1] != rc[..., 1]) <= BAD_FRACTION * W * H
     assert abs(t["decal_overlaps"] - rt["decal_overlaps"]) <= 0.005 * rt["decal_overlaps"]
+
+
+def test_d24s8_renders_under_validation_between_d32_and_d16(ctx, scene):
+    ref, _, _ = render(ctx, scene, decals="brute-force", lights="none")
+    err = {f: image_error(_deferred(ctx, scene, "depth", f)[0], ref)["rmse"] for f in ("d32", "d24s8", "d16")}
+    assert err["d32"] <= err["d24s8"] <= err["d16"], err
+    assert err["d24s8"] < err["d16"], err
 
 
 def test_gbuffer_position_is_the_default_and_unchanged(ctx, scene):

@@ -40,7 +40,7 @@ class Commands(Resource):
                                     newLayout=lib.VK_IMAGE_LAYOUT_GENERAL,
                                     srcQueueFamilyIndex=0xFFFFFFFF,
                                     dstQueueFamilyIndex=0xFFFFFFFF,
-                                    image=image.handle, subresourceRange=image.range())
+                                    image=image.handle, subresourceRange=image.range(barrier=True))
         vk.vkCmdPipelineBarrier(self.handle, lib.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, _ALL, 0, 0, None, 0, None, 1, [b])
 
     # -- transfers -------------------------------------------------------------------------------

@@ -304,8 +304,9 @@ FORMATS = {
 }
 _TEXEL_BYTES = {"rgba8": 4, "rgba16f": 8, "rgba32f": 16, "r32ui": 4, "rg32ui": 8, "d32": 4, "d24s8": 4, "d16": 2}
 _NUMPY_OF = {"rgba8": np.uint8, "rgba16f": np.float16, "rgba32f": np.float32, "r32ui": np.uint32,
-             "rg32ui": np.uint32, "d32": np.float32, "d16": np.uint16}
-_CHANNELS = {"rgba8": 4, "rgba16f": 4, "rgba32f": 4, "r32ui": 1, "rg32ui": 2, "d32": 1, "d16": 1}
+             "rg32ui": np.uint32, "d32": np.float32, "d24s8": np.uint32, "d16": np.uint16}
+# d24s8 reads back its depth aspect as one uint32 a texel (24-bit depth in the low bits).
+_CHANNELS = {"rgba8": 4, "rgba16f": 4, "rgba32f": 4, "r32ui": 1, "rg32ui": 2, "d32": 1, "d24s8": 1, "d16": 1}
 
 
 class Image(Resource):
@@ -330,6 +331,9 @@ class Image(Resource):
                                     what=f"a {width}x{height} {fmt} image")
         vk.vkBindImageMemory(dev, self.handle, self.memory, 0)
         self.aspect = lib.VK_IMAGE_ASPECT_DEPTH_BIT if self.is_depth else lib.VK_IMAGE_ASPECT_COLOR_BIT
+        # Layout transitions of a depth/stencil format must name both aspects; views and copies
+        # use the depth aspect alone.
+        self.barrier_aspect = self.aspect | (lib.VK_IMAGE_ASPECT_STENCIL_BIT if fmt == "d24s8" else 0)
         self.view = call("vkCreateImageView", vk.vkCreateImageView, dev, vk.VkImageViewCreateInfo(
             image=self.handle,
             # An array texture keeps an array view even with one layer: shaders sample it as one.
@@ -338,9 +342,9 @@ class Image(Resource):
         with ctx.one_shot() as cmd:
             cmd.to_general(self)
 
-    def range(self):
-        return vk.VkImageSubresourceRange(aspectMask=self.aspect, baseMipLevel=0, levelCount=1,
-                                          baseArrayLayer=0, layerCount=self.layers)
+    def range(self, barrier: bool = False):
+        return vk.VkImageSubresourceRange(aspectMask=self.barrier_aspect if barrier else self.aspect,
+                                          baseMipLevel=0, levelCount=1, baseArrayLayer=0, layerCount=self.layers)
 
     @property
     def nbytes(self) -> int:

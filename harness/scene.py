@@ -803,18 +803,18 @@ def _floor_grid(size: float, cells: int, mat: int, y: float = 0.0) -> Geometry:
 
 
 def _default_materials() -> Materials:
-    names = ("stone_grey", "warm_floor", "dark_pillar", "wall_plaster", "step_stone")
+    names = ("stone_grey", "warm_floor", "dark_pillar", "wall_plaster", "step_stone", "polished_stone")
     return Materials(
         albedo=np.array([[0.50, 0.50, 0.50], [0.62, 0.47, 0.32], [0.16, 0.15, 0.17],
-                         [0.72, 0.69, 0.62], [0.42, 0.42, 0.46]], np.float32),
-        roughness=np.array([0.8, 0.6, 0.4, 0.9, 0.7], np.float32),
-        metalness=np.array([0.0, 0.0, 0.0, 0.0, 0.0], np.float32),
+                         [0.72, 0.69, 0.62], [0.42, 0.42, 0.46], [0.10, 0.10, 0.11]], np.float32),
+        roughness=np.array([0.8, 0.6, 0.4, 0.9, 0.7, 0.03], np.float32),
+        metalness=np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.6], np.float32),
         names=names,
     )
 
 
-MAT_STONE, MAT_FLOOR, MAT_PILLAR, MAT_WALL, MAT_STEP = range(5)
-BUILTIN_SCENES = ("floor", "arena")
+MAT_STONE, MAT_FLOOR, MAT_PILLAR, MAT_WALL, MAT_STEP, MAT_MIRROR = range(6)
+BUILTIN_SCENES = ("floor", "arena", "mirror-floor")
 
 
 def _scene_common(name, geom, cam) -> Scene:
@@ -836,6 +836,17 @@ def _scene_common(name, geom, cam) -> Scene:
 def builtin_scene(name: str, seed: int = 0, width: int = 320, height: int = 180) -> Scene:
     """Procedural scenes; `seed` jitters pillar placement (same seed -> same arrays)."""
     rng = np.random.default_rng(seed)
+    if name == "mirror-floor":
+        # The floor scene with a polished (mirror-like, roughness 0.03) stretch of floor in front
+        # of the camera: decals on the pillars and floor show up in it when reflections are on.
+        s = builtin_scene("floor", seed, width, height)
+        g = s.geometry
+        centre = g.positions[g.indices].mean(axis=1)
+        on_floor = np.abs(g.face_normals()[:, 1]) > 0.99
+        patch = on_floor & (np.abs(centre[:, 1]) < 1e-6) & (np.abs(centre[:, 0]) < 7) & \
+            (centre[:, 2] > -6) & (centre[:, 2] < 8)
+        material = np.where(patch, MAT_MIRROR, g.material).astype(np.uint32)
+        return dataclasses.replace(s, name="mirror-floor", geometry=dataclasses.replace(g, material=material))
     if name == "floor":
         parts = [_floor_grid(40.0, 20, MAT_FLOOR)]
         base = np.array([[-6, -8], [-3, -3], [3, -5], [6, -11], [-8, -14], [1, -15], [8, -2]], float)

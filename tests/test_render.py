@@ -44,7 +44,7 @@ def test_decal_coverage_equals_numpy_point_in_box(ctx):
     assert not mismatch.any(), f"{mismatch.sum()} pixels differ from numpy away from box faces"
 
 
-@pytest.mark.parametrize("name", ["floor", "arena"])
+@pytest.mark.parametrize("name", ["floor", "arena", "mirror-floor"])
 def test_builtin_scenes_render(ctx, name):
     img, counters, _ = render(ctx, small(name, decals=30, lights=30, size=1.5))
     assert np.isfinite(img).all()

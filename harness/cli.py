@@ -97,8 +97,29 @@ def cmd_render(a) -> int:
             print(f"  {k:28s} {v:10.3f} ms")
         for k, v in res.counters.items():
             print(f"  {k:28s} {v:>12d}")
+        if a.error_map:
+            _write_error_maps(ctx, scene, res, a)
         print(f"wrote {out}")
     return 0
+
+
+def _write_error_maps(ctx, scene, res, a):
+    """The error against brute force in the same mode: |difference| and FLIP maps as PNGs."""
+    import numpy as np
+    from harness.metrics import flip_error, image_error, save_heatmap, tonemap
+    from harness.run import render
+    ref = render(ctx, scene, frames=1, decals="brute-force", lights="brute-force", blend=a.blend,
+                 falloff=a.falloff, tau=a.tau, shading="deferred", reflections=a.reflections,
+                 reflection_roughness=a.reflection_roughness, reflection_bounces=a.reflection_bounces)
+    err = image_error(res.image, ref.image)
+    mean_flip, fmap = flip_error(res.image, ref.image)
+    base = Path(a.error_map)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    save_heatmap(base, np.abs(tonemap(res.image) - tonemap(ref.image)).max(-1), "|display value - reference|")
+    flip_path = base.with_name(base.stem + "-flip" + base.suffix)
+    save_heatmap(flip_path, fmap, "FLIP error")
+    print(f"error against brute force ({a.blend}, {a.falloff}): rmse {err['rmse']:.3g}, max_abs "
+          f"{err['max_abs']:.3g}, psnr {err['psnr']:.1f} dB, FLIP {mean_flip:.3g}; maps: {base}, {flip_path}")
 
 
 def cmd_compare(a) -> int:
@@ -116,7 +137,7 @@ def cmd_compare(a) -> int:
     cols = [c for c in ["kind", "technique", "mode", "shading", "status"] if c in df] + \
         [c for c in df.columns if c.startswith("ms:")] + \
         [c for c in ["decal_candidates", "decal_overlaps", "decal_false_positives", "light_candidates",
-                     "light_overlaps", "decals_dropped", "lights_dropped", "rmse", "max_abs", "psnr",
+                     "light_overlaps", "decals_dropped", "lights_dropped", "rmse", "max_abs", "psnr", "flip",
                      "rmse_vs_exact", "reflective_pixels", "rmse_reflective", "max_abs_reflective",
                      "rmse_primary"] if c in df]
     print(header)
@@ -143,6 +164,8 @@ def main(argv=None) -> int:
     p.add_argument("--blend", default="ordered", help="ordered | layered-wboit")
     p.add_argument("--shading", default="deferred", help="deferred | forward | visibility-buffer")
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
+    p.add_argument("--error-map", default=None,
+                   help="also render the reference and write |difference| and FLIP error maps here")
     p.add_argument("-o", "--output", default="out/render.png")
     p.set_defaults(fn=cmd_render)
     p = sub.add_parser("compare", help="every technique that runs here against the reference")

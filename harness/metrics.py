@@ -48,3 +48,17 @@ def save_heatmap(path, counts: np.ndarray, label: str = ""):
     fig.colorbar(im, ax=ax, fraction=0.03, label=label)
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
+
+
+def flip_error(img: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
+    """Mean FLIP error and the (h, w) error map of linear `img` against linear `ref`, both
+    tone-mapped with harness.metrics.tonemap and evaluated as LDR sRGB (flip-evaluator).
+    Raises ImportError when flip-evaluator is not installed."""
+    import flip_evaluator as flip
+    a = np.ascontiguousarray(tonemap(ref), np.float32)
+    b = np.ascontiguousarray(tonemap(img), np.float32)
+    emap, mean, _ = flip.evaluate(a, b, "LDR", inputsRGB=True, applyMagma=False, computeMeanError=True)
+    emap = np.asarray(emap, np.float64)
+    if emap.ndim == 3:
+        emap = emap[..., 0]
+    return float(mean), emap

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.metrics import tonemap
+from harness.metrics import flip_error, tonemap  # noqa: F401  (flip_error re-exported)
 from harness.scene import MAX_LAYERS, Scene
 
 D2_CLAMP = 1e-4          # = techniques.frame.D2_CLAMP (kept here so the harness needs no technique import)
@@ -287,15 +287,3 @@ def flip_available() -> bool:
         return False
 
 
-def flip_error(img: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
-    """Mean FLIP error and the (h, w) error map of linear `img` against linear `ref`, both
-    tone-mapped with harness.metrics.tonemap and evaluated as LDR sRGB (flip-evaluator).
-    Raises ImportError when flip-evaluator is not installed."""
-    import flip_evaluator as flip
-    a = np.ascontiguousarray(tonemap(ref), np.float32)
-    b = np.ascontiguousarray(tonemap(img), np.float32)
-    emap, mean, _ = flip.evaluate(a, b, "LDR", inputsRGB=True, applyMagma=False, computeMeanError=True)
-    emap = np.asarray(emap, np.float64)
-    if emap.ndim == 3:
-        emap = emap[..., 0]
-    return float(mean), emap

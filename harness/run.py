@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harness import gpu
-from harness.metrics import image_error
+from harness.metrics import flip_error, image_error
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 
 
@@ -145,6 +145,7 @@ def _row(row: dict, res: RenderResult, ref: RenderResult, exact: RenderResult) -
         out["ms:geometry" if k in ("gbuffer", "depth_prepass", "vbuffer") else f"ms:{k}"] = round(v, 3)
     out.update(res.counters)
     out.update({"rmse": err["rmse"], "max_abs": err["max_abs"], "psnr": err["psnr"],
+                "flip": flip_error(res.image, ref.image)[0],
                 "rmse_vs_exact": err_exact["rmse"], "psnr_vs_exact": err_exact["psnr"]})
     mask = ref.reflective_mask
     if mask is not None:

@@ -142,3 +142,12 @@ def test_host_time_between_frames_is_small(ctx):
         o = r.render_host_overhead(20)
     print(f"host gap {o['host_gap_ms']:.3f} ms between frames of {o['frame_ms']:.1f} ms GPU time")
     assert o["host_gap_ms"] < 0.05 * o["frame_ms"], o
+
+
+def test_cli_render_error_maps(tmp_path, capsys):
+    out, emap = tmp_path / "r.png", tmp_path / "err.png"
+    assert cli(["render", "--decals", "20", "--decal-size", "1.5", "--technique", "ray-query", "--blend",
+                "layered-wboit", "--resolution", "48x32", "--frames", "1", "-o", str(out),
+                "--error-map", str(emap)]) == 0
+    assert emap.exists() and (tmp_path / "err-flip.png").exists()
+    assert "FLIP" in capsys.readouterr().out

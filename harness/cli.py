@@ -124,13 +124,13 @@ def _write_error_maps(ctx, scene, res, a):
 
 def cmd_compare(a) -> int:
     import pandas as pd
-    from harness.run import build_scene, compare
+    from harness.run import build_scene, compare, parse_params
     scene = build_scene(_spec(a))
     with gpu.Context(device=a.device) as ctx:
         from techniques.frame import SHADING_PATHS
         paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
         rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
-                       reflections=a.reflections)
+                       reflections=a.reflections, technique_params=parse_params(a.param))
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
                   f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights")
     df = pd.DataFrame(rows)
@@ -171,6 +171,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
     _scene_args(p)
     p.add_argument("--json", default=None, help="also write the rows as JSON")
+    p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
+                   help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable)")
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)

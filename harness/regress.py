@@ -482,19 +482,11 @@ def benchmark_json(info, matrix: str, m: dict, run: dict) -> dict:
 
 # -- the command ---------------------------------------------------------------------------------
 def _parse_params(items: list[str]) -> dict:
-    """KIND.TECHNIQUE.KEY=VALUE (VALUE as JSON, else a string) -> {(kind, tech): {key: value}}."""
-    out: dict = {}
-    for it in items or []:
-        m = re.fullmatch(r"(decals|lights)\.([A-Za-z0-9_-]+)\.([A-Za-z0-9_]+)=(.*)", it)
-        if not m:
-            raise RegressError(f"--param {it!r}: expected KIND.TECHNIQUE.KEY=VALUE, e.g. decals.ray-query.aabb_scale=2")
-        kind, tech, key, val = m.groups()
-        try:
-            val = json.loads(val)
-        except json.JSONDecodeError:
-            pass
-        out.setdefault((kind, tech), {})[key] = val
-    return out
+    try:
+        from harness.run import parse_params
+        return parse_params(items)
+    except ValueError as exc:
+        raise RegressError(str(exc)) from None
 
 
 def _context(device: str | None):

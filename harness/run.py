@@ -37,6 +37,24 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
+def parse_params(items: list[str]) -> dict:
+    """KIND.TECHNIQUE.KEY=VALUE (VALUE as JSON, else a string) -> {(kind, tech): {key: value}}."""
+    import json
+    import re
+    out: dict = {}
+    for it in items or []:
+        m = re.fullmatch(r"(decals|lights)\.([A-Za-z0-9_-]+)\.([A-Za-z0-9_]+)=(.*)", it)
+        if not m:
+            raise ValueError(f"--param {it!r}: expected KIND.TECHNIQUE.KEY=VALUE, e.g. decals.clustered.capacity=512")
+        kind, tech, key, val = m.groups()
+        try:
+            val = json.loads(val)
+        except json.JSONDecodeError:
+            pass
+        out.setdefault((kind, tech), {})[key] = val
+    return out
+
+
 def build_scene(spec: SceneSpec) -> Scene:
     for name in ("decals", "lights"):
         if getattr(spec, name) < 0:
@@ -80,7 +98,8 @@ def render(ctx: gpu.Context, scene: Scene, frames: int = 5, warmup: int = 1, **c
 def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 256, falloff: str = "windowed",
             technique_params: dict | None = None, shading=("deferred",), reflections: bool = False) -> list[dict]:
     """Every technique that can run here against the reference: one row per technique x mode x
-    shading path. References are brute force on the deferred path with the same reflections."""
+    shading path. References are brute force on the deferred path with the same reflections.
+    technique_params: {(kind, technique): {param: value}}."""
     import techniques
     from techniques.base import BLEND_MODES, TechniqueError
     technique_params = technique_params or {}
@@ -115,7 +134,7 @@ def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 25
                         rows.append({**row, "status": f"unsupported: {reason}"})
                         continue
                     rows.append(run_row(row, cls, refs[mode], refs["ordered"], decals=cls.name, lights=light_ref,
-                                        blend=mode, decal_params=technique_params.get(cls.name)))
+                                        blend=mode, decal_params=technique_params.get(("decals", cls.name))))
     if has_lights:
         decal_ref = "brute-force" if has_decals else "none"
         ref = render(ctx, scene, frames, decals=decal_ref, lights="brute-force", **common)
@@ -131,7 +150,7 @@ def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 25
                     rows.append({**row, "status": f"unsupported: {reason}"})
                     continue
                 rows.append(run_row(row, cls, ref, physical, decals=decal_ref, lights=cls.name,
-                                    light_params=technique_params.get(cls.name)))
+                                    light_params=technique_params.get(("lights", cls.name))))
     return rows
 
 

@@ -118,3 +118,16 @@ def test_contexts_with_scenes_do_not_leak(tmp_path):
     gc.collect()
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
     assert grown_mb < 64, f"peak RSS grew by {grown_mb:.0f} MB over 45 context cycles"
+
+
+def test_static_data_goes_through_staging_on_a_discrete_gpu(ctx, monkeypatch):
+    """On a discrete GPU array_buffer puts data in device-local memory with a staging copy; the
+    path is exercised here by making lavapipe look like one."""
+    monkeypatch.setattr(ctx.info, "device_type", "discrete-gpu")
+    data = np.arange(4096, dtype=np.float32)
+    buf = ctx.array_buffer(data)
+    assert buf.bytes_ is None, "expected a device-local (unmapped) buffer"
+    assert np.array_equal(buf.read(np.float32), data)
+    buf.write(np.full(16, 7, np.float32), offset=64)
+    assert np.array_equal(buf.read(np.float32, 16, offset=64), np.full(16, 7, np.float32))
+    buf.release()

@@ -552,7 +552,12 @@ class Context(Resource):
                   | lib.VK_BUFFER_USAGE_TRANSFER_DST_BIT)
         return self._track(Buffer(self, size, usage, host_visible))
 
-    def array_buffer(self, array: np.ndarray, usage: int = 0, host_visible: bool = True) -> Buffer:
+    def array_buffer(self, array: np.ndarray, usage: int = 0, host_visible: bool | None = None) -> Buffer:
+        """A buffer holding `array`. host_visible None: static data goes to device-local memory
+        through a staging copy on a discrete GPU (shaders then read VRAM, not PCIe), and stays
+        host-visible (no copy) where all memory is the same (lavapipe, integrated GPUs)."""
+        if host_visible is None:
+            host_visible = self.info.device_type != "discrete-gpu"
         arr = np.ascontiguousarray(array)
         buf = self.buffer(arr.nbytes, usage, host_visible)
         if arr.nbytes:

@@ -14,7 +14,8 @@ if [ -z "$(ls "$out/gl" 2>/dev/null)" ]; then
   mkdir -p /tmp/amd64/partial
   o='-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/amd64'
   apt-get $o update -qq
-  (cd "$out/gl" && apt-get $o download libvulkan1 >/dev/null)
+  # The loader, and the GL vendor-neutral dispatch libraries the NVIDIA ICD (libGLX_nvidia) links to.
+  (cd "$out/gl" && apt-get $o download libvulkan1 libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2 >/dev/null)
 fi
 if [ -z "$(ls "$out/whl" 2>/dev/null)" ]; then
   plat="--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 --platform any"

@@ -3,7 +3,7 @@
 #   bash scripts/run_offline.sh decalbench doctor
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if ! ldconfig -p | grep -q libvulkan.so.1; then
+if ! ldconfig -p | grep -q libvulkan.so.1 || ! ldconfig -p | grep -q libGLX.so.0; then
   for f in .offline/gl/*.deb; do dpkg -x "$f" /; done
   ldconfig
 fi

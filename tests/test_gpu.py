@@ -131,3 +131,14 @@ def test_static_data_goes_through_staging_on_a_discrete_gpu(ctx, monkeypatch):
     buf.write(np.full(16, 7, np.float32), offset=64)
     assert np.array_equal(buf.read(np.float32, 16, offset=64), np.full(16, 7, np.float32))
     buf.release()
+
+
+def test_carried_cache_is_used_where_there_is_no_compiler(tmp_path, monkeypatch):
+    """A cache filled here serves a machine without glslang (its compiler version differs)."""
+    root = _shader_tree(tmp_path)
+    monkeypatch.setattr(shaders, "SHADER_DIR", root)
+    monkeypatch.setenv("DECALBENCH_SPIRV_CACHE", str(tmp_path / "cache"))
+    a = shaders.compile_file("fill.comp")
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.setattr(shaders, "_compiler_version", lambda: "none")
+    assert shaders.compile_file("fill.comp") == a

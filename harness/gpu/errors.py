@@ -18,7 +18,7 @@ _REMEDIES = {
     "VK_ERROR_OUT_OF_DEVICE_MEMORY": "the scene does not fit in GPU memory: render fewer decals/lights or a smaller resolution",
     "VK_ERROR_OUT_OF_HOST_MEMORY": "the host ran out of memory: render fewer decals/lights or a smaller resolution",
     "VK_ERROR_INITIALIZATION_FAILED": "no usable Vulkan driver: run `make test` (installs Mesa's lavapipe) or check your GPU driver",
-    "VK_ERROR_INCOMPATIBLE_DRIVER": "the Vulkan driver is too old: decalbench needs Vulkan 1.3 (Mesa >= 25 for lavapipe)",
+    "VK_ERROR_INCOMPATIBLE_DRIVER": "no usable Vulkan 1.3 driver was found: check that an ICD json is found (VK_DRIVER_FILES) and its library loads (the NVIDIA ICD needs libglvnd: libGLX.so.0); lavapipe needs Mesa >= 25",
     "VK_ERROR_EXTENSION_NOT_PRESENT": "the driver lacks an extension: run `decalbench doctor` to see which techniques can run",
     "VK_ERROR_FEATURE_NOT_PRESENT": "the driver lacks a feature: run `decalbench doctor` to see which techniques can run",
     "VK_ERROR_LAYER_NOT_PRESENT": "the Khronos validation layer is missing: install vulkan-validationlayers or unset DECALBENCH_VALIDATION",

@@ -69,12 +69,20 @@ def _includes_hash(source: str) -> str:
 
 def compile_source(source: str, stage: str, name: str = "shader") -> bytes:
     """Compile GLSL text for `stage` (comp, vert, frag, rgen, rint, rahit, rmiss)."""
-    key = hashlib.sha256("\0".join([source, stage, _includes_hash(source), _compiler_version(), *GLSLANG_FLAGS]).encode()).hexdigest()[:32]
-    path = cache_dir() / f"{name.replace('/', '_')}-{key}.spv"
+    # File name: <name>-<hash of the source and everything it includes>-<hash of the compiler>.
+    # With a compiler, only its own output is used; without one (a carried cache on a GPU machine),
+    # any compiler's output for exactly this source is.
+    key = hashlib.sha256("\0".join([source, stage, _includes_hash(source), *GLSLANG_FLAGS]).encode()).hexdigest()[:32]
+    compiler = hashlib.sha256(_compiler_version().encode()).hexdigest()[:8]
+    stem = f"{name.replace('/', '_')}-{key}"
+    path = cache_dir() / f"{stem}-{compiler}.spv"
     if path.exists():
         return path.read_bytes()
     exe = shutil.which("glslangValidator")
     if exe is None:
+        carried = sorted(cache_dir().glob(f"{stem}-*.spv"))
+        if carried:
+            return carried[0].read_bytes()
         raise GpuError(f"shader {name} is not in the SPIR-V cache ({cache_dir()}) and glslangValidator is not "
                        "installed: run `make test` (installs glslang-tools) or carry a filled cache")
     with tempfile.TemporaryDirectory() as tmp:

@@ -45,7 +45,8 @@ def _as_series(df, kind, blend_pref=("layered-wboit", "ordered")):
 
 
 # -- specs ---------------------------------------------------------------------------------------------
-def paper_specs(quick: bool = False, resolution: str | None = None) -> tuple[dict[str, sweep.Spec], list[str]]:
+def paper_specs(quick: bool = False, resolution: str | None = None, frames: int | None = None,
+                rounds: int | None = None) -> tuple[dict[str, sweep.Spec], list[str]]:
     """The two sweeps; technique names not registered here are dropped (and listed)."""
     import techniques
     path = sweep.SPECS_DIR / ("paper-quick.toml" if quick else "paper.toml")
@@ -60,6 +61,11 @@ def paper_specs(quick: bool = False, resolution: str | None = None) -> tuple[dic
         missing += [f"{kind}/{t}" for t in wanted if t not in have]
         if resolution:
             d["fixed"]["resolution"] = resolution
+        # A shorter protocol for a lent machine's time budget (same points, fewer samples).
+        if frames:
+            d["protocol"]["frames"] = frames
+        if rounds:
+            d["protocol"]["rounds"] = rounds
         specs[exp] = sweep.parse_spec(d, f"{path}[{exp}]")
     return specs, missing
 
@@ -321,14 +327,15 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
 
 
 def run_paper(out, quick: bool = False, resolution: str | None = None, device: str | None = None,
-              progress: bool = True, only: tuple[str, ...] = EXPERIMENTS, log=print) -> Path:
+              progress: bool = True, only: tuple[str, ...] = EXPERIMENTS, log=print,
+              frames: int | None = None, rounds: int | None = None) -> Path:
     import pandas as pd
     import techniques
     from harness import gpu
     from harness import plots as plotmod
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    specs, missing = paper_specs(quick, resolution)
+    specs, missing = paper_specs(quick, resolution, frames, rounds)
     registered = {k: techniques.names(k) for k in EXPERIMENTS}
     tables, plots, run_info = {}, {}, {}
     with gpu.Context(device=device) as ctx:
@@ -350,7 +357,7 @@ def cmd_paper(a) -> int:
     t0 = time.perf_counter()
     only = tuple(a.only) if a.only else EXPERIMENTS
     path = run_paper(a.out, quick=a.quick, resolution=a.resolution, device=a.device,
-                     progress=not a.no_progress, only=only)
+                     progress=not a.no_progress, only=only, frames=a.frames, rounds=a.rounds)
     print(path.read_text().split("## Claims check", 1)[-1].strip())
     print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)")
     return 0
@@ -362,6 +369,8 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
     p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
+    p.add_argument("--frames", type=int, default=None, help="override the measured frames per point and round")
+    p.add_argument("--rounds", type=int, default=None, help="override the number of interleaved rounds")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(fn=cmd_paper)

@@ -241,6 +241,16 @@ def _check_value(src: str, where: str, key: str, v, table: dict):
     return v
 
 
+def _check_technique_table(source, sect: str, kind: str, tech: str, table) -> None:
+    """A [decal_params.TECH] / [decal_axes.TECH] (or light_) table names a registered technique."""
+    import techniques
+    if tech not in techniques.names(kind):
+        raise SweepError(f"{source}: [{sect}.{tech}]: unknown {kind} technique; "
+                         f"registered: {', '.join(techniques.names(kind))}")
+    if not isinstance(table, dict):
+        raise SweepError(f"{source}: [{sect}.{tech}] must be a table, got {table!r}")
+
+
 def parse_spec(data: dict, source: str = "<spec>") -> Spec:
     """Validate a spec dict (as loaded from TOML); errors name the source, key and value."""
     if not isinstance(data, dict):
@@ -281,11 +291,7 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
         params[sect] = {}
         for tech, table in data.get(sect, {}).items():
             import techniques
-            if tech not in techniques.names(kind):
-                raise SweepError(f"{source}: [{sect}.{tech}]: unknown {kind} technique; "
-                                 f"registered: {', '.join(techniques.names(kind))}")
-            if not isinstance(table, dict):
-                raise SweepError(f"{source}: [{sect}.{tech}] must be a table, got {table!r}")
+            _check_technique_table(source, sect, kind, tech, table)
             known = techniques.get(kind, tech).params
             bad = set(table) - set(known)
             if bad:
@@ -299,12 +305,7 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
     for sect, kind in (("decal_axes", "decals"), ("light_axes", "lights")):
         tech_axes[sect] = {}
         for tech, table in data.get(sect, {}).items():
-            import techniques
-            if tech not in techniques.names(kind):
-                raise SweepError(f"{source}: [{sect}.{tech}]: unknown {kind} technique; "
-                                 f"registered: {', '.join(techniques.names(kind))}")
-            if not isinstance(table, dict):
-                raise SweepError(f"{source}: [{sect}.{tech}] must be a table, got {table!r}")
+            _check_technique_table(source, sect, kind, tech, table)
             tech_axes[sect][tech] = {}
             for k, vals in table.items():
                 if k not in AXES or k in ("decal_technique", "light_technique"):

@@ -6,10 +6,11 @@ setup:
 	@bash scripts/setup.sh
 
 # The suite's main job: the paper reproduction, quick version, on the built-in scene;
-# writes results/paper/lavapipe/table.md (tables, claims check) and its plots.
+# writes out/paper-quick/table.md (tables, claims check) and its plots. The committed run in
+# results/paper/lavapipe/ came from `decalbench paper --quick --out results/paper/lavapipe`.
 bench: setup
 	.venv/bin/decalbench doctor
-	.venv/bin/decalbench paper --quick --out results/paper/lavapipe
+	.venv/bin/decalbench paper --quick --out out/paper-quick
 
 test: setup
 	$(PY) -m pytest -q

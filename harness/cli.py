@@ -64,6 +64,10 @@ def cmd_doctor(a) -> int:
             status = "runs here" if reason is None else f"cannot run: {reason}"
             print(f"  {cls.kind:6s} {cls.name:22s} {status}; modes {', '.join(modes)}; "
                   f"shading paths {', '.join(cls.shading_paths)}")
+        if a.calibrate:
+            from harness.calibrate import calibrate, format_calibration
+            from harness.run import parse_resolution
+            print("\n" + format_calibration(calibrate(ctx, *parse_resolution(a.calibrate))))
     return 0
 
 
@@ -156,6 +160,9 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
     p.add_argument("--device", default=None)
+    p.add_argument("--calibrate", nargs="?", const="1920x1017", default=None, metavar="WxH",
+                   help="also time compute ALU, fragment ALU, fill rate and the empty G-buffer at WxH "
+                        "(default 1920x1017; use e.g. 320x180 on a CPU device)")
     p.set_defaults(fn=cmd_doctor)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     _scene_args(p)

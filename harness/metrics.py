@@ -6,8 +6,15 @@ import numpy as np
 
 
 def tonemap(linear: np.ndarray) -> np.ndarray:
-    x = np.clip(np.nan_to_num(linear.astype(np.float64), nan=0.0, posinf=1e30), 0.0, None)
-    return (x / (1.0 + x)) ** (1 / 2.2)
+    # float32 throughout, in place: at 1920x1017 a float64 version took about a second per image
+    # pair on a two-core host, which dominated the set-up of a GPU sweep point. Display values
+    # are in [0, 1], where float32 resolves 6e-8: far below one 8-bit step (3.9e-3).
+    x = np.array(linear, dtype=np.float32, copy=True)
+    np.nan_to_num(x, copy=False, nan=0.0, posinf=1e30)
+    np.clip(x, 0.0, 1e30, out=x)
+    x /= x + 1.0
+    np.power(x, np.float32(1 / 2.2), out=x)
+    return x
 
 
 def to_png_array(linear: np.ndarray) -> np.ndarray:
@@ -18,13 +25,14 @@ def image_error(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | Non
     """RMSE, max abs error and PSNR (dB, peak 1) of display values; `mask` restricts the pixels."""
     if image.shape != reference.shape:
         raise ValueError(f"image shape {image.shape} != reference shape {reference.shape}")
-    a, b = tonemap(image), tonemap(reference)
-    d = np.abs(a - b)
+    d = tonemap(image)
+    d -= tonemap(reference)
+    np.abs(d, out=d)
     if mask is not None:
         d = d[mask]
     if d.size == 0:
         return {"rmse": 0.0, "max_abs": 0.0, "psnr": float("inf"), "bad_pixels": 0}
-    mse = float(np.mean(d ** 2))
+    mse = float(np.mean(np.square(d, dtype=np.float64)))
     per_pixel = d.reshape(-1, d.shape[-1]).max(-1) if d.ndim > 1 else d
     return {"rmse": mse ** 0.5, "max_abs": float(d.max()),
             "psnr": float("inf") if mse == 0 else float(-10 * np.log10(mse)),

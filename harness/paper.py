@@ -71,14 +71,24 @@ def paper_specs(quick: bool = False, resolution: str | None = None, frames: int 
 
 
 # -- the numbers that decide -----------------------------------------------------------------------------
+# A technique that dropped more than this share of the true overlaps did less work than the
+# others: its time is not compared in the claims check (the tables show it with the share).
+LOST_WORK_TOLERANCE = 1e-6
+
+
 def _ok(df):
     d = df[(df["status"] == "ok") & (df["pass"] == TOTAL)]
+    if "lost_work" in d:
+        d = d[d["lost_work"] <= LOST_WORK_TOLERANCE]
     return d
 
 
 def _series(df, kind: str, tech: str, blend_pref=("layered-wboit", "ordered")):
-    """Median frame time of one technique by (size, count): (Series, mode used) or (None, None)."""
+    """Median frame time of one technique by (size, count): (Series, mode used) or (None, None).
+    On the deferred shading path where a sweep has several (every technique has that one)."""
     d = _ok(df)
+    if "shading" in d and (d["shading"] == "deferred").any():
+        d = d[d["shading"] == "deferred"]
     if kind == "decals":
         d = d[(d["decal_technique"] == tech) & (d["decals"] > 0)]
         for b in blend_pref:
@@ -234,7 +244,11 @@ def _cell(r):
         return "skipped" if s.startswith("skipped") else ("n/a" if s.startswith("unsupported") else s.split(":")[0])
     if not np.isfinite(r["median"]):
         return "—"
-    return f"{r['median']:.3g} ({r['p5']:.3g}–{r['p95']:.3g})"
+    cell = f"{r['median']:.3g} ({r['p5']:.3g}–{r['p95']:.3g})"
+    lost = r.get("lost_work", 0.0)
+    if lost > LOST_WORK_TOLERANCE:
+        cell += f" **lost {100 * lost:.3g}%**"
+    return cell
 
 
 def time_table(df, kind: str) -> str:
@@ -248,17 +262,24 @@ def time_table(df, kind: str) -> str:
         df = df[df["lights"] > 0]
         size, count, cfg = "light_radius", "lights", ["light_technique", "falloff"]
         head = ["light radius", "lights"]
+    if "shading" in df and df["shading"].nunique() > 1:
+        cfg = cfg + ["shading"]
     rows = df[(df["pass"] == TOTAL) | (df["status"] != "ok")]
     configs = list(dict.fromkeys(tuple(x) for x in df[cfg].itertuples(index=False, name=None)))
     # drop configurations that never ran (e.g. unsupported blend) from the columns, note them instead
-    ran = [c for c in configs if ((rows[cfg[0]] == c[0]) & (rows[cfg[1]] == c[1]) & (rows["status"] == "ok")).any()]
+    def match(frame, c):
+        m = frame[cfg[0]] == c[0]
+        for k, v in zip(cfg[1:], c[1:]):
+            m &= frame[k] == v
+        return m
+    ran = [c for c in configs if (match(rows, c) & (rows["status"] == "ok")).any()]
     lines = ["| " + " | ".join(head + ["/".join(c) for c in ran]) + " |",
              "|" + "---|" * (len(head) + len(ran))]
     for s in sorted(df[size].unique()):
         for n in sorted(df[count].unique()):
             cells = [f"{s:.3g}", str(int(n))]
             for c in ran:
-                m = rows[(rows[size] == s) & (rows[count] == n) & (rows[cfg[0]] == c[0]) & (rows[cfg[1]] == c[1])]
+                m = rows[(rows[size] == s) & (rows[count] == n) & match(rows, c)]
                 cells.append(_cell(m.iloc[0]) if len(m) else "—")
             lines.append("| " + " | ".join(cells) + " |")
     never = [c for c in configs if c not in ran]
@@ -266,7 +287,7 @@ def time_table(df, kind: str) -> str:
     if never:
         reasons = []
         for c in never:
-            st = df[(df[cfg[0]] == c[0]) & (df[cfg[1]] == c[1])]["status"]
+            st = df[match(df, c)]["status"]
             reasons.append(f"{'/'.join(c)}: {st.iloc[0] if len(st) else 'not run'}")
         text += "\n\nNot run: " + "; ".join(dict.fromkeys(reasons)) + "."
     return text
@@ -292,6 +313,29 @@ def error_table(df, kind: str) -> str:
     return "\n".join(lines)
 
 
+def protocol_lines(tables: dict, run_info: dict) -> list[str]:
+    """How the numbers were taken: warm-up convergence, set-up time per point, calibration."""
+    L = []
+    for kind, t in tables.items():
+        if t is None or not len(t) or "warmup_rounds" not in t:
+            continue
+        pts = t[(t["status"] == "ok") & (t["pass"] == TOTAL)]
+        if not len(pts):
+            continue
+        rounds, bad = int(pts["warmup_rounds"].sum()), int(pts["warmup_unconverged"].sum())
+        setup = pts.get("build_s", 0) + pts.get("metrics_s", 0)
+        L.append(f"- {kind}: warm-up until 4 frames agreed within the protocol's tolerance: "
+                 f"{rounds - bad} of {rounds} (point, round) measurements converged (at most "
+                 f"{int(pts['warmup_frames_max'].max())} warm-up frames); host set-up per point: median "
+                 f"{float(np.median(setup)):.2f} s, max {float(np.max(setup)):.2f} s (renderer build + "
+                 "untimed counter/error render).")
+    cal = run_info.get("calibration")
+    if cal:
+        from harness.calibrate import format_calibration
+        L.append("- device " + format_calibration(cal).replace("\n", "\n  "))
+    return (["Protocol:", ""] + L + [""]) if L else []
+
+
 def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], plots: dict, quick: bool,
                  registered: dict) -> Path:
     claims = check_claims(tables, registered)
@@ -302,9 +346,13 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
          f"Device **{dev}**, driver {drv}, Vulkan {run_info.get('vulkan', '?')}; resolution {res}; "
          f"commit {run_info.get('commit', 'unknown')}; {run_info.get('date', '')}.", "",
          "GPU time per frame (`frame/total`, ms): median (p5–p95) over all measured frames of every round. "
-         "n/a: the technique does not support that mode; skipped: brute force over the work limit.", ""]
+         "n/a: the technique does not support that mode; skipped: brute force over the work limit. "
+         "**lost x%**: the configuration found x% fewer true overlaps than the others on that workload "
+         "(e.g. clustered lists past their capacity); it did less work, so the claims check leaves it out.",
+         ""]
     if missing:
         L += [f"Not registered in this build (not measured): {', '.join(missing)}.", ""]
+    L += protocol_lines(tables, run_info)
     for kind, title in (("decals", "(a) Decals with deferred shading"), ("lights", "(b) Many lights")):
         t = tables.get(kind)
         L += [f"## {title}", ""]
@@ -328,7 +376,7 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
 
 def run_paper(out, quick: bool = False, resolution: str | None = None, device: str | None = None,
               progress: bool = True, only: tuple[str, ...] = EXPERIMENTS, log=print,
-              frames: int | None = None, rounds: int | None = None) -> Path:
+              frames: int | None = None, rounds: int | None = None, report_only: bool = False) -> Path:
     import pandas as pd
     import techniques
     from harness import gpu
@@ -338,6 +386,18 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
     specs, missing = paper_specs(quick, resolution, frames, rounds)
     registered = {k: techniques.names(k) for k in EXPERIMENTS}
     tables, plots, run_info = {}, {}, {}
+    if report_only:  # tables and plots from the folders as they are (e.g. a run copied back)
+        for exp in only:
+            path = out / exp / "results.csv"
+            if not path.exists():
+                continue
+            tables[exp] = pd.read_csv(path, dtype={"point_id": str})
+            plots[exp] = plotmod.make_plots(out / exp)
+            run_info = json.loads((out / exp / "run.json").read_text())
+        if not tables:
+            raise sweep.SweepError(f"{out}: no results.csv under {', '.join(only)}: nothing to report")
+        run_info["resolutions"] = sorted({r for t in tables.values() for r in t["resolution"].unique()})
+        return write_report(out, tables, run_info, missing, plots, quick, registered)
     with gpu.Context(device=device) as ctx:
         for exp in only:
             spec = specs[exp]
@@ -357,7 +417,8 @@ def cmd_paper(a) -> int:
     t0 = time.perf_counter()
     only = tuple(a.only) if a.only else EXPERIMENTS
     path = run_paper(a.out, quick=a.quick, resolution=a.resolution, device=a.device,
-                     progress=not a.no_progress, only=only, frames=a.frames, rounds=a.rounds)
+                     progress=not a.no_progress, only=only, frames=a.frames, rounds=a.rounds,
+                     report_only=a.report_only)
     print(path.read_text().split("## Claims check", 1)[-1].strip())
     print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)")
     return 0
@@ -373,5 +434,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=int, default=None, help="override the number of interleaved rounds")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--report-only", action="store_true",
+                   help="measure nothing: write table.md, claims and plots from the results in --out")
     p.set_defaults(fn=cmd_paper)
     return p

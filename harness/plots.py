@@ -23,7 +23,7 @@ WORKLOAD_KEYS = ("scene", "pixels", "decals", "decal_size", "rotation_deg", "lay
                  "light_height", "seed")
 COUNT_KEYS = ("decals", "lights", "pixels", "layers")
 # Knobs that trade accuracy for speed: in speed-vs-error plots they make configurations, not workloads.
-QUALITY_KEYS = ("depth_format", "tau")
+QUALITY_KEYS = ("depth_format", "tau", "shading")
 
 
 def _plt():
@@ -57,7 +57,31 @@ def prepare(df):
         if c in df:
             df[c] = df[c].astype("object").fillna("")
     df["config"] = config_labels(df)
+    df["lost_work"] = lost_work(df)
     return df
+
+
+# What makes two rows the same work for decals / for lights (technique and mode excluded).
+_WORKLOAD = {"decal": ("scene", "resolution", "seed", "decals", "decal_size", "rotation_deg", "layers"),
+             "light": ("scene", "resolution", "seed", "lights", "light_intensity", "light_height", "tau")}
+
+
+def lost_work(df):
+    """Share of the true decal/light overlaps a row missed: 1 - overlaps / the most any
+    configuration found on the same workload (the counters count true overlaps exactly, so a
+    lower count is work dropped, e.g. clustered lists past their capacity). 0 where not counted."""
+    import pandas as pd
+    out = pd.Series(0.0, index=df.index)
+    for kind, keys in _WORKLOAD.items():
+        col = f"{kind}_overlaps"
+        keys = [k for k in keys if k in df]
+        if col not in df or not keys:
+            continue
+        v = pd.to_numeric(df[col], errors="coerce")
+        best = v.groupby([df[k] for k in keys], dropna=False).transform("max")
+        lost = (1.0 - v / best).where(best > 0, 0.0).fillna(0.0).clip(lower=0.0)
+        out = np.maximum(out, lost)
+    return out
 
 
 def ok_rows(df, pass_: str | None = None):

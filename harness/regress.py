@@ -79,21 +79,7 @@ MATRICES = {
     },
 }
 
-YARDSTICK_SRC = """#version 460
-// decalbench regress yardstick: fixed ALU work that no project code touches.
-layout(local_size_x = 64) in;
-layout(set = 0, binding = 0) buffer Out { float v[]; } o;
-void main() {
-    uint i = gl_GlobalInvocationID.x;
-    float a = float(i) * 1e-4, b = 1.0;
-    for (int k = 0; k < ITERS; ++k) {
-        a = a * 0.99990 + b * 1e-3;
-        b = b * 0.99995 - a * 1e-3;
-    }
-    o.v[i] = a + b;
-}
-"""
-YARD_INVOCATIONS = 16384
+from harness.calibrate import YARD_INVOCATIONS, Yardstick  # noqa: E402  (the time unit of the ratios)
 
 
 class RegressError(ValueError):
@@ -173,49 +159,6 @@ def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict]
 
 
 # -- the yardstick ---------------------------------------------------------------------------------
-class Yardstick:
-    """A fixed compute kernel timed with GPU timestamps: the unit that time ratios are measured in."""
-
-    def __init__(self, ctx, iters: int):
-        from harness import gpu
-        self.ctx = ctx
-        src = YARDSTICK_SRC.replace("#version 460\n", f"#version 460\n#define ITERS {int(iters)}\n", 1)
-        self.res = []
-        own = self.res.append
-        self.buf = ctx.buffer(YARD_INVOCATIONS * 4)
-        own(self.buf)
-        layout = gpu.SetLayout(ctx, [(0, "storage_buffer")])
-        own(layout)
-        group = gpu.BindGroup(layout, {0: self.buf})
-        own(group)
-        pipe = gpu.ComputePipeline(ctx, gpu.compile_source(src, "comp", "regress_yardstick"), [layout])
-        own(pipe)
-        self.ts = gpu.TimestampPool(ctx, 4)
-        own(self.ts)
-        cmd = self.cmd = ctx.commands()
-        own(cmd)
-        cmd.begin()
-        cmd.reset_queries(self.ts)
-        cmd.timestamp(self.ts, "begin")
-        cmd.bind(pipe, [group])
-        cmd.dispatch(YARD_INVOCATIONS // 64)
-        cmd.barrier()
-        cmd.timestamp(self.ts, "end")
-        cmd.end()
-
-    def measure(self, frames: int) -> list[float]:
-        out = []
-        for _ in range(frames):
-            self.ctx.submit(self.cmd, wait=True)
-            out.append(self.ts.read()["end"] / 1e6)
-        return out
-
-    def release(self):
-        for r in reversed(self.res):
-            r.release()
-        self.res = []
-
-
 # -- measuring -------------------------------------------------------------------------------------
 def measure(ctx, m: dict, params: dict | None = None, log=print, only: set[str] | None = None) -> dict:
     """Run the matrix: counters + error (untimed, one render per point), then `rounds`

@@ -5,7 +5,13 @@ Spec (TOML, or the same as a dict):
 
     name = "decal-count"                  # optional
     [protocol]                            # all optional
-    warmup = 1                            # frames rendered before each measured batch
+    warmup = 1                            # frames rendered before each measured batch (the minimum
+                                          # when warmup_tol > 0)
+    warmup_tol = 0.05                     # warm up until 4 frames agree within 5 % (0: fixed count)
+    warmup_ms = 250                       # ... and at least this much GPU time has passed
+    warmup_max_s = 2.0                    # ... giving up (recorded: warmup_unconverged) after this
+    max_point_s = 4.0                     # fewer measured frames (>= 3) past this GPU time
+    calibrate = false                     # device calibration into run.json (GPU runs)
     frames = 10                           # measured frames per point and round
     rounds = 3                            # every point once per round, rounds interleaved
     error = true                          # image error against the brute-force reference
@@ -31,7 +37,7 @@ Spec (TOML, or the same as a dict):
 Files in the output folder:
     samples.csv   raw GPU times: point_id, round, frame, pass, ms (appended as points finish)
     results.csv   tidy: one row per point x pass (rewritten as points finish)
-    points.jsonl  per point: status, work counters, error metrics (appended)
+    points.jsonl  per point: status, work counters, error metrics, set-up and warm-up (appended)
     done.jsonl    (point_id, round) pairs whose samples are complete (appended)
     run.json      device, driver, Vulkan version, commit, date, the spec
 """
@@ -107,11 +113,12 @@ AXES: dict[str, tuple] = {
     "blend": (_str, "ordered", "blend"),
     "seed": (_int, 0, None),
     "depth_format": (_str, "d32", "depth_format"),
+    "shading": (_str, "deferred", "shading"),
 }
 DEPTH_FORMATS = ("d32", "d24s8", "d16")
 # Axes added after results were committed: left out of point_id at their default value, so that
 # existing output folders keep their point ids (and resume).
-LATE_AXES = ("depth_format",)
+LATE_AXES = ("depth_format", "shading")
 PROTOCOL: dict[str, tuple] = {
     "warmup": (_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
     "frames": (_int, 10, lambda v: None if v >= 1 else "must be >= 1"),
@@ -122,6 +129,16 @@ PROTOCOL: dict[str, tuple] = {
                  True, None),
     "max_reference_work": (_float, 2e9, lambda v: None if v >= 0 else "must be >= 0"),
     "max_work": (_float_or_none, None, lambda v: None if v is None or v >= 0 else "must be >= 0"),
+    # Warm-up until steady (harness/timing.py): `warmup` is then the minimum number of frames.
+    # warmup_tol = 0 keeps the fixed count (CPU devices, tests).
+    "warmup_tol": (_float, 0.0, lambda v: None if 0 <= v < 1 else "must be in [0, 1)"),
+    "warmup_ms": (_float, 0.0, lambda v: None if v >= 0 else "must be >= 0"),
+    "warmup_max_s": (_float, 2.0, lambda v: None if v > 0 else "must be > 0"),
+    # GPU seconds the measured frames of one (point, round) may take; fewer frames (>= 3) past it.
+    "max_point_s": (_float_or_none, None, lambda v: None if v is None or v > 0 else "must be > 0"),
+    # Device calibration (harness/calibrate.py) at the sweep's first resolution, into run.json.
+    "calibrate": (lambda v: v if isinstance(v, bool) else (_ for _ in ()).throw(TypeError("expected true or false")),
+                  False, None),
 }
 TOP_KEYS = {"name", "description", "protocol", "fixed", "axes", "decal_params", "light_params", "decal_axes",
             "light_axes"}
@@ -222,6 +239,11 @@ def _check_value(src: str, where: str, key: str, v, table: dict):
         except SceneError:
             raise SweepError(f"{src}: {where} {key} = {v!r}: expected WIDTHxHEIGHT, e.g. 320x180 "
                              "(each 1..16384)") from None
+        return v
+    if check == "shading":
+        from techniques.frame import SHADING_PATHS
+        if v not in SHADING_PATHS:
+            raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(SHADING_PATHS)}")
         return v
     if check == "depth_format":
         if v not in DEPTH_FORMATS:
@@ -394,6 +416,10 @@ def why_not(p: dict, info, protocol: dict) -> str | None:
         if kind == "lights" and p["falloff"] not in cls.falloffs:
             return (f"unsupported: lights technique {p[key]!r} does not support falloff {p['falloff']!r} "
                     f"(supports {', '.join(cls.falloffs)})")
+        shading = p.get("shading", "deferred")
+        if shading not in cls.shading_paths:
+            return (f"unsupported: {kind} technique {p[key]!r} does not support shading path {shading!r} "
+                    f"(supports {', '.join(cls.shading_paths)})")
     mw = protocol.get("max_work")
     if mw is not None:
         work = brute_force_work(p, p["decal_technique"], p["light_technique"])
@@ -408,6 +434,8 @@ def _frame_config(p: dict, counters: bool, **override) -> dict:
                light_params=p["light_params"] or None)
     if p.get("depth_format", "d32") != "d32":  # only when set: FrameConfig before depth_format still works
         cfg["depth_format"] = p["depth_format"]
+    if p.get("shading", "deferred") != "deferred":
+        cfg["shading"] = p["shading"]
     cfg.update(override)
     return cfg
 
@@ -640,7 +668,8 @@ def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs: _Refs, scen
 
     def ref_image(blend, falloff):
         if (p["decal_technique"], p["light_technique"], p["blend"], p["falloff"]) == (dref, lref, blend, falloff) \
-                and not p["decal_params"] and not p["light_params"] and p["depth_format"] == AXES["depth_format"][1]:
+                and not p["decal_params"] and not p["light_params"] and p["depth_format"] == AXES["depth_format"][1] \
+                and p["shading"] == AXES["shading"][1]:
             return res.image
         key = (scene_key, dref, lref, blend, falloff, p["tau"])
         return refs.get(key, lambda: render(ctx, scene, frames=1, warmup=0, decals=dref, lights=lref, blend=blend,
@@ -671,8 +700,14 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
         info = ctx.info
         meta = {"device": info.name, "driver": f"{info.driver_name} {info.driver_info}".strip(),
                 "api_version": info.api_version, "commit": git_commit()}
-        _write_run_json(out, spec, points, meta)
         proto = spec.protocol
+        calibration = None
+        if proto["calibrate"] and points:
+            from harness.calibrate import calibrate, format_calibration
+            from harness.run import parse_resolution
+            calibration = calibrate(ctx, *parse_resolution(points[0]["resolution"]))
+            log(format_calibration(calibration))
+        _write_run_json(out, spec, points, meta, calibration)
         for p in points:  # status of points that cannot run here (recomputed: the device may differ)
             reason = why_not(p, info, proto)
             old = state.info.get(p["point_id"], {}).get("status")
@@ -695,6 +730,7 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
             from tqdm import tqdm
             bar = tqdm(total=len(tasks), unit="pt", dynamic_ncols=True, file=sys.stderr)
         n_done = 0
+        last_write = time.perf_counter()
         try:
             for rnd, p in tasks:
                 if max_tasks is not None and n_done >= max_tasks:
@@ -719,7 +755,11 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
                 n_done += 1
                 if bar is not None:
                     bar.update(1)
-                write_results(build_results(points, state, meta), out)
+                # results.csv is derived (resume reads samples.csv and done.jsonl): rewriting it
+                # after every task costs O(samples) each time, so at most every 20 s.
+                if time.perf_counter() - last_write > 20:
+                    write_results(build_results(points, state, meta), out)
+                    last_write = time.perf_counter()
         finally:
             if bar is not None:
                 bar.close()
@@ -745,6 +785,8 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs: _Refs):
     sspec = scene_spec(p)
     key = astuple(sspec)
     if key not in scenes:
+        while len(scenes) >= 2:  # scenes of 1M decals are large: keep the current and the last
+            scenes.pop(next(iter(scenes)))
         scenes[key] = build_scene(sspec)
     scene = scenes[key]
     if state.info.get(pid, {}).get("status") != "ok":
@@ -752,14 +794,38 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs: _Refs):
         rec = measure_point_metrics(ctx, scene, p, proto, refs, key)
         rec["metrics_s"] = round(time.perf_counter() - t0, 3)
         state.set_info(pid, {"status": "ok", **rec})
+    t0 = time.perf_counter()
     with Renderer(ctx, scene, FrameConfig(**_frame_config(p, counters=False))) as r:
-        if proto["warmup"]:
-            r.render(proto["warmup"])
-        frames = r.render(proto["frames"])
+        build_s = time.perf_counter() - t0
+        frames = measure_frames(r, proto)
+    rec = state.info.get(pid, {})
+    n_warm, converged = frames.pop()
+    warm = {"build_s": round(build_s, 3), "warmup_frames_max": max(n_warm, rec.get("warmup_frames_max", 0)),
+            "warmup_rounds": rec.get("warmup_rounds", 0) + 1,
+            "warmup_unconverged": rec.get("warmup_unconverged", 0) + (0 if converged else 1)}
     state.add_samples(pid, rnd, frames)
+    state.set_info(pid, warm)
 
 
-def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict):
+def measure_frames(r, proto: dict) -> list:
+    """Warm-up and measured frames of one (point, round) under the protocol; the list ends with
+    (warm-up frames, converged) after the per-frame pass times. Fixed-count warm-up when
+    warmup_tol is 0 (converged is then True by definition)."""
+    from harness.timing import frame_budget, warm_up
+    if proto["warmup_tol"] > 0:
+        w = warm_up(lambda: r.render(1)[0], min_frames=proto["warmup"], min_ms=proto["warmup_ms"],
+                    tol=proto["warmup_tol"], max_s=proto["warmup_max_s"])
+        n_warm, converged = w.frames, w.converged
+    else:
+        n_warm, converged = proto["warmup"], True
+        if n_warm:
+            r.render(n_warm)
+    first = r.render(1)
+    n = frame_budget(proto["frames"], first[0]["frame/total"], proto["max_point_s"])
+    return first + (r.render(n - 1) if n > 1 else []) + [(n_warm, converged)]
+
+
+def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None):
     path = out / "run.json"
     old = {}
     if path.exists():
@@ -768,11 +834,16 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict):
         except json.JSONDecodeError:
             old = {}
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    runs = old.get("runs", []) + [{"date": now, "commit": meta["commit"], "device": meta["device"],
-                                   "driver": meta["driver"]}]
+    run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"]}
+    if calibration:
+        run["calibration"] = calibration
+    runs = old.get("runs", []) + [run]
     doc = {"device": meta["device"], "driver": meta["driver"], "vulkan": meta["api_version"],
            "resolutions": sorted({p["resolution"] for p in points}), "commit": meta["commit"],
            "date": old.get("date", now), "runs": runs, "points": len(points), "spec": spec.to_dict()}
+    cal = calibration or old.get("calibration")
+    if cal:
+        doc["calibration"] = cal
     if old.get("spec") and old["spec"] != doc["spec"]:
         doc["previous_spec"] = old["spec"]
     path.write_text(json.dumps(doc, indent=1, default=_json_default))

@@ -502,6 +502,10 @@ class Context(Resource):
         self.command_pool = call("vkCreateCommandPool", vk.vkCreateCommandPool, self.device, vk.VkCommandPoolCreateInfo(
             flags=lib.VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT, queueFamilyIndex=self.queue_family), None)
         self.fence = vk.vkCreateFence(self.device, vk.VkFenceCreateInfo(), None)
+        # One pipeline cache for the context's life: a sweep rebuilds the same pipelines for every
+        # point and round, and a driver that compiles at creation (NVIDIA) then compiles each once.
+        self.pipeline_cache = call("vkCreatePipelineCache", vk.vkCreatePipelineCache, self.device,
+                                   vk.VkPipelineCacheCreateInfo(), None)
 
     def proc(self, name: str):
         """A device-level extension function (the package has no module attribute for them)."""
@@ -648,6 +652,7 @@ class Context(Resource):
             res.release()
         self._children.clear()
         vk.vkDestroyFence(self.device, self.fence, None)
+        vk.vkDestroyPipelineCache(self.device, self.pipeline_cache, None)
         vk.vkDestroyCommandPool(self.device, self.command_pool, None)
         vk.vkDestroyDevice(self.device, None)
         self._destroy_instance()

@@ -112,7 +112,7 @@ class ComputePipeline(_Pipeline):
         module = _shader_module(ctx, spv)
         try:
             stage = vk.VkPipelineShaderStageCreateInfo(stage=lib.VK_SHADER_STAGE_COMPUTE_BIT, module=module, pName="main")
-            self.handle = call("vkCreateComputePipelines", vk.vkCreateComputePipelines, ctx.device, None, 1,
+            self.handle = call("vkCreateComputePipelines", vk.vkCreateComputePipelines, ctx.device, ctx.pipeline_cache, 1,
                                [vk.VkComputePipelineCreateInfo(stage=stage, layout=self.layout)], None)[0]
         finally:
             vk.vkDestroyShaderModule(ctx.device, module, None)
@@ -185,7 +185,7 @@ class GraphicsPipeline(_Pipeline):
                                                                         pAttachments=atts or None),
                 pDynamicState=vk.VkPipelineDynamicStateCreateInfo(dynamicStateCount=len(dyn), pDynamicStates=dyn),
                 layout=self.layout)
-            self.handle = call("vkCreateGraphicsPipelines", vk.vkCreateGraphicsPipelines, ctx.device, None, 1,
+            self.handle = call("vkCreateGraphicsPipelines", vk.vkCreateGraphicsPipelines, ctx.device, ctx.pipeline_cache, 1,
                                [info], None)[0]
         finally:
             vk.vkDestroyShaderModule(ctx.device, vmod, None)

@@ -147,7 +147,7 @@ class RayTracingPipeline(_Pipeline):
             info.layout = self.layout
             out = ffi.new("VkPipeline[1]")
             create = _raw_proc(ctx, "vkCreateRayTracingPipelinesKHR", "PFN_vkCreateRayTracingPipelinesKHR")
-            res = create(ctx.device, ffi.NULL, ffi.NULL, 1, info, ffi.NULL, out)
+            res = create(ctx.device, ffi.NULL, ctx.pipeline_cache, 1, info, ffi.NULL, out)
             if res != lib.VK_SUCCESS:
                 raise GpuError(f"vkCreateRayTracingPipelinesKHR ({name}) failed with VkResult {res}")
             self.handle = out[0]

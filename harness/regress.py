@@ -1,309 +1,262 @@
-"""`decalbench regress`: the CI performance regression gate (issue 8).
+"""`decalbench regress`: the CI performance regression gate, A/B in one run.
 
-Runs a fixed small matrix (every registered technique that can run here, decals and lights, a
-few counts) on the current device in ONE Vulkan context, in interleaved rounds, and compares it
-with the stored baseline of this device (results/baselines/<device-slug>.json):
+The candidate (this checkout, as it is) and a baseline commit (named in
+results/baselines/regress.json, moved only by `--update`) are measured on the same machine in
+the same job: the baseline's tree is exported with `git archive` under out/regress/trees/, and
+each tree is measured by its own worker process (harness/regress_worker.py; both use this
+venv and the shared SPIR-V cache). Rounds are interleaved point by point in alternating order
+(A B, B A, ...), so drift and other load hit both sides alike.
 
-  (a) work counters (candidates, true overlaps, false positives, fragment / compute invocations
-      from pipeline statistics, technique overflow counters) must match EXACTLY: they are
-      deterministic (measured: identical over repeated runs and processes, docs/regress.md);
-  (b) time RATIOS: each point's GPU frame time divided by a yardstick measured in the same run,
-      right before it in every round (a fixed ALU compute kernel that no project code touches):
-      the fastest frame over all rounds / the fastest yardstick run (CPU interference only adds
-      time; medians are reported too, not gated). A ratio may grow by at most TIME_TOLERANCE.
-      On lavapipe the gate's context runs single-threaded (see _context); measured noise and
-      the choice of tolerance: docs/regress.md;
-  (c) image error against the brute-force reference (rmse, max_abs, rmse_vs_exact) must not
-      grow by more than ERROR_EPS.
+  (a) counters (candidates, true overlaps, false positives, fragment and compute invocations,
+      technique overflow counters) must be identical to the baseline's, measured in this run;
+  (b) time: per point the paired ratio candidate / baseline of the per-round median frame
+      times (frame/total); its median over rounds and a bootstrap confidence interval. A point
+      fails only when the whole interval lies above TIME_TOLERANCE (and the slowdown is more
+      than TIME_SLACK_MS); docs/regress.md has the measured noise behind these numbers;
+  (c) image error against each tree's brute-force reference (rmse, max_abs, rmse_vs_exact)
+      may not grow.
+Nothing here is keyed by device: both sides run on whatever machine CI gets.
 
-Prints a table (metric, baseline, now, change, verdict); exits 1 on a regression, naming the
-metric(s). `--update` (re)writes the baseline and prints what changed. A device without a
-baseline is not an error: the gate says so, prints the hint and exits 0. Also writes
-pytest-benchmark-compatible JSON (`--json-out`) that `pytest-benchmark compare` reads.
-
-The frame time is the whole frame (frame/total): on lavapipe the per-pass timestamps book work
-to the wrong pass from frame to frame (measured: a brute-force shading pass of 12 ms was split
-6 + 7 ms between the G-buffer and shading timestamps in 2 of 8 frames), while the frame total is
-stable. Per-pass medians are reported (not gated) in the benchmark JSON's extra_info.
+When the baseline commit is not in the clone (a shallow clone), the gate says so and checks
+what needs no baseline: every technique's true overlaps equal brute force's on the same
+workload. `--compare REV` measures any commit against this checkout (or `--candidate REV2`).
+Exit codes: 0 pass, 1 regression (the failing metrics are named), 2 usage or validation error.
 """
 from __future__ import annotations
 
 import argparse
 import datetime as _dt
 import json
-import math
-import platform
-import re
+import os
+import subprocess
 import sys
 import time
-from dataclasses import astuple
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-BASELINE_DIR = ROOT / "results" / "baselines"
-SCHEMA = 1
+from harness.regress_worker import MATRICES
 
-# A ratio may grow by this factor before the gate fails (docs/regress.md: measured spread of the
-# ratios over repeated runs on the 2-core lavapipe machine, and why this catches 1.5x).
-TIME_TOLERANCE = 1.25
-# ... plus this much absolute frame time (ms): the fixed per-frame overhead (submit, thread wake-up)
-# jitters by ~0.1 ms, which is 20 % of a 0.5 ms frame but nothing on a 10 ms one.
-TIME_SLACK_MS = 0.1
+ROOT = Path(__file__).resolve().parent.parent
+BASELINE_FILE = ROOT / "results" / "baselines" / "regress.json"
+TREES = ROOT / "out" / "regress" / "trees"
+
+# A point fails when the lower end of its ratio's confidence interval exceeds this
+# (docs/regress.md: unchanged-tree intervals stayed within x0.93-x1.07; a x1.3 slowdown is caught).
+TIME_TOLERANCE = 1.10
+CONFIDENCE = 0.95
+BOOTSTRAP = 2000
+# ... and the median slowdown is more than this (ms): per-frame jitter on sub-millisecond frames.
+TIME_SLACK_MS = 0.05
 # Image error may grow by this much (absolute, on tone-mapped values) plus ERROR_REL x baseline.
 ERROR_EPS = 1e-6
 ERROR_REL = 1e-3
-ERROR_KEYS = ("rmse", "max_abs", "rmse_vs_exact")
-# Only where the order of atomics can vary (not single-threaded lavapipe) and a technique dropped
-# list entries: which entries survive varies, so these may move (measured with 2 lavapipe threads,
-# 1 run in 6: overlaps +0.3 %, rmse x2.1; docs/regress.md).
+# Where the order of atomics can vary (not single-threaded lavapipe) and a technique dropped
+# list entries, which entries survive varies: these may move by ORDER_TOL (errors: x3).
 ORDER_DEPENDENT = ("decal_overlaps", "decal_false_positives", "light_overlaps", "light_false_positives",
-                   "bad_pixels") + ERROR_KEYS
+                   "bad_pixels", "rmse", "max_abs", "rmse_vs_exact")
 ORDER_TOL = 0.02
 ORDER_ERROR_FACTOR = 3.0
 
-# The matrices. "full" is the CI gate; "quick" is a reduced one for the gate's own tests.
-MATRICES = {
-    "full": {
-        "resolution": "160x90", "decal_size": 0.5, "decal_counts": [100, 1000], "light_counts": [100, 1000],
-        "rotations": [0.0], "as_rotations": [0.0, 45.0], "blend": "ordered", "falloff": "windowed",
-        "decal_techniques": None, "light_techniques": None,   # None: every registered one that runs here
-        "rounds": 5, "frames": 3, "warmup": 1, "yard_frames": 3, "yard_iters": 2000,
-    },
-    "quick": {
-        "resolution": "96x64", "decal_size": 0.5, "decal_counts": [100], "light_counts": [],
-        "rotations": [0.0], "as_rotations": [0.0], "blend": "ordered", "falloff": "windowed",
-        "decal_techniques": ["brute-force", "ray-query"], "light_techniques": [],
-        "rounds": 5, "frames": 3, "warmup": 1, "yard_frames": 3, "yard_iters": 2000,
-    },
-}
-
-from harness.calibrate import YARD_INVOCATIONS, Yardstick  # noqa: E402  (the time unit of the ratios)
-
 
 class RegressError(ValueError):
-    """Bad arguments or a baseline that cannot be used; the message says what to do."""
+    """Bad arguments, a baseline that cannot be used, or a worker that failed; says what to do."""
 
 
-# -- device and paths ----------------------------------------------------------------------------
-def device_slug(info) -> str:
-    """A file-name-safe key of the device and driver version: slug of info.name + driver_info,
-    e.g. llvmpipe-llvm-15-0-6-256-bits-mesa-25-0-7-2-bpo12-1-llvm-15-0-6."""
-    return re.sub(r"[^a-z0-9]+", "-", f"{info.name} {info.driver_info}".lower()).strip("-")[:120]
+# -- trees --------------------------------------------------------------------------------------------
+def _git(*args, cwd=ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=120)
 
 
-def default_baseline(info, matrix: str) -> Path:
-    suffix = "" if matrix == "full" else f"-{matrix}"
-    return BASELINE_DIR / f"{device_slug(info)}{suffix}.json"
+def resolve(rev: str) -> str | None:
+    """The full commit id of `rev`, or None when this clone does not have it."""
+    r = _git("rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}")
+    return r.stdout.strip() if r.returncode == 0 else None
 
 
-# -- the matrix ----------------------------------------------------------------------------------
-def _point(**kw) -> dict:
-    from harness.sweep import AXES, point_id
-    p = {k: AXES[k][1] for k in AXES}
-    p.update({k: v for k, v in kw.items() if k in AXES})
-    p["decal_params"] = dict(kw.get("decal_params") or {})
-    p["light_params"] = dict(kw.get("light_params") or {})
-    p["point_id"] = point_id(p)
-    return p
+def tree_of(commit: str) -> Path:
+    """The committed tree of `commit`, exported once under out/regress/trees/<commit>."""
+    dest = TREES / commit[:12]
+    if (dest / ".complete").exists():
+        return dest
+    tmp = TREES / f".{commit[:12]}.{os.getpid()}"
+    tmp.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "archive", commit], cwd=ROOT, capture_output=True, timeout=120)
+    if archive.returncode != 0:
+        raise RegressError(f"git archive {commit[:12]} failed: {archive.stderr.decode().strip()}")
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive.stdout, check=True, timeout=120)
+    (tmp / ".complete").write_text(commit + "\n")
+    if dest.exists():  # a half-written export of an interrupted run
+        import shutil
+        shutil.rmtree(dest)
+    tmp.rename(dest)
+    return dest
 
 
-def point_key(p: dict) -> str:
-    """The stable name of a point (independent of injected technique parameters)."""
-    if p["decals"]:
-        rot = f" rot{p['rotation_deg']:g}" if p["rotation_deg"] else ""
-        return f"decals/{p['decal_technique']}/{p['blend']} {p['decals']}@{p['decal_size']:g}{rot}"
-    if p["lights"]:
-        return f"lights/{p['light_technique']}/{p['falloff']} {p['lights']}"
-    return "frame/empty"
-
-
-def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict], list[str]]:
-    """(points that run here, notes on registered techniques that cannot)."""
-    import techniques
-    from harness.sweep import why_not
-    params = params or {}
-    res = m["resolution"]
-    pts = [_point(resolution=res, decal_technique="none", light_technique="none")]
-    notes = []
-    for kind in ("decals", "lights"):
-        names = m[f"{kind[:-1]}_techniques"]
-        names = [n for n in techniques.names(kind) if n != "none"] if names is None else names
-        for name in names:
-            cls = techniques.get(kind, name)
-            reason = cls.why_not(info)
-            if reason:
-                notes.append(f"{kind}/{name}: cannot run here ({reason})")
-                continue
-            if kind == "decals":
-                is_as = "acceleration_structure" in cls.requires
-                for rot in (m["as_rotations"] if is_as else m["rotations"]):
-                    for n in m["decal_counts"]:
-                        pts.append(_point(resolution=res, decals=n, decal_size=m["decal_size"],
-                                          rotation_deg=rot or None, decal_technique=name, light_technique="none",
-                                          blend=m["blend"], decal_params=params.get(("decals", name))))
-            else:
-                for n in m["light_counts"]:
-                    pts.append(_point(resolution=res, lights=n, decal_technique="none", light_technique=name,
-                                      falloff=m["falloff"], light_params=params.get(("lights", name))))
-    proto = {"max_work": None}
-    runnable = []
-    for p in pts:
-        reason = why_not(p, info, proto)
-        if reason:
-            notes.append(f"{point_key(p)}: {reason}")
-        else:
-            runnable.append(p)
-    return runnable, notes
-
-
-# -- the yardstick ---------------------------------------------------------------------------------
-# -- measuring -------------------------------------------------------------------------------------
-def measure(ctx, m: dict, params: dict | None = None, log=print, only: set[str] | None = None) -> dict:
-    """Run the matrix: counters + error (untimed, one render per point), then `rounds`
-    interleaved rounds of (yardstick, point) timings. Returns the run record (see baseline)."""
-    from harness.run import build_scene
-    from harness.sweep import _frame_config, _Refs, measure_point_metrics, scene_spec
-    from techniques.frame import FrameConfig, Renderer
-    t0 = time.perf_counter()
-    info = ctx.info
-    points, notes = matrix_points(m, info, params)
-    if only is not None:
-        points, notes = [p for p in points if point_key(p) in only], []
-    for n in notes:
-        log(f"  note: {n}")
-    scenes: dict = {}
-    refs = _Refs(size=16)
-    proto = {"counters": True, "error": True, "max_reference_work": float("inf")}
-    rec_points: dict[str, dict] = {}
-    renderers: dict[str, Renderer] = {}
-    yard = Yardstick(ctx, m["yard_iters"])
+def read_baseline(path: Path) -> dict:
+    if not path.exists():
+        raise RegressError(f"{path}: no such baseline file; the committed one is {BASELINE_FILE.relative_to(ROOT)} "
+                           "(create it with `decalbench regress --update`)")
     try:
-        for p in points:
-            key = point_key(p)
-            sspec = scene_spec(p)
-            skey = astuple(sspec)
-            if skey not in scenes:
-                scenes[skey] = build_scene(sspec)
-            metrics = measure_point_metrics(ctx, scenes[skey], p, proto, refs, skey)
-            counters = {k: int(v) for k, v in metrics.items() if isinstance(v, int) and not isinstance(v, bool)}
-            errors = {k: float(metrics[k]) for k in ERROR_KEYS if k in metrics}
-            rec_points[key] = {"point": {k: v for k, v in p.items() if k != "point_id"}, "counters": counters,
-                               "errors": errors, "rounds": []}
-            renderers[key] = Renderer(ctx, scenes[skey], FrameConfig(**_frame_config(p, counters=False)))
-        t_setup = time.perf_counter() - t0
-        keys = list(rec_points)
-        yard.measure(m["yard_frames"])  # warm-up
-        for rnd in range(m["rounds"]):
-            order = keys if rnd % 2 == 0 else keys[::-1]
-            for key in order:
-                y = yard.measure(m["yard_frames"])
-                r = renderers[key]
-                if m["warmup"]:
-                    r.render(m["warmup"])
-                frames = r.render(m["frames"])
-                rec_points[key]["rounds"].append({"yard_ms": y, "frames": frames})
-    finally:
-        for r in renderers.values():
-            r.release()
-        yard.release()
-    for key, rp in rec_points.items():
-        ratios, totals, yards = [], [], []
-        passes: dict[str, list[float]] = {}
-        for rr in rp["rounds"]:
-            t = [f["frame/total"] for f in rr["frames"]]
-            ratios.append(float(min(t) / min(rr["yard_ms"])))
-            totals += t
-            yards += rr["yard_ms"]
-            for f in rr["frames"]:
-                for k, v in f.items():
-                    passes.setdefault(k, []).append(v)
-        # The gated ratio: fastest frame / fastest yardstick run over all rounds. Interference on a
-        # CPU device only ever adds time, so minima estimate the uncontended cost (docs/regress.md:
-        # medians spread x1.3-1.5 between runs here, minima x1.1).
-        rp["ratio"] = float(min(totals) / min(yards))
-        rp["ratio_rounds"] = ratios
-        rp["ratio_median"] = float(np.median(totals) / np.median(yards))
-        rp["frame_ms"] = float(np.median(totals))
-        rp["frame_min_ms"] = float(min(totals))
-        rp["yard_ms"] = float(np.median(yards))
-        rp["yard_min_ms"] = float(min(yards))
-        rp["pass_ms"] = {k: float(np.median(v)) for k, v in passes.items()}
-        rp["samples_ms"] = totals
-    elapsed = time.perf_counter() - t0
-    return {"points": rec_points, "notes": notes, "setup_s": round(t_setup, 2), "elapsed_s": round(elapsed, 2)}
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise RegressError(f"{path}: not valid JSON ({exc}); rewrite it with `decalbench regress --update`") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("commit"), str):
+        raise RegressError(f"{path}: expected {{\"commit\": \"<sha>\", ...}}; rewrite it with `decalbench regress --update`")
+    return doc
 
 
-def flat_metrics(run: dict) -> dict[str, dict]:
-    """metric name -> {kind, value} (the gated quantities)."""
+# -- the two workers ------------------------------------------------------------------------------------
+class Side:
+    """A worker process measuring one tree."""
+
+    def __init__(self, name: str, tree: Path):
+        self.name, self.tree = name, tree
+        if not (tree / "harness" / "regress_worker.py").exists():
+            raise RegressError(f"the {name} tree ({tree}) has no harness/regress_worker.py: it predates the A/B "
+                               "gate; move the baseline to a later commit with `decalbench regress --update`")
+        env = dict(os.environ, PYTHONPATH=str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        # lavapipe single-threaded unless the caller chose: with one thread per core a frame
+        # waits for its slowest thread, and overflowing clusters keep entries in atomic order.
+        env.setdefault("LP_NUM_THREADS", "1")
+        self.proc = subprocess.Popen([sys.executable, "-m", "harness.regress_worker"], cwd=tree, env=env,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+    def ask(self, **req) -> dict:
+        self.proc.stdin.write(json.dumps(req) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RegressError(f"the {self.name} worker ({self.tree}) exited (code {self.proc.wait()}); "
+                               "its error is printed above")
+        res = json.loads(line)
+        if "validation" in res:
+            raise RegressError(f"validation errors in the {self.name} tree:\n  " + "\n  ".join(res["validation"]))
+        if "error" in res:
+            raise RegressError(f"the {self.name} tree failed: {res['error']}")
+        return res
+
+    def close(self):
+        if self.proc.poll() is None:
+            try:
+                self.proc.stdin.write('{"cmd": "quit"}\n')
+                self.proc.stdin.flush()
+                self.proc.wait(timeout=60)
+            except (OSError, subprocess.TimeoutExpired):
+                self.proc.kill()
+
+
+def measure(sides: dict[str, Side], m: dict, params: dict, device: str | None, log=print) -> dict:
+    """Set up every side, then m["rounds"] rounds; each point is timed on every side in turn,
+    the order alternating by round and point. Returns {side: {"setup": ..., "rounds": {key: [[ms]]}}}."""
+    t0 = time.perf_counter()
     out = {}
-    for key, rp in run["points"].items():
-        out[f"{key} :: time/yardstick"] = {"kind": "ratio", "value": rp["ratio"], "median": rp["ratio_median"],
-                                           "rounds": rp["ratio_rounds"], "frame_min_ms": rp["frame_min_ms"],
-                                           "yard_min_ms": rp["yard_min_ms"]}
-        for k, v in rp["errors"].items():
-            out[f"{key} :: {k}"] = {"kind": "error", "value": v}
-        for k, v in rp["counters"].items():
-            out[f"{key} :: {k}"] = {"kind": "counter", "value": v}
+    for name, s in sides.items():
+        inject = [[k, t, d] for (k, t), d in params.items()] if name == "candidate" else []
+        out[name] = {"setup": s.ask(cmd="setup", matrix=m, params=inject, device=device), "rounds": {}}
+    keys = [k for k in out["candidate"]["setup"]["points"] if all(k in o["setup"]["points"] for o in out.values())]
+    names = list(sides)
+    for rnd in range(m["rounds"]):
+        for i, key in enumerate(keys):
+            for name in (names if (rnd + i) % 2 == 0 else names[::-1]):
+                r = sides[name].ask(cmd="time", key=key, warmup=m["warmup"], frames=m["frames"])
+                out[name]["rounds"].setdefault(key, []).append(r["frame_ms"])
+    log(f"  {len(keys)} points x {m['rounds']} rounds x {m['frames']} frames on {len(sides)} side(s) in "
+        f"{time.perf_counter() - t0:.1f} s")
     return out
 
 
-# -- comparing --------------------------------------------------------------------------------------
-def _overflowed(metrics: dict[str, dict], key: str) -> bool:
-    return any(name.startswith(f"{key} :: ") and name.endswith("_dropped") and m["value"] > 0
-               for name, m in metrics.items())
+# -- statistics -------------------------------------------------------------------------------------------
+def paired_ratio(base_rounds: list[list[float]], cand_rounds: list[list[float]], seed: int = 0) -> dict:
+    """Median over rounds of candidate/baseline per-round medians, with a bootstrap interval."""
+    b = np.array([np.median(r) for r in base_rounds])
+    c = np.array([np.median(r) for r in cand_rounds])
+    ratios = c / np.maximum(b, 1e-9)
+    rng = np.random.default_rng(seed)
+    boot = np.median(ratios[rng.integers(0, len(ratios), (BOOTSTRAP, len(ratios)))], axis=1)
+    lo, hi = np.quantile(boot, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
+    return {"ratio": float(np.median(ratios)), "lo": float(lo), "hi": float(hi),
+            "base_ms": float(np.median(b)), "cand_ms": float(np.median(c))}
 
 
-def compare(base: dict[str, dict], now: dict[str, dict], time_tol: float = TIME_TOLERANCE,
-            error_eps: float = ERROR_EPS, deterministic: bool = True) -> list[dict]:
-    """One row per metric: metric, kind, baseline, now, change, verdict, fail.
-    deterministic=False (a multi-threaded CPU device or a GPU): at points whose technique dropped
-    list entries (overflow), which entries survive depends on the order of atomics, so the
-    order-dependent counters get ORDER_TOL and their image errors ORDER_ERROR_FACTOR."""
+# -- comparing ------------------------------------------------------------------------------------------------
+def _overflowed(counters: dict) -> bool:
+    return any(k.endswith("_dropped") and v > 0 for k, v in counters.items())
+
+
+def compare(run: dict, tol: float = TIME_TOLERANCE, deterministic: bool = True) -> list[dict]:
+    """One row per metric: metric, kind, baseline, now, change, verdict, fail."""
+    base, cand = run["baseline"]["setup"]["points"], run["candidate"]["setup"]["points"]
     rows = []
-    for name in list(base) + [n for n in now if n not in base]:
-        b, n = base.get(name), now.get(name)
-        kind = (b or n)["kind"]
-        key, _, metric = name.partition(" :: ")
-        loose = (not deterministic and b is not None and n is not None and metric in ORDER_DEPENDENT
-                 and _overflowed(base, key))
-        row = {"metric": name, "kind": kind, "baseline": b["value"] if b else None,
-               "now": n["value"] if n else None, "change": "", "verdict": "ok", "fail": False}
-        if b is None:
-            row.update(verdict="new (not in baseline)")
-        elif n is None:
-            row.update(verdict="MISSING (not measured now)", fail=True)
-        elif kind == "counter":
-            bv, nv = int(b["value"]), int(n["value"])
-            if nv != bv:
+
+    def row(metric, kind, b, n, change="", verdict="ok", fail=False):
+        rows.append({"metric": metric, "kind": kind, "baseline": b, "now": n, "change": change,
+                     "verdict": verdict, "fail": fail})
+
+    for key in list(base) + [k for k in cand if k not in base]:
+        if key not in cand:
+            row(f"{key} :: *", "point", None, None, verdict="MISSING (not measured in the candidate)", fail=True)
+            continue
+        if key not in base:
+            row(f"{key} :: *", "point", None, None, verdict="new (not in the baseline)")
+            continue
+        bp, cp = base[key], cand[key]
+        loose = not deterministic and _overflowed(bp["counters"])
+        pr = paired_ratio(run["baseline"]["rounds"][key], run["candidate"]["rounds"][key])
+        verdict, fail = "ok", False
+        if pr["lo"] > tol and pr["cand_ms"] - pr["base_ms"] > TIME_SLACK_MS:
+            verdict, fail = f"SLOWER (interval above x{tol:g})", True
+        elif pr["hi"] < 1 / tol:
+            verdict = f"faster (interval below x{1 / tol:.3g})"
+        row(f"{key} :: time", "time", pr["base_ms"], pr["cand_ms"],
+            f"x{pr['ratio']:.3f} [{pr['lo']:.3f}, {pr['hi']:.3f}]", verdict, fail)
+        for k in list(bp["counters"]) + [k for k in cp["counters"] if k not in bp["counters"]]:
+            bv, nv = bp["counters"].get(k), cp["counters"].get(k)
+            if bv is None or nv is None:
+                row(f"{key} :: {k}", "counter", bv, nv, verdict="new" if bv is None else "MISSING", fail=nv is None)
+            elif nv != bv:
                 pct = f" ({(nv - bv) / bv * 100:+.1f}%)" if bv else ""
-                row["change"] = f"{nv - bv:+d}{pct}"
-                if loose and abs(nv - bv) <= ORDER_TOL * max(abs(bv), 1):
-                    row["verdict"] = f"ok (overflow: order-dependent, within {ORDER_TOL:.0%})"
+                if loose and k in ORDER_DEPENDENT and abs(nv - bv) <= ORDER_TOL * max(abs(bv), 1):
+                    row(f"{key} :: {k}", "counter", bv, nv, f"{nv - bv:+d}{pct}",
+                        f"ok (overflow: order-dependent, within {ORDER_TOL:.0%})")
                 else:
-                    row.update(verdict="CHANGED (counters must match exactly)", fail=True)
-        elif kind == "ratio":
-            c = n["value"] / b["value"] if b["value"] > 0 else math.inf
-            row["change"] = f"x{c:.3f}"
-            # the absolute slack, as a ratio: TIME_SLACK_MS in units of this run's yardstick
-            yard = n.get("yard_min_ms") or 0.0
-            slack = TIME_SLACK_MS / yard / b["value"] if yard > 0 and b["value"] > 0 else 0.0
-            if c > time_tol + slack:
-                row.update(verdict=f"SLOWER (> x{time_tol + slack:.3g})", fail=True)
-            elif c < 1 / time_tol:
-                row.update(verdict=f"faster (< x{1 / time_tol:.3g}; --update to lock it in)")
-        elif kind == "error":
-            d = n["value"] - b["value"]
-            row["change"] = f"{d:+.3g}"
-            if loose and n["value"] <= ORDER_ERROR_FACTOR * b["value"] + error_eps:
-                if d > error_eps + ERROR_REL * abs(b["value"]):
-                    row["verdict"] = f"ok (overflow: order-dependent, within x{ORDER_ERROR_FACTOR:g})"
-            elif d > error_eps + ERROR_REL * abs(b["value"]):
-                row.update(verdict="WORSE (image error grew)", fail=True)
-            elif d < -(error_eps + ERROR_REL * abs(b["value"])):
-                row.update(verdict="better")
-        rows.append(row)
+                    row(f"{key} :: {k}", "counter", bv, nv, f"{nv - bv:+d}{pct}",
+                        "CHANGED (counters must match exactly)", True)
+            else:
+                row(f"{key} :: {k}", "counter", bv, nv)
+        for k in bp["errors"]:
+            bv, nv = bp["errors"][k], cp["errors"].get(k)
+            if nv is None:
+                row(f"{key} :: {k}", "error", bv, None, verdict="MISSING", fail=True)
+                continue
+            d = nv - bv
+            limit = ERROR_EPS + ERROR_REL * abs(bv)
+            if d > limit and not (loose and nv <= ORDER_ERROR_FACTOR * bv + ERROR_EPS):
+                row(f"{key} :: {k}", "error", bv, nv, f"{d:+.3g}", "WORSE (image error grew)", True)
+            else:
+                row(f"{key} :: {k}", "error", bv, nv, f"{d:+.3g}" if d else "", "better" if d < -limit else "ok")
+    return rows
+
+
+def self_check(setup: dict) -> list[dict]:
+    """Without a baseline: every technique's true overlaps equal brute force's on its workload."""
+    rows = []
+    pts = setup["points"]
+    for key, p in pts.items():
+        q = p["point"]
+        for kind, tech_key in (("decal", "decal_technique"), ("light", "light_technique")):
+            if not q[f"{kind}s"] or q[tech_key] in ("brute-force", "none"):
+                continue
+            ref = [r for r in pts.values() if r["point"][tech_key] == "brute-force"
+                   and all(r["point"][k] == q[k] for k in ("resolution", f"{kind}s", "decal_size", "rotation_deg",
+                                                            "light_intensity", "blend", "falloff"))]
+            if not ref:
+                continue
+            bv, nv = ref[0]["counters"][f"{kind}_overlaps"], p["counters"][f"{kind}_overlaps"]
+            bad = nv != bv and not _overflowed(p["counters"])
+            rows.append({"metric": f"{key} :: {kind}_overlaps vs brute force", "kind": "counter", "baseline": bv,
+                         "now": nv, "change": f"{nv - bv:+d}" if nv != bv else "",
+                         "verdict": "CHANGED (true overlaps differ from brute force)" if bad else "ok", "fail": bad})
     return rows
 
 
@@ -312,15 +265,15 @@ def _fmt(v, kind) -> str:
         return "-"
     if kind == "counter":
         return f"{int(v):d}"
-    if kind == "ratio":
-        return f"{v:.4g}"
+    if kind == "time":
+        return f"{v:.4g} ms"
     return f"{v:.4g}"
 
 
 def format_table(rows: list[dict], verbose: bool = False) -> str:
-    """Ratio and error rows always; counter rows only when not ok (all of them with verbose)."""
-    shown = [r for r in rows if verbose or r["kind"] != "counter" or r["fail"] or r["verdict"] not in ("ok", "new (not in baseline)")]
-    hidden = [r for r in rows if r not in shown]
+    """Time and error rows always; counter rows only when not ok (every row with verbose)."""
+    shown = [r for r in rows if verbose or r["kind"] != "counter" or r["verdict"] != "ok"]
+    hidden = len(rows) - len(shown)
     head = ("metric", "baseline", "now", "change", "verdict")
     cells = [head] + [(r["metric"], _fmt(r["baseline"], r["kind"]), _fmt(r["now"], r["kind"]), r["change"],
                        r["verdict"]) for r in shown]
@@ -329,276 +282,182 @@ def format_table(rows: list[dict], verbose: bool = False) -> str:
              for c in cells]
     lines.insert(1, "  ".join("-" * x for x in w))
     if hidden:
-        lines.append(f"({len(hidden)} counter rows not shown (identical or new); --verbose shows them)")
+        lines.append(f"({hidden} counter rows identical; --verbose shows them)")
     return "\n".join(lines)
 
 
-# -- files ----------------------------------------------------------------------------------------------
-def _device_record(info) -> dict:
-    return {"name": info.name, "driver_name": info.driver_name, "driver_info": info.driver_info,
-            "api_version": info.api_version, "slug": device_slug(info)}
-
-
-def baseline_doc(info, matrix: str, m: dict, run: dict, threads: str | None = None) -> dict:
-    from harness.sweep import git_commit
-    return {"schema": SCHEMA, "device": _device_record(info), "lp_num_threads": threads,
-            "matrix": matrix, "matrix_spec": m,
-            "commit": git_commit(), "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "time_tolerance": TIME_TOLERANCE, "error_eps": ERROR_EPS,
-            "yardstick_ms": float(np.median([rp["yard_ms"] for rp in run["points"].values()])),
-            "elapsed_s": run["elapsed_s"], "metrics": flat_metrics(run)}
-
-
-def _commit_info() -> dict:
-    try:
-        from pytest_benchmark.utils import get_commit_info
-        return get_commit_info("decalbench")
-    except Exception:  # pytest-benchmark is a test extra; fall back to git
-        from harness.sweep import git_commit
-        c = git_commit()
-        return {"id": c.removesuffix("-dirty"), "dirty": c.endswith("-dirty"), "project": "decalbench",
-                "branch": "(unknown)", "time": None, "author_time": None}
-
-
-def _machine_info(info) -> dict:
-    try:
-        from pytest_benchmark.plugin import pytest_benchmark_generate_machine_info
-        mi = pytest_benchmark_generate_machine_info()
-    except Exception:
-        mi = {"node": platform.node(), "processor": platform.processor(), "machine": platform.machine(),
-              "python_implementation": platform.python_implementation(), "python_version": platform.python_version(),
-              "release": platform.release(), "system": platform.system(), "cpu": {}}
-    mi["vulkan_device"] = _device_record(info)
-    return mi
-
-
-def _stats(data_s: list[float]) -> dict:
-    try:
-        from pytest_benchmark.stats import Stats
-        s = Stats()
-        for v in data_s:
-            s.update(v)
-        out = s.as_dict()
-    except Exception:
-        a = np.asarray(data_s)
-        q1, q3 = np.percentile(a, [25, 75])
-        out = {"min": float(a.min()), "max": float(a.max()), "mean": float(a.mean()),
-               "stddev": float(a.std(ddof=1)) if len(a) > 1 else 0.0, "rounds": len(a),
-               "median": float(np.median(a)), "iqr": float(q3 - q1), "q1": float(q1), "q3": float(q3),
-               "iqr_outliers": 0, "stddev_outliers": 0, "outliers": "0;0", "ld15iqr": float(a.min()),
-               "hd15iqr": float(a.max()), "ops": float(1 / a.mean()), "total": float(a.sum())}
-    out["data"] = list(data_s)
-    out["iterations"] = 1
-    return out
-
-
-def benchmark_json(info, matrix: str, m: dict, run: dict) -> dict:
-    """pytest-benchmark's JSON layout (version, datetime, machine_info, commit_info, benchmarks
-    with stats in seconds): GPU frame time per point; ratios, counters, errors in extra_info."""
+# -- pytest-benchmark JSON -----------------------------------------------------------------------------------
+def benchmark_json(run: dict, matrix: str, m: dict, baseline_commit: str | None) -> dict:
+    """pytest-benchmark's layout (machine_info, commit_info, benchmarks with stats in seconds):
+    the candidate's GPU frame times per point; the baseline's, the ratio and its interval, the
+    counters and errors in extra_info. `pytest-benchmark compare FILE` reads it."""
+    import platform
     try:
         from pytest_benchmark import __version__ as pb_version
-    except Exception:
-        pb_version = "5.1.0"
+        from pytest_benchmark.plugin import pytest_benchmark_generate_machine_info
+        from pytest_benchmark.stats import Stats
+        from pytest_benchmark.utils import get_commit_info
+        machine, commit_info = pytest_benchmark_generate_machine_info(), get_commit_info("decalbench")
+    except ImportError:
+        raise RegressError("--json-out needs pytest-benchmark (pip install -e .[test]); or pass --json-out ''")
+    machine.setdefault("node", platform.node())
+    cand = run["candidate"]
+    machine["vulkan_device"] = cand["setup"]["device"]
     options = {"disable_gc": False, "timer": "vulkan_timestamp", "min_rounds": m["rounds"] * m["frames"],
                "max_time": 0.0, "min_time": 0.0, "warmup": bool(m["warmup"])}
     benches = []
-    yard_all = []
-    for key, rp in run["points"].items():
-        yard_all += [y for rr in rp["rounds"] for y in rr["yard_ms"]]
+    for key, rounds in cand["rounds"].items():
+        s = Stats()
+        data = [v / 1e3 for r in rounds for v in r]
+        for v in data:
+            s.update(v)
+        stats = dict(s.as_dict(), data=data, iterations=1)
+        extra = {"counters": cand["setup"]["points"][key]["counters"],
+                 "errors": cand["setup"]["points"][key]["errors"], "baseline_commit": baseline_commit}
+        if "baseline" in run and key in run["baseline"]["rounds"]:
+            extra.update(paired_ratio(run["baseline"]["rounds"][key], rounds))
         name = f"regress[{key}]"
-        benches.append({
-            "group": f"regress-{matrix}", "name": name, "fullname": f"harness/regress.py::{name}",
-            "params": None, "param": key, "options": options,
-            "extra_info": {"ratio": rp["ratio"], "ratio_median": rp["ratio_median"], "ratio_rounds": rp["ratio_rounds"],
-                           "yardstick_ms": rp["yard_ms"], "yardstick_min_ms": rp["yard_min_ms"],
-                           "pass_median_ms": rp["pass_ms"], "counters": rp["counters"], "errors": rp["errors"],
-                           "device": info.name, "driver": f"{info.driver_name} {info.driver_info}",
-                           "point": rp["point"]},
-            "stats": _stats([v / 1e3 for v in rp["samples_ms"]])})
-    benches.append({"group": f"regress-{matrix}", "name": "regress[yardstick]",
-                    "fullname": "harness/regress.py::regress[yardstick]", "params": None, "param": "yardstick",
-                    "options": options, "extra_info": {"iters": m["yard_iters"], "invocations": YARD_INVOCATIONS},
-                    "stats": _stats([v / 1e3 for v in yard_all])})
-    return {"machine_info": _machine_info(info), "commit_info": _commit_info(), "benchmarks": benches,
+        benches.append({"group": f"regress-{matrix}", "name": name, "fullname": f"harness/regress.py::{name}",
+                        "params": None, "param": key, "options": options, "extra_info": extra, "stats": stats})
+    return {"machine_info": machine, "commit_info": commit_info, "benchmarks": benches,
             "datetime": _dt.datetime.now(_dt.timezone.utc).isoformat(), "version": pb_version}
 
 
-# -- the command ---------------------------------------------------------------------------------
-def _parse_params(items: list[str]) -> dict:
-    try:
-        from harness.run import parse_params
-        return parse_params(items)
-    except ValueError as exc:
-        raise RegressError(str(exc)) from None
+# -- the command ---------------------------------------------------------------------------------------------
+def _candidate_tree(rev: str | None) -> tuple[Path, str]:
+    if rev is None:
+        from harness.sweep import git_commit
+        return ROOT, f"this checkout ({git_commit()[:12]})"
+    commit = resolve(rev)
+    if commit is None:
+        raise RegressError(f"--candidate {rev}: no such commit in this clone")
+    return tree_of(commit), f"{rev} ({commit[:12]})"
 
 
-def _context(device: str | None):
-    """The gate's own context. On lavapipe it runs single-threaded (LP_NUM_THREADS=1 unless the
-    caller set it): with its default of one thread per core, a frame waits for its slowest thread,
-    so any other process on the 2-core machine halved the speed of some frames (ratios spread x2-3
-    between runs, against x1.1 single-threaded), and cluster overflow made some counters depend on
-    the atomic order of two threads. The variable is read when the device is created and put back
-    afterwards, so later contexts of the same process are unaffected."""
-    from harness import gpu
-    import os
-    old = os.environ.get("LP_NUM_THREADS")
-    if old is None:
-        os.environ["LP_NUM_THREADS"] = "1"
+def _run(base_commit: str, cand_tree: Path, m: dict, params: dict, device, log=print) -> dict:
+    sides = {}
     try:
-        ctx = gpu.Context(device=device)
+        sides["baseline"] = Side("baseline", tree_of(base_commit))
+        sides["candidate"] = Side("candidate", cand_tree)
+        return measure(sides, m, params, device, log)
     finally:
-        if old is None:
-            os.environ.pop("LP_NUM_THREADS", None)
-    ctx.regress_threads = old if old is not None else "1"
-    return ctx
+        for s in sides.values():
+            s.close()
 
 
-def _threads(ctx) -> str | None:
-    """LP_NUM_THREADS of the context on a CPU device (None: a real GPU, or a context from outside)."""
-    if ctx.info.device_type != "cpu":
-        return None
-    return getattr(ctx, "regress_threads", "default")
+def _report(rows: list[dict], verbose: bool, tol: float) -> int:
+    print()
+    print(format_table(rows, verbose=verbose))
+    bad = [r for r in rows if r["fail"]]
+    if bad:
+        print(f"\nREGRESSION: {len(bad)} metric(s) failed:")
+        for r in bad:
+            print(f"  {r['metric']}: {_fmt(r['baseline'], r['kind'])} -> {_fmt(r['now'], r['kind'])} "
+                  f"{r['change']} {r['verdict']}")
+        print("if the change is deliberate: `decalbench regress --update` and commit results/baselines/regress.json")
+        return 1
+    print(f"\nregress: OK ({len(rows)} metrics; no time interval above x{tol:g}, counters identical, "
+          "image error not grown)")
+    return 0
 
 
-def cmd_regress(a, ctx=None) -> int:
-    from harness import gpu
+def cmd_regress(a) -> int:
+    from harness.run import parse_params
     matrix = "quick" if a.quick else "full"
     m = dict(MATRICES[matrix])
     for k in ("rounds", "frames"):
-        if getattr(a, k) is not None:
-            if getattr(a, k) < 1:
-                raise RegressError(f"--{k} {getattr(a, k)}: must be >= 1")
-            m[k] = getattr(a, k)
-    params = _parse_params(a.param)
-    tol = a.time_tolerance if a.time_tolerance is not None else TIME_TOLERANCE
+        v = getattr(a, k)
+        if v is not None:
+            if v < (2 if k == "rounds" else 1):
+                raise RegressError(f"--{k} {v}: must be >= {2 if k == 'rounds' else 1}")
+            m[k] = v
+    params = parse_params(a.param)
+    tol = TIME_TOLERANCE if a.time_tolerance is None else a.time_tolerance
     if tol <= 1:
-        raise RegressError(f"--time-tolerance {tol}: must be > 1 (a factor, e.g. 1.25)")
-    own = ctx is None
-    if own:
-        ctx = _context(a.device)
-    try:
-        info = ctx.info
-        path = Path(a.baseline) if a.baseline else default_baseline(info, matrix)
-        old = None
-        if path.exists():
-            try:
-                old = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
-                raise RegressError(f"{path}: not valid JSON ({exc}); rewrite it with `decalbench regress --update`")
-            if not a.update:
-                if old.get("schema") != SCHEMA:
-                    raise RegressError(f"{path}: baseline schema {old.get('schema')!r}, expected {SCHEMA}; "
-                                       "rewrite it with `decalbench regress --update`")
-                if old.get("matrix") != matrix:
-                    raise RegressError(f"{path}: written for matrix {old.get('matrix')!r}, this run is {matrix!r}")
-                if old.get("device", {}).get("slug") != device_slug(info):
-                    print(f"warning: {path} was written on {old.get('device', {}).get('slug')!r}, this device is "
-                          f"{device_slug(info)!r}")
-        elif not a.update:
-            print(f"decalbench regress: no baseline for this device ({info.name}; {info.driver_name} "
-                  f"{info.driver_info}): {path} does not exist.")
-            print("hint: run `decalbench regress --update` on this machine to create it, then commit it.")
-            return 0
-        print(f"decalbench regress ({matrix} matrix) on {info.name} ({info.driver_info}); baseline {path}"
-              f"{' [update]' if a.update else ''}")
-        if params:
-            print(f"  injected technique parameters: "
-                  f"{', '.join(f'{k}/{t}.{p}={v!r}' for (k, t), d in params.items() for p, v in d.items())}")
-        threads = _threads(ctx)
-        if threads is not None:
-            print(f"  lavapipe threads: LP_NUM_THREADS={threads}")
-        if old and not a.update and old.get("lp_num_threads") != threads:
-            print(f"warning: the baseline was measured with LP_NUM_THREADS={old.get('lp_num_threads')}, this run "
-                  f"with {threads}: time ratios are not comparable")
-        run = measure(ctx, m, params)
-        if ctx.validation and ctx.validation_errors:
-            print("decalbench regress: validation errors:\n  " + "\n  ".join(ctx.validation_errors[:5]))
-            return 2
-        doc = baseline_doc(info, matrix, m, run, threads)
-        n_pts = len(run["points"])
-        print(f"  {n_pts} points x {m['rounds']} rounds x {m['frames']} frames in {run['elapsed_s']:.1f} s "
-              f"(setup {run['setup_s']:.1f} s); yardstick {doc['yardstick_ms']:.2f} ms")
-        if a.json_out:
-            out = Path(a.json_out)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(benchmark_json(info, matrix, m, run), indent=1, default=float))
-            print(f"  wrote {out} (pytest-benchmark JSON)")
-        rows = compare(old["metrics"], doc["metrics"], tol, deterministic=threads == "1") if old else []
-        slow = [r["metric"].split(" :: ")[0] for r in rows if r["fail"] and r["kind"] == "ratio"]
-        if slow and not a.update and not a.no_confirm:
-            # A contention burst can slow every frame of a point in one pass (measured: x1.4 once in
-            # ~10 runs); a real slowdown persists. Re-measure only those points,
-            # three times the rounds, and keep the faster ratio of the two measurements (the minimum estimator again).
-            print(f"  {len(slow)} time ratio(s) over tolerance; re-measuring those points to confirm")
-            m2 = dict(m, rounds=3 * m["rounds"])
-            run2 = measure(ctx, m2, params, only=set(slow))
-            for key, rp in run2["points"].items():
-                name = f"{key} :: time/yardstick"
-                first = doc["metrics"][name]
-                second = flat_metrics(run2)[name]
-                best = min(first, second, key=lambda x: x["value"])
-                doc["metrics"][name] = dict(best, first=first["value"], confirm=second["value"])
-            rows = compare(old["metrics"], doc["metrics"], tol, deterministic=threads == "1")
-            for r in rows:
-                if r["kind"] == "ratio" and r["metric"].split(" :: ")[0] in slow:
-                    r["verdict"] += " [confirmed]" if r["fail"] else " [not confirmed on re-measure]"
-        if a.update:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(doc, indent=1, default=float) + "\n")
-            if old:
-                changed = [r for r in rows if r["verdict"] != "ok"]
-                print(f"\nchanges against the previous baseline ({len(changed)} of {len(rows)} metrics):")
-                print(format_table(rows if a.verbose else changed, verbose=True) if changed or a.verbose
-                      else "  none beyond tolerance")
-            else:
-                print(f"\nnew baseline: {len(doc['metrics'])} metrics")
-                print(format_table(compare({}, doc["metrics"]), verbose=a.verbose))
-            print(f"\nwrote baseline {path}")
-            return 0
-        print()
-        print(format_table(rows, verbose=a.verbose))
-        bad = [r for r in rows if r["fail"]]
-        if bad:
-            print(f"\nREGRESSION: {len(bad)} metric(s) failed:")
-            for r in bad:
-                print(f"  {r['metric']}: {_fmt(r['baseline'], r['kind'])} -> {_fmt(r['now'], r['kind'])} "
-                      f"{r['change']} {r['verdict']}")
-            print("if the change is deliberate: `decalbench regress --update` and commit the baseline")
-            return 1
-        print(f"\nregress: OK ({len(rows)} metrics; time ratios within x{tol:g}, counters identical, "
-              f"image error not grown)")
+        raise RegressError(f"--time-tolerance {tol}: must be > 1 (a factor, e.g. 1.1)")
+    path = Path(a.baseline) if a.baseline else BASELINE_FILE
+    if a.compare:
+        base_rev = a.compare
+    else:
+        doc = read_baseline(path)
+        base_rev = doc["commit"]
+    base_commit = resolve(base_rev)
+    cand_tree, cand_label = _candidate_tree(a.candidate)
+    if a.update:
+        head = resolve("HEAD")
+        if head is None:
+            raise RegressError("--update: this checkout has no commit (HEAD) to make the baseline")
+        if base_commit and base_commit != head:
+            print(f"decalbench regress --update: {base_commit[:12]} -> {head[:12]}; what changed:")
+            run = _run(base_commit, tree_of(head), m, {}, a.device)
+            changed = [r for r in compare(run, tol) if r["verdict"] != "ok"]
+            print(format_table(changed, verbose=True) if changed else "  nothing beyond the tolerances")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        subject = _git("log", "-1", "--format=%s", head).stdout.strip()
+        path.write_text(json.dumps({"commit": head, "subject": subject,
+                                    "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")},
+                                   indent=1) + "\n")
+        print(f"wrote {path}: baseline commit {head[:12]} ({subject}); commit this file")
         return 0
-    finally:
-        if own:
-            ctx.release()
+    print(f"decalbench regress ({matrix} matrix): baseline {base_rev[:12]} vs candidate {cand_label}")
+    if params:
+        print("  injected into the candidate: "
+              + ", ".join(f"{k}/{t}.{p}={v!r}" for (k, t), d in params.items() for p, v in d.items()))
+    if base_commit is None:
+        print(f"  the baseline commit {base_rev[:12]} is not in this clone (a shallow clone?): times, counters and "
+              "errors cannot be compared with it. `git fetch --unshallow` brings it. Checking instead what needs "
+              "no baseline: true overlaps of every technique against brute force.")
+        side = Side("candidate", cand_tree)
+        try:
+            setup = side.ask(cmd="setup", matrix=m, params=[[k, t, d] for (k, t), d in params.items()],
+                             device=a.device)
+        finally:
+            side.close()
+        return _report(self_check(setup), a.verbose, tol)
+    run = _run(base_commit, cand_tree, m, params, a.device)
+    dev = run["candidate"]["setup"]["device"]
+    print(f"  device {dev['name']} ({dev['driver_info']})"
+          + (f"; LP_NUM_THREADS={dev['lp_num_threads']}" if dev["device_type"] == "cpu" else ""))
+    for note in run["candidate"]["setup"]["notes"]:
+        print(f"  note: {note}")
+    deterministic = dev["device_type"] == "cpu" and dev["lp_num_threads"] == "1"
+    rows = compare(run, tol, deterministic)
+    if a.json_out:
+        out = Path(a.json_out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(benchmark_json(run, matrix, m, base_commit), indent=1, default=float))
+        print(f"  wrote {out} (pytest-benchmark JSON)")
+    return _report(rows, a.verbose, tol)
 
 
 def add_cli(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("regress", help="CI performance regression gate against this device's baseline")
+    p = subparsers.add_parser("regress", help="CI performance regression gate: this checkout against the "
+                                              "baseline commit, A/B on this machine")
     p.add_argument("--baseline", default=None,
-                   help="baseline JSON (default results/baselines/<device-slug>.json)")
-    p.add_argument("--update", action="store_true", help="(re)write the baseline from this run; prints what changed")
+                   help=f"file naming the baseline commit (default {BASELINE_FILE.relative_to(ROOT)})")
+    p.add_argument("--update", action="store_true",
+                   help="make HEAD the baseline commit; prints what changed against the old one")
+    p.add_argument("--compare", default=None, metavar="REV",
+                   help="measure commit REV as the baseline instead of the committed one")
+    p.add_argument("--candidate", default=None, metavar="REV",
+                   help="measure commit REV as the candidate instead of this checkout")
     p.add_argument("--json-out", default="out/regress-benchmark.json",
-                   help="pytest-benchmark-compatible JSON of this run ('' for none)")
+                   help="pytest-benchmark JSON of the candidate ('' for none)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--quick", action="store_true", help="the reduced matrix (the gate's own tests)")
     p.add_argument("--rounds", type=int, default=None, help="override the matrix's interleaved rounds")
     p.add_argument("--frames", type=int, default=None, help="override the measured frames per point and round")
     p.add_argument("--time-tolerance", type=float, default=None,
-                   help=f"allowed growth factor of a time ratio (default {TIME_TOLERANCE})")
+                   help=f"fail when a ratio's whole interval is above this factor (default {TIME_TOLERANCE})")
     p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
-                   help="technique parameter for this run (e.g. decals.ray-query.aabb_scale=2): what-if checks")
-    p.add_argument("--no-confirm", action="store_true",
-                   help="fail on the first measurement (default: re-measure points over tolerance once)")
+                   help="technique parameter injected into the candidate (what-if checks)")
     p.add_argument("-v", "--verbose", action="store_true", help="print every metric")
     p.set_defaults(fn=cmd_regress)
     return p
 
 
-def main(argv=None, ctx=None) -> int:
-    """`decalbench regress ...` on its own (tests pass a shared Context as ctx)."""
-    from harness import gpu
-    from harness.scene import SceneError
+def main(argv=None) -> int:
+    """`decalbench regress ...` on its own."""
     parser = argparse.ArgumentParser(prog="decalbench")
     sub = parser.add_subparsers(dest="command", required=True)
     add_cli(sub)
@@ -607,8 +466,8 @@ def main(argv=None, ctx=None) -> int:
         argv = ["regress", *argv]
     a = parser.parse_args(argv)
     try:
-        return cmd_regress(a, ctx=ctx)
-    except (SceneError, gpu.GpuError, ValueError) as exc:
+        return cmd_regress(a)
+    except ValueError as exc:
         print(f"decalbench regress: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,196 @@
+"""One side of the A/B regression gate: measures the gate's matrix with the code of the tree
+it is imported from. `decalbench regress` starts one worker in the baseline commit's tree and
+one in the candidate's (`python -m harness.regress_worker`, PYTHONPATH = that tree) and drives
+both over stdin/stdout, one JSON object a line, so the two trees never share a process and
+their rounds can be interleaved:
+
+  {"cmd": "setup", "matrix": {...}, "params": [[kind, technique, {key: value}], ...]}
+      -> {"points": {key: {"point", "counters", "errors"}}, "notes": [...], "device": {...},
+          "setup_s": s}   counters and image errors from one untimed render per point; every
+                          point's renderer is built and kept for the timing requests
+  {"cmd": "time", "key": KEY, "warmup": n, "frames": n}
+      -> {"frame_ms": [...], "pass_ms": {pass: [...]}}    GPU timestamps, counters off
+  {"cmd": "quit"}
+Errors come back as {"error": "..."}; validation errors as {"validation": [...]}.
+
+This protocol is the contract between trees: a baseline commit measures itself with its own
+worker, so changing the worker changes what both sides of later comparisons measure.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import astuple
+
+# The matrices. "full" is the CI gate; "quick" is a reduced one for the gate's own tests.
+MATRICES = {
+    "full": {
+        "resolution": "160x90", "decal_size": 0.5, "decal_counts": [100, 1000], "light_counts": [100, 1000],
+        "rotations": [0.0], "as_rotations": [0.0, 45.0], "blend": "ordered", "falloff": "windowed",
+        "decal_techniques": None, "light_techniques": None,   # None: every registered one that runs here
+        "rounds": 10, "frames": 3, "warmup": 1,
+    },
+    "quick": {
+        "resolution": "96x64", "decal_size": 0.5, "decal_counts": [100], "light_counts": [],
+        "rotations": [0.0], "as_rotations": [0.0], "blend": "ordered", "falloff": "windowed",
+        "decal_techniques": ["brute-force", "ray-query"], "light_techniques": [],
+        "rounds": 10, "frames": 3, "warmup": 1,
+    },
+}
+
+
+def _point(**kw) -> dict:
+    from harness.sweep import AXES, point_id
+    p = {k: AXES[k][1] for k in AXES}
+    p.update({k: v for k, v in kw.items() if k in AXES})
+    p["decal_params"] = dict(kw.get("decal_params") or {})
+    p["light_params"] = dict(kw.get("light_params") or {})
+    p["point_id"] = point_id(p)
+    return p
+
+
+def point_key(p: dict) -> str:
+    """The stable name of a point (independent of injected technique parameters)."""
+    if p["decals"]:
+        rot = f" rot{p['rotation_deg']:g}" if p["rotation_deg"] else ""
+        return f"decals/{p['decal_technique']}/{p['blend']} {p['decals']}@{p['decal_size']:g}{rot}"
+    if p["lights"]:
+        return f"lights/{p['light_technique']}/{p['falloff']} {p['lights']}"
+    return "frame/empty"
+
+
+def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict], list[str]]:
+    """(points that run here, notes on registered techniques that cannot)."""
+    import techniques
+    from harness.sweep import why_not
+    params = params or {}
+    res = m["resolution"]
+    pts = [_point(resolution=res, decal_technique="none", light_technique="none")]
+    notes = []
+    for kind in ("decals", "lights"):
+        names = m[f"{kind[:-1]}_techniques"]
+        names = [n for n in techniques.names(kind) if n != "none"] if names is None else names
+        for name in names:
+            cls = techniques.get(kind, name)
+            reason = cls.why_not(info)
+            if reason:
+                notes.append(f"{kind}/{name}: cannot run here ({reason})")
+                continue
+            if kind == "decals":
+                is_as = "acceleration_structure" in cls.requires
+                for rot in (m["as_rotations"] if is_as else m["rotations"]):
+                    for n in m["decal_counts"]:
+                        pts.append(_point(resolution=res, decals=n, decal_size=m["decal_size"],
+                                          rotation_deg=rot or None, decal_technique=name, light_technique="none",
+                                          blend=m["blend"], decal_params=params.get(("decals", name))))
+            else:
+                for n in m["light_counts"]:
+                    pts.append(_point(resolution=res, lights=n, decal_technique="none", light_technique=name,
+                                      falloff=m["falloff"], light_params=params.get(("lights", name))))
+    runnable = []
+    for p in pts:
+        reason = why_not(p, info, {"max_work": None})
+        if reason:
+            notes.append(f"{point_key(p)}: {reason}")
+        else:
+            runnable.append(p)
+    return runnable, notes
+
+
+ERROR_KEYS = ("rmse", "max_abs", "rmse_vs_exact")
+
+
+class Worker:
+    def __init__(self):
+        self.ctx = None
+        self.renderers: dict = {}
+
+    def setup(self, matrix: dict, params: list, device: str | None = None) -> dict:
+        from harness import gpu
+        from harness.run import build_scene
+        from harness.sweep import _frame_config, _Refs, measure_point_metrics, scene_spec
+        from techniques.frame import FrameConfig, Renderer
+        t0 = time.perf_counter()
+        self.ctx = ctx = gpu.Context(device=device)
+        info = ctx.info
+        injected = {(k, t): d for k, t, d in params}
+        points, notes = matrix_points(matrix, info, injected)
+        scenes: dict = {}
+        refs = _Refs(size=16)
+        proto = {"counters": True, "error": True, "max_reference_work": float("inf")}
+        out = {}
+        for p in points:
+            key = point_key(p)
+            skey = astuple(scene_spec(p))
+            if skey not in scenes:
+                scenes[skey] = build_scene(scene_spec(p))
+            metrics = measure_point_metrics(ctx, scenes[skey], p, proto, refs, skey)
+            counters = {k: int(v) for k, v in metrics.items() if isinstance(v, int) and not isinstance(v, bool)}
+            errors = {k: float(metrics[k]) for k in ERROR_KEYS if k in metrics}
+            out[key] = {"point": {k: v for k, v in p.items() if k != "point_id"}, "counters": counters,
+                        "errors": errors}
+            self.renderers[key] = Renderer(ctx, scenes[skey], FrameConfig(**_frame_config(p, counters=False)))
+        device_rec = {"name": info.name, "driver_name": info.driver_name, "driver_info": info.driver_info,
+                      "api_version": info.api_version, "device_type": info.device_type,
+                      "lp_num_threads": os.environ.get("LP_NUM_THREADS")}
+        return {"points": out, "notes": notes, "device": device_rec,
+                "setup_s": round(time.perf_counter() - t0, 3)}
+
+    def time(self, key: str, warmup: int, frames: int) -> dict:
+        r = self.renderers[key]
+        if warmup:
+            r.render(warmup)
+        samples = r.render(frames)
+        passes: dict = {}
+        for f in samples:
+            for k, v in f.items():
+                passes.setdefault(k, []).append(v)
+        return {"frame_ms": passes.pop("frame/total"), "pass_ms": passes}
+
+    def close(self):
+        for r in self.renderers.values():
+            r.release()
+        self.renderers = {}
+        if self.ctx is not None:
+            self.ctx.release()
+            self.ctx = None
+
+
+def main() -> int:
+    # Replies go to the real stdout; anything the code under test prints goes to stderr.
+    reply_to = os.fdopen(os.dup(sys.stdout.fileno()), "w")
+    sys.stdout = sys.stderr
+    w = Worker()
+
+    def reply(obj):
+        reply_to.write(json.dumps(obj, default=float) + "\n")
+        reply_to.flush()
+
+    try:
+        for line in sys.stdin:
+            req = json.loads(line)
+            cmd = req.get("cmd")
+            if cmd == "quit":
+                break
+            try:
+                if cmd == "setup":
+                    res = w.setup(req["matrix"], req.get("params", []), req.get("device"))
+                elif cmd == "time":
+                    res = w.time(req["key"], int(req["warmup"]), int(req["frames"]))
+                else:
+                    res = {"error": f"unknown command {cmd!r}"}
+                if w.ctx is not None and w.ctx.validation_errors:
+                    res = {"validation": list(w.ctx.validation_errors[:5])}
+                    w.ctx.validation_errors.clear()
+            except Exception as exc:  # reported to the controller, which names the tree
+                res = {"error": f"{type(exc).__name__}: {exc}"}
+            reply(res)
+    finally:
+        w.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -254,7 +254,7 @@ def self_check(setup: dict) -> list[dict]:
                 continue
             bv, nv = ref[0]["counters"][f"{kind}_overlaps"], p["counters"][f"{kind}_overlaps"]
             bad = nv != bv and not _overflowed(p["counters"])
-            rows.append({"metric": f"{key} :: {kind}_overlaps vs brute force", "kind": "counter", "baseline": bv,
+            rows.append({"metric": f"{key} :: {kind}_overlaps vs brute force", "kind": "check", "baseline": bv,
                          "now": nv, "change": f"{nv - bv:+d}" if nv != bv else "",
                          "verdict": "CHANGED (true overlaps differ from brute force)" if bad else "ok", "fail": bad})
     return rows
@@ -263,7 +263,7 @@ def self_check(setup: dict) -> list[dict]:
 def _fmt(v, kind) -> str:
     if v is None:
         return "-"
-    if kind == "counter":
+    if kind in ("counter", "check"):
         return f"{int(v):d}"
     if kind == "time":
         return f"{v:.4g} ms"
@@ -378,9 +378,10 @@ def cmd_regress(a) -> int:
     path = Path(a.baseline) if a.baseline else BASELINE_FILE
     if a.compare:
         base_rev = a.compare
+    elif a.update and not path.exists():
+        base_rev = "HEAD"  # the first baseline: nothing to compare it with
     else:
-        doc = read_baseline(path)
-        base_rev = doc["commit"]
+        base_rev = read_baseline(path)["commit"]
     base_commit = resolve(base_rev)
     cand_tree, cand_label = _candidate_tree(a.candidate)
     if a.update:

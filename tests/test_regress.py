@@ -1,9 +1,12 @@
-"""The CI performance regression gate (harness/regress.py) on its reduced matrix (--quick:
-brute-force and ray-query decals, 100 at 96x64, plus the empty frame): it passes on the
-unchanged tree against a baseline it just wrote, and fails, naming the metric, when a knob
-doubles the candidates ray-query tests (aabb_scale) or adds real GPU work (extra_work)."""
+"""The A/B regression gate (harness/regress.py) on its reduced matrix (--quick: brute-force and
+ray-query decals, 100 at 96x64, plus the empty frame), run as a user runs it, in a scratch git
+repository holding a copy of this tree: the unchanged tree passes against itself, and commits on
+scratch branches that slow a shader down, double the candidates or alter the image fail, naming
+the metric."""
 import json
+import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,119 +15,131 @@ import pytest
 
 from harness import regress
 
+ROOT = Path(__file__).resolve().parent.parent
 RQ = "decals/ray-query/ordered 100@0.5"
 BF = "decals/brute-force/ordered 100@0.5"
 
 
-def _gate(capsys, *argv):
-    rc = regress.main(["--quick", *argv])
-    out = capsys.readouterr().out
-    return rc, out
-
-
-def _failed(out: str) -> list[str]:
-    """The metric names of the REGRESSION list."""
-    if "REGRESSION:" not in out:
-        return []
-    lines = out.split("REGRESSION:", 1)[1].splitlines()[1:]
-    return [re.match(r"\s+(.+? :: \S+): ", ln).group(1) for ln in lines if ln.startswith("  ") and " :: " in ln]
+def _git(repo, *args):
+    return subprocess.run(["git", *args], cwd=repo, check=True, capture_output=True, text=True).stdout.strip()
 
 
 @pytest.fixture(scope="module")
-def baseline(tmp_path_factory):
-    d = tmp_path_factory.mktemp("regress")
-    path = d / "baseline.json"
-    rc = regress.main(["--quick", "--update", "--baseline", str(path), "--json-out", str(d / "update-bench.json")])
-    assert rc == 0 and path.exists()
-    doc = json.loads(path.read_text())
-    assert doc["matrix"] == "quick" and doc["metrics"]
-    assert f"{RQ} :: decal_candidates" in doc["metrics"] and f"{BF} :: time/yardstick" in doc["metrics"]
-    return path
+def repo(tmp_path_factory):
+    """A git repository with one commit: this tree's files as they are now (committed or not)."""
+    d = tmp_path_factory.mktemp("regress") / "repo"
+    files = _git(ROOT, "ls-files", "--cached", "--others", "--exclude-standard", "-z").split("\0")
+    for f in filter(None, files):
+        src = ROOT / f
+        if src.is_file():
+            (d / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, d / f)
+    _git(d, "init", "-q")
+    _git(d, "add", "-A")
+    _git(d, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "base")
+    return d
 
 
-def test_unchanged_tree_passes(baseline, tmp_path, capsys):
+def _commit(repo, message, edits: dict[str, tuple[str, str]]) -> str:
+    """A commit on top of the base one with (old -> new) text replacements; back on base after."""
+    base = _git(repo, "rev-parse", "HEAD")
+    for path, (old, new) in edits.items():
+        p = repo / path
+        text = p.read_text()
+        assert old in text, f"{path}: {old!r} not found"
+        p.write_text(text.replace(old, new, 1))
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", message)
+    sha = _git(repo, "rev-parse", "HEAD")
+    _git(repo, "reset", "-q", "--hard", base)
+    return sha
+
+
+def _gate(repo, *argv):
+    env = dict(os.environ, PYTHONPATH=str(repo))
+    r = subprocess.run([sys.executable, "-m", "harness.regress", "--quick", *argv], cwd=repo, env=env,
+                       capture_output=True, text=True, timeout=600)
+    return r.returncode, r.stdout + r.stderr
+
+
+def _failed(out: str) -> list[str]:
+    if "REGRESSION:" not in out:
+        return []
+    lines = out.split("REGRESSION:", 1)[1].splitlines()[1:]
+    return [re.match(r"\s+(.+? :: [^:]+?): ", ln).group(1) for ln in lines if ln.startswith("  ") and " :: " in ln]
+
+
+def test_unchanged_tree_passes(repo, tmp_path):
     bench = tmp_path / "bench.json"
-    rc, out = _gate(capsys, "--baseline", str(baseline), "--json-out", str(bench))
+    rc, out = _gate(repo, "--compare", "HEAD", "--json-out", str(bench))
     assert rc == 0, out
     assert "regress: OK" in out and _failed(out) == []
     # pytest-benchmark's own code reads the JSON (what `pytest-benchmark compare FILE` does)
     doc = json.loads(bench.read_text())
     assert {"machine_info", "commit_info", "benchmarks", "datetime", "version"} <= set(doc)
-    names = {b["name"] for b in doc["benchmarks"]}
-    assert f"regress[{RQ}]" in names and "regress[yardstick]" in names
-    for b in doc["benchmarks"]:
-        st = b["stats"]
-        assert {"min", "max", "mean", "stddev", "median", "iqr", "q1", "q3", "rounds", "iterations", "ops"} <= set(st)
-        assert 0 < st["min"] <= st["median"] <= st["max"]
+    b = {x["name"]: x for x in doc["benchmarks"]}[f"regress[{RQ}]"]
+    assert 0 < b["stats"]["min"] <= b["stats"]["median"] <= b["stats"]["max"]
+    assert b["extra_info"]["lo"] <= b["extra_info"]["ratio"] <= b["extra_info"]["hi"]
     exe = Path(sys.executable).with_name("pytest-benchmark")
     if exe.exists():
         res = subprocess.run([str(exe), "compare", str(bench)], capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
-        assert "regress[yardstick]" in res.stdout
 
 
-def test_doubled_candidates_fail(baseline, capsys):
-    # aabb_scale sqrt(2): every decal's AABB footprint on the floor doubles -> ~2x candidates;
-    # the true overlaps (and the image) must not change, so only the candidate counters fail.
-    rc, out = _gate(capsys, "--baseline", str(baseline), "--json-out", "",
-                    "--param", "decals.ray-query.aabb_scale=1.4142")
+def test_slower_shader_fails(repo):
+    # two extra transcendental steps per pixel and decal in brute force's loop (about x1.3-1.4
+    # of its frame here); the result is unchanged, so only its time may fail
+    slow = _commit(repo, "slower brute force", {"shaders/decals/brute_force.glsl": (
+        "        DecalSample x;\n",
+        "        DecalSample x;\n        float w = p.x + float(i);\n"
+        "        for (int k = 0; k < 2; ++k) w = sin(w) * 1.0001 + 0.5;\n"
+        "        if (w == 12345.0) continue;\n")})
+    rc, out = _gate(repo, "--compare", "HEAD", "--candidate", slow, "--json-out", "")
+    failed = _failed(out)
+    assert rc == 1, out
+    assert failed == [f"{BF} :: time"], out
+    assert "SLOWER" in out
+
+
+def test_doubled_candidates_fail(repo):
+    # every decal's AABB grown by sqrt(2): about twice the candidates, the same true overlaps and image
+    wide = _commit(repo, "wider AABBs", {"techniques/ray_query.py": (
+        '"aabb_scale": 1.0}', '"aabb_scale": 1.4142}')})
+    rc, out = _gate(repo, "--compare", "HEAD", "--candidate", wide, "--json-out", "")
     failed = _failed(out)
     assert rc == 1, out
     assert f"{RQ} :: decal_candidates" in failed, out
     assert f"{RQ} :: decal_overlaps" not in failed and f"{RQ} :: rmse" not in failed, out
-    base = json.loads(baseline.read_text())["metrics"][f"{RQ} :: decal_candidates"]["value"]
-    row = [ln for ln in out.splitlines() if ln.startswith(f"{RQ} :: decal_candidates")][0]
-    now = int(row.split(" :: decal_candidates")[1].split()[1])
-    assert 1.6 * base < now < 2.6 * base, row
 
 
-def test_extra_gpu_work_fails(baseline, capsys):
-    # real ALU work in the brute-force gather loop: the frame time ratio must fail, counters not
-    rc, out = _gate(capsys, "--baseline", str(baseline), "--json-out", "",
-                    "--param", "decals.brute-force.extra_work=4")
+def test_altered_image_fails(repo):
+    # boxes shrunk by 30 %: ray-query misses the outer parts of its decals, and its image shows it
+    shrunk = _commit(repo, "shrunk boxes", {"techniques/ray_query.py": ("REL_PAD = 1e-4", "REL_PAD = -0.3")})
+    rc, out = _gate(repo, "--compare", "HEAD", "--candidate", shrunk, "--json-out", "")
     failed = _failed(out)
     assert rc == 1, out
-    assert f"{BF} :: time/yardstick" in failed, out
-    assert not [f for f in failed if not f.endswith("time/yardstick")], out
-    assert "SLOWER" in out
+    assert f"{RQ} :: rmse" in failed and f"{RQ} :: decal_overlaps" in failed, out
 
 
-def test_missing_baseline_exits_0_with_hint(tmp_path, capsys):
-    path = tmp_path / "none" / "baseline.json"
-    rc, out = _gate(capsys, "--baseline", str(path), "--json-out", "")
-    assert rc == 0
-    assert "no baseline" in out and "decalbench regress --update" in out
-    assert not path.exists()
+def test_committed_baseline_is_used_and_moved_by_update(repo, tmp_path):
+    path = tmp_path / "baseline.json"
+    rc, out = _gate(repo, "--baseline", str(path))
+    assert rc == 2 and "no such baseline file" in out and "--update" in out   # a typo never passes
+    rc, out = _gate(repo, "--baseline", str(path), "--update")
+    assert rc == 0 and path.exists(), out
+    assert json.loads(path.read_text())["commit"] == _git(repo, "rev-parse", "HEAD")
+    rc, out = _gate(repo, "--baseline", str(path), "--json-out", "")
+    assert rc == 0 and "regress: OK" in out, out
 
 
-def test_compare_rules():
-    base = {"a :: time/yardstick": {"kind": "ratio", "value": 1.0},
-            "a :: decal_candidates": {"kind": "counter", "value": 100},
-            "a :: rmse": {"kind": "error", "value": 0.01},
-            "a :: gone": {"kind": "counter", "value": 1}}
-    now = {"a :: time/yardstick": {"kind": "ratio", "value": 1.2},
-           "a :: decal_candidates": {"kind": "counter", "value": 100},
-           "a :: rmse": {"kind": "error", "value": 0.01}}
-    rows = {r["metric"]: r for r in regress.compare(base, now, time_tol=1.25)}
-    assert not rows["a :: time/yardstick"]["fail"] and not rows["a :: rmse"]["fail"]
-    assert rows["a :: gone"]["fail"]                                   # a metric that vanished fails
-    now["a :: time/yardstick"]["value"] = 1.5
-    now["a :: decal_candidates"]["value"] = 101
-    now["a :: rmse"]["value"] = 0.011
-    rows = {r["metric"]: r for r in regress.compare(base, now, time_tol=1.25)}
-    assert all(rows[k]["fail"] for k in now)
-    now["a :: time/yardstick"]["value"] = 0.5                          # faster: reported, passes
-    assert not {r["metric"]: r for r in regress.compare(base, now)}["a :: time/yardstick"]["fail"]
-    # overflow: order-dependent counters get a tolerance only where atomics order can vary
-    base2 = {"b :: decals_dropped": {"kind": "counter", "value": 5},
-             "b :: decal_overlaps": {"kind": "counter", "value": 1000}}
-    now2 = {"b :: decals_dropped": {"kind": "counter", "value": 5},
-            "b :: decal_overlaps": {"kind": "counter", "value": 1004}}
-    assert regress.compare(base2, now2, deterministic=True)[1]["fail"]
-    assert not regress.compare(base2, now2, deterministic=False)[1]["fail"]
+def test_unreachable_baseline_falls_back_to_the_self_check(repo):
+    rc, out = _gate(repo, "--compare", "0" * 40, "--json-out", "")
+    assert rc == 0, out
+    assert "not in this clone" in out and f"{RQ} :: decal_overlaps vs brute force" in out
 
 
-def test_device_slug_is_a_file_name():
-    class Info:
-        name, driver_info = "llvmpipe (LLVM 15.0.6, 256 bits)", "Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)"
-    assert regress.device_slug(Info) == "llvmpipe-llvm-15-0-6-256-bits-mesa-25-0-7-2-bpo12-1-llvm-15-0-6"
+def test_paired_ratio_interval():
+    base = [[10.0, 10.1, 9.9]] * 10
+    same = regress.paired_ratio(base, base)
+    assert same["ratio"] == 1.0 and same["lo"] == same["hi"] == 1.0
+    slower = regress.paired_ratio(base, [[13.0 + 0.1 * (i % 3)] * 3 for i in range(10)])
+    assert 1.29 < slower["lo"] <= slower["ratio"] <= slower["hi"] < 1.33

@@ -155,15 +155,19 @@ def measure(sides: dict[str, Side], m: dict, params: dict, device: str | None, l
         inject = [[k, t, d] for (k, t), d in params.items()] if name == "candidate" else []
         out[name] = {"setup": s.ask(cmd="setup", matrix=m, params=inject, device=device), "rounds": {}}
     keys = [k for k in out["candidate"]["setup"]["points"] if all(k in o["setup"]["points"] for o in out.values())]
+    time_rounds(sides, out, keys, m, m["rounds"])
+    log(f"  {len(keys)} points x {m['rounds']} rounds x {m['frames']} frames on {len(sides)} side(s) in "
+        f"{time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def time_rounds(sides: dict[str, Side], out: dict, keys: list[str], m: dict, rounds: int):
     names = list(sides)
-    for rnd in range(m["rounds"]):
+    for rnd in range(rounds):
         for i, key in enumerate(keys):
             for name in (names if (rnd + i) % 2 == 0 else names[::-1]):
                 r = sides[name].ask(cmd="time", key=key, warmup=m["warmup"], frames=m["frames"])
                 out[name]["rounds"].setdefault(key, []).append(r["frame_ms"])
-    log(f"  {len(keys)} points x {m['rounds']} rounds x {m['frames']} frames on {len(sides)} side(s) in "
-        f"{time.perf_counter() - t0:.1f} s")
-    return out
 
 
 # -- statistics -------------------------------------------------------------------------------------------
@@ -208,6 +212,8 @@ def compare(run: dict, tol: float = TIME_TOLERANCE, deterministic: bool = True) 
             verdict, fail = f"SLOWER (interval above x{tol:g})", True
         elif pr["hi"] < 1 / tol:
             verdict = f"faster (interval below x{1 / tol:.3g})"
+        if key in run.get("confirmed", ()):
+            verdict += " [confirmed]" if fail else " [not confirmed on re-measure]"
         row(f"{key} :: time", "time", pr["base_ms"], pr["cand_ms"],
             f"x{pr['ratio']:.3f} [{pr['lo']:.3f}, {pr['hi']:.3f}]", verdict, fail)
         for k in list(bp["counters"]) + [k for k in cp["counters"] if k not in bp["counters"]]:
@@ -334,12 +340,25 @@ def _candidate_tree(rev: str | None) -> tuple[Path, str]:
     return tree_of(commit), f"{rev} ({commit[:12]})"
 
 
-def _run(base_commit: str, cand_tree: Path, m: dict, params: dict, device, log=print) -> dict:
+def _run(base_commit: str, cand_tree: Path, m: dict, params: dict, device, tol: float = TIME_TOLERANCE,
+         log=print) -> dict:
+    """The A/B run. Points whose time fails are measured again with twice the rounds (their
+    samples are replaced): a burst of other load can slow one side of a few rounds, a real
+    slowdown persists (the confirmation is reported beside the verdict)."""
     sides = {}
     try:
         sides["baseline"] = Side("baseline", tree_of(base_commit))
         sides["candidate"] = Side("candidate", cand_tree)
-        return measure(sides, m, params, device, log)
+        run = measure(sides, m, params, device, log)
+        slow = [r["metric"].split(" :: ")[0] for r in compare(run, tol) if r["fail"] and r["kind"] == "time"]
+        if slow:
+            log(f"  {len(slow)} time(s) over tolerance: measuring them again with {2 * m['rounds']} rounds")
+            for side in run.values():
+                for key in slow:
+                    side["rounds"].pop(key)
+            time_rounds(sides, run, slow, m, 2 * m["rounds"])
+            run["confirmed"] = slow
+        return run
     finally:
         for s in sides.values():
             s.close()
@@ -415,7 +434,7 @@ def cmd_regress(a) -> int:
         finally:
             side.close()
         return _report(self_check(setup), a.verbose, tol)
-    run = _run(base_commit, cand_tree, m, params, a.device)
+    run = _run(base_commit, cand_tree, m, params, a.device, tol)
     dev = run["candidate"]["setup"]["device"]
     print(f"  device {dev['name']} ({dev['driver_info']})"
           + (f"; LP_NUM_THREADS={dev['lp_num_threads']}" if dev["device_type"] == "cpu" else ""))

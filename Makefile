@@ -15,7 +15,7 @@ bench: setup
 test: setup
 	$(PY) -m pytest -q
 
-# The performance regression gate (work counters exact, time ratios, image error).
+# The performance regression gate: this checkout A/B against the baseline commit (docs/regress.md).
 regress: setup
 	.venv/bin/decalbench regress
 

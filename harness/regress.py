@@ -56,6 +56,7 @@ ERROR_REL = 1e-3
 ORDER_DEPENDENT = ("decal_overlaps", "decal_false_positives", "light_overlaps", "light_false_positives",
                    "bad_pixels", "rmse", "max_abs", "rmse_vs_exact")
 ORDER_TOL = 0.02
+ORDER_BAD_PIXELS = 0.005  # of the image's pixels (measured with 2 lavapipe threads: up to 44 of 14,400)
 ORDER_ERROR_FACTOR = 3.0
 
 
@@ -222,7 +223,11 @@ def compare(run: dict, tol: float = TIME_TOLERANCE, deterministic: bool = True) 
                 row(f"{key} :: {k}", "counter", bv, nv, verdict="new" if bv is None else "MISSING", fail=nv is None)
             elif nv != bv:
                 pct = f" ({(nv - bv) / bv * 100:+.1f}%)" if bv else ""
-                if loose and k in ORDER_DEPENDENT and abs(nv - bv) <= ORDER_TOL * max(abs(bv), 1):
+                slack = ORDER_TOL * max(abs(bv), 1)
+                if k == "bad_pixels":  # a handful of pixels either way, whatever the count was
+                    w, h = (int(v) for v in bp["point"]["resolution"].split("x"))
+                    slack = max(slack, ORDER_BAD_PIXELS * w * h)
+                if loose and k in ORDER_DEPENDENT and abs(nv - bv) <= slack:
                     row(f"{key} :: {k}", "counter", bv, nv, f"{nv - bv:+d}{pct}",
                         f"ok (overflow: order-dependent, within {ORDER_TOL:.0%})")
                 else:

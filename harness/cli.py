@@ -11,22 +11,20 @@ from harness import gpu
 from harness.scene import SceneError
 
 
+SCENE_KNOBS = ("scene", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
+               "light_height", "tau", "falloff", "resolution", "seed")
+
+
 def _scene_args(p: argparse.ArgumentParser):
-    p.add_argument("--scene", default="floor", help="built-in scene (floor, arena), a .glb/.gltf/.obj or a .toml")
-    p.add_argument("--decals", type=int, default=0, help="number of decals scattered on visible surfaces")
-    p.add_argument("--decal-size", type=float, default=0.5, help="decal footprint edge length (scene units)")
-    p.add_argument("--rotation", type=float, default=None, help="tilt every decal by this angle (degrees)")
-    p.add_argument("--layers", type=int, default=1, help="decals spread over this many blend layers (1-4)")
-    p.add_argument("--lights", type=int, default=0, help="number of point lights above visible surfaces")
-    p.add_argument("--light-intensity", type=float, default=0.05)
-    p.add_argument("--light-height", type=float, default=0.1)
-    p.add_argument("--tau", type=float, default=5 / 256, help="light cut-off threshold: r = sqrt(I / tau)")
-    p.add_argument("--falloff", default="windowed", help="paper | windowed | physical")
-    p.add_argument("--resolution", default="320x180", help="WIDTHxHEIGHT")
-    p.add_argument("--seed", type=int, default=0)
+    from harness import config
+    config.add_arguments(p, SCENE_KNOBS)
     p.add_argument("--frames", type=int, default=5, help="measured frames (after one warm-up frame)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
-    p.add_argument("--reflections", action="store_true", help="ray-traced reflections (ray queries, or a ray-tracing pipeline where there are none)")
+    p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
+                   help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable; "
+                        "`decalbench techniques` lists them)")
+    p.add_argument("--reflections", action="store_true",
+                   help="ray-traced reflections (ray queries, or a ray-tracing pipeline where there are none)")
     p.add_argument("--reflection-roughness", type=float, default=0.1, help="surfaces below this roughness reflect")
     p.add_argument("--reflection-bounces", type=int, default=2)
 
@@ -34,7 +32,7 @@ def _scene_args(p: argparse.ArgumentParser):
 def _spec(a):
     from harness.run import SceneSpec, parse_resolution
     w, h = parse_resolution(a.resolution)
-    return SceneSpec(scene=a.scene, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation,
+    return SceneSpec(scene=a.scene, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation_deg,
                      layers=a.layers, lights=a.lights, light_height=a.light_height,
                      light_intensity=a.light_intensity, width=w, height=h, seed=a.seed)
 
@@ -73,14 +71,23 @@ def cmd_doctor(a) -> int:
 
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
-    from harness.run import build_scene, render
+    from harness.run import build_scene, parse_params, render
     t0 = time.perf_counter()
     scene = build_scene(_spec(a))
     t_scene = time.perf_counter() - t0
     with gpu.Context(device=a.device) as ctx:
-        res = render(ctx, scene, frames=a.frames, decals=a.technique, lights=a.light_technique, blend=a.blend,
-                     falloff=a.falloff, tau=a.tau, shading=a.shading, reflections=a.reflections,
-                     reflection_roughness=a.reflection_roughness, reflection_bounces=a.reflection_bounces)
+        params = parse_params(a.param)
+        known = {("decals", a.decal_technique), ("lights", a.light_technique)}
+        unused = [f"{k}.{t}" for k, t in params if (k, t) not in known]
+        if unused:
+            raise ValueError(f"--param {', '.join(unused)}: not the technique of this render "
+                             f"(decals {a.decal_technique}, lights {a.light_technique})")
+        res = render(ctx, scene, frames=a.frames, decals=a.decal_technique, lights=a.light_technique,
+                     blend=a.blend, falloff=a.falloff, tau=a.tau, shading=a.shading, depth_format=a.depth_format,
+                     reflections=a.reflections, reflection_roughness=a.reflection_roughness,
+                     reflection_bounces=a.reflection_bounces,
+                     decal_params=params.get(("decals", a.decal_technique)),
+                     light_params=params.get(("lights", a.light_technique)))
         out = Path(a.output)
         out.parent.mkdir(parents=True, exist_ok=True)
         save_png(out, res.image)
@@ -94,7 +101,7 @@ def cmd_render(a) -> int:
         print(f"{ctx.info.name} ({ctx.info.driver_info}); scene {scene.name} {scene.camera.width}x"
               f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
               f"(built in {t_scene * 1e3:.0f} ms)")
-        print(f"decals: {a.technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "
+        print(f"decals: {a.decal_technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "
               f"shading path {a.shading}{', reflections' if a.reflections else ''}")
         print(f"GPU time per pass, median of {a.frames} frames:")
         for k, v in res.times.items():
@@ -156,6 +163,7 @@ def cmd_compare(a) -> int:
 
 
 def main(argv=None) -> int:
+    from harness import config
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
@@ -166,10 +174,7 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_doctor)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     _scene_args(p)
-    p.add_argument("--technique", default="brute-force", help="decal technique")
-    p.add_argument("--light-technique", default="brute-force", help="light technique")
-    p.add_argument("--blend", default="ordered", help="ordered | layered-wboit")
-    p.add_argument("--shading", default="deferred", help="deferred | forward | visibility-buffer")
+    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
                    help="also render the reference and write |difference| and FLIP error maps here")
@@ -178,8 +183,6 @@ def main(argv=None) -> int:
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
     _scene_args(p)
     p.add_argument("--json", default=None, help="also write the rows as JSON")
-    p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
-                   help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable)")
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
@@ -188,7 +191,11 @@ def main(argv=None) -> int:
     plots.add_cli(sub)
     paper.add_cli(sub)
     regress.add_cli(sub)
-    a = parser.parse_args(argv)
+    try:
+        a = parser.parse_args(argv)
+    except config.ConfigError as exc:
+        print(f"decalbench: error: {exc}", file=sys.stderr)
+        return 2
     try:
         return a.fn(a)
     except (SceneError, gpu.GpuError, ValueError) as exc:

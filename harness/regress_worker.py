@@ -109,8 +109,9 @@ class Worker:
 
     def setup(self, matrix: dict, params: list, device: str | None = None) -> dict:
         from harness import gpu
+        from harness.measure import References, evaluate
         from harness.run import build_scene
-        from harness.sweep import _frame_config, _Refs, measure_point_metrics, scene_spec
+        from harness.sweep import _frame_config, scene_spec
         from techniques.frame import FrameConfig, Renderer
         t0 = time.perf_counter()
         self.ctx = ctx = gpu.Context(device=device)
@@ -118,15 +119,14 @@ class Worker:
         injected = {(k, t): d for k, t, d in params}
         points, notes = matrix_points(matrix, info, injected)
         scenes: dict = {}
-        refs = _Refs(size=16)
-        proto = {"counters": True, "error": True, "max_reference_work": float("inf")}
+        refs = References(ctx, size=16)
         out = {}
         for p in points:
             key = point_key(p)
             skey = astuple(scene_spec(p))
             if skey not in scenes:
                 scenes[skey] = build_scene(scene_spec(p))
-            metrics = measure_point_metrics(ctx, scenes[skey], p, proto, refs, skey)
+            metrics = evaluate(ctx, scenes[skey], _frame_config(p, counters=True), refs, skey)
             counters = {k: int(v) for k, v in metrics.items() if isinstance(v, int) and not isinstance(v, bool)}
             errors = {k: float(metrics[k]) for k in ERROR_KEYS if k in metrics}
             out[key] = {"point": {k: v for k, v in p.items() if k != "point_id"}, "counters": counters,

@@ -2,12 +2,13 @@
 shared core of `decalbench render` and `decalbench compare` (and of the tests)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from harness import gpu
-from harness.metrics import flip_error, image_error
+from harness.measure import Protocol, References, RenderResult, evaluate, render  # noqa: F401 (re-exported)
+from techniques.constants import PAPER_TAU
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 
 
@@ -71,56 +72,40 @@ def build_scene(spec: SceneSpec) -> Scene:
     return scene
 
 
-@dataclass
-class RenderResult:
-    image: np.ndarray
-    times: dict[str, float]          # median ms per pass over the measured frames
-    samples: list[dict[str, float]]  # every measured frame
-    counters: dict[str, int]
-    counter_image: np.ndarray | None = None
-    config: dict = field(default_factory=dict)
-    reflective_mask: np.ndarray | None = None  # pixels that traced a reflection ray
-
-
-def render(ctx: gpu.Context, scene: Scene, frames: int = 5, warmup: int = 1, **cfg) -> RenderResult:
-    from techniques.frame import FrameConfig, Renderer
-    config = FrameConfig(**cfg)
-    with Renderer(ctx, scene, config) as r:
-        r.render(warmup)
-        samples = r.render(max(frames, 1))
-        keys = samples[0].keys()
-        times = {k: float(np.median([s[k] for s in samples])) for k in keys}
-        return RenderResult(r.image(), times, samples, r.counter_totals(),
-                            r.counter_image() if config.counters else None, config=cfg,
-                            reflective_mask=r.reflective_mask() if config.reflections else None)
-
-
-def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 256, falloff: str = "windowed",
+def compare(ctx, scene: Scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = "windowed",
             technique_params: dict | None = None, shading=("deferred",), reflections: bool = False) -> list[dict]:
     """Every technique that can run here against the reference: one row per technique x mode x
-    shading path. References are brute force on the deferred path with the same reflections.
-    technique_params: {(kind, technique): {param: value}}."""
+    shading path (harness.measure: times, counters, error against brute force in the same mode
+    and against the exact reference). technique_params: {(kind, technique): {param: value}}."""
     import techniques
     from techniques.base import BLEND_MODES, TechniqueError
     technique_params = technique_params or {}
+    refs = References(ctx, size=16)
     rows = []
     has_decals, has_lights = len(scene.decals) > 0, len(scene.lights) > 0
     common = dict(falloff=falloff, tau=tau, reflections=reflections)
+    protocol = Protocol(warmup=1, frames=frames)
 
-    def run_row(row, cls, ref, exact, **cfg):
+    def run_row(row, cls, **cfg):
         if row["shading"] not in cls.shading_paths:
             return {**row, "status": f"unsupported: shading path (supports {', '.join(cls.shading_paths)})"}
+        cfg = dict(common, shading=row["shading"], **cfg)
         try:
-            res = render(ctx, scene, frames, shading=row["shading"], **common, **cfg)
+            res = render(ctx, scene, protocol=protocol, **cfg)
+            rec = evaluate(ctx, scene, cfg, refs, "scene", result=res, flip=True, focus=row["kind"])
         except (gpu.UnsupportedError, TechniqueError) as exc:
             return {**row, "status": f"unsupported: {exc}"}
-        return _row(row, res, ref, exact)
+        out = {**row, "status": "ok"}
+        # The geometry pass is named by path (gbuffer, depth_prepass, vbuffer): one column for all.
+        for k, v in res.times.items():
+            k = k.removeprefix("frame/")
+            out["ms:geometry" if k in ("gbuffer", "depth_prepass", "vbuffer") else f"ms:{k}"] = round(v, 3)
+        out.update(rec)
+        return out
 
     # Decals: lights fixed to the reference so only the decal technique varies.
     light_ref = "brute-force" if has_lights else "none"
     if has_decals or not has_lights:
-        refs = {mode: render(ctx, scene, frames, decals="brute-force", lights=light_ref, blend=mode, **common)
-                for mode in BLEND_MODES}
         for cls in techniques.all_techniques():
             if cls.kind != "decals" or cls.name == "none":
                 continue
@@ -133,13 +118,10 @@ def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 25
                     if reason:
                         rows.append({**row, "status": f"unsupported: {reason}"})
                         continue
-                    rows.append(run_row(row, cls, refs[mode], refs["ordered"], decals=cls.name, lights=light_ref,
-                                        blend=mode, decal_params=technique_params.get(("decals", cls.name))))
+                    rows.append(run_row(row, cls, decals=cls.name, lights=light_ref, blend=mode,
+                                        decal_params=technique_params.get(("decals", cls.name))))
     if has_lights:
         decal_ref = "brute-force" if has_decals else "none"
-        ref = render(ctx, scene, frames, decals=decal_ref, lights="brute-force", **common)
-        physical = render(ctx, scene, frames, decals=decal_ref, lights="brute-force",
-                          **{**common, "falloff": "physical"})
         for cls in techniques.all_techniques():
             if cls.kind != "lights" or cls.name == "none":
                 continue
@@ -149,26 +131,6 @@ def compare(ctx: gpu.Context, scene: Scene, frames: int = 3, tau: float = 5 / 25
                 if reason:
                     rows.append({**row, "status": f"unsupported: {reason}"})
                     continue
-                rows.append(run_row(row, cls, ref, physical, decals=decal_ref, lights=cls.name,
+                rows.append(run_row(row, cls, decals=decal_ref, lights=cls.name,
                                     light_params=technique_params.get(("lights", cls.name))))
     return rows
-
-
-def _row(row: dict, res: RenderResult, ref: RenderResult, exact: RenderResult) -> dict:
-    err = image_error(res.image, ref.image)
-    err_exact = image_error(res.image, exact.image)
-    out = {**row, "status": "ok"}
-    # The geometry pass is named by path (gbuffer, depth_prepass, vbuffer): one column for all.
-    for k, v in res.times.items():
-        k = k.removeprefix("frame/")
-        out["ms:geometry" if k in ("gbuffer", "depth_prepass", "vbuffer") else f"ms:{k}"] = round(v, 3)
-    out.update(res.counters)
-    out.update({"rmse": err["rmse"], "max_abs": err["max_abs"], "psnr": err["psnr"],
-                "flip": flip_error(res.image, ref.image)[0],
-                "rmse_vs_exact": err_exact["rmse"], "psnr_vs_exact": err_exact["psnr"]})
-    mask = ref.reflective_mask
-    if mask is not None:
-        refl, prim = image_error(res.image, ref.image, mask), image_error(res.image, ref.image, ~mask)
-        out.update({"reflective_pixels": int(mask.sum()), "rmse_reflective": refl["rmse"],
-                    "max_abs_reflective": refl["max_abs"], "rmse_primary": prim["rmse"]})
-    return out

@@ -60,6 +60,8 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.config import CONFIG_KEYS, KNOB, as_bool, as_float, as_float_or_none, as_int  # noqa: F401
+
 SPECS_DIR = Path(__file__).parent / "specs"
 
 
@@ -67,83 +69,33 @@ class SweepError(ValueError):
     """A sweep spec or output folder is wrong; the message names the file, key and value."""
 
 
-# -- the axes ----------------------------------------------------------------------------------
-def _int(v):
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise TypeError("expected an integer")
-    return v
-
-
-def _float(v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise TypeError("expected a number")
-    v = float(v)
-    if not math.isfinite(v):
-        raise TypeError("expected a finite number")
-    return v
-
-
-def _str(v):
-    if not isinstance(v, str):
-        raise TypeError("expected a string")
-    return v
-
-
-def _float_or_none(v):
-    if v is None or (isinstance(v, str) and v.lower() == "none"):
-        return None
-    return _float(v)
-
+# -- the axes: the declared configuration schema (harness/config.py) -------------------------------
 
 # key: (converter, default, check(value) -> error or None)
-AXES: dict[str, tuple] = {
-    "scene": (_str, "floor", None),
-    "resolution": (_str, "320x180", "resolution"),
-    "decals": (_int, 0, lambda v: None if v >= 0 else "must be >= 0"),
-    "decal_size": (_float, 0.5, lambda v: None if v > 0 else "must be > 0"),
-    "rotation_deg": (_float_or_none, None, None),
-    "layers": (_int, 1, lambda v: None if 1 <= v <= 4 else "must be in 1..4"),
-    "lights": (_int, 0, lambda v: None if v >= 0 else "must be >= 0"),
-    "light_intensity": (_float, 0.05, lambda v: None if v >= 0 else "must be >= 0"),
-    "light_height": (_float, 0.1, None),
-    "tau": (_float, 5 / 256, lambda v: None if v > 0 else "must be > 0"),
-    "falloff": (_str, "windowed", "falloff"),
-    "decal_technique": (_str, "brute-force", "decals"),
-    "light_technique": (_str, "brute-force", "lights"),
-    "blend": (_str, "ordered", "blend"),
-    "seed": (_int, 0, None),
-    "depth_format": (_str, "d32", "depth_format"),
-    "shading": (_str, "deferred", "shading"),
-}
-DEPTH_FORMATS = ("d32", "d24s8", "d16")
+AXES: dict[str, tuple] = {k.name: (k.convert, k.default, k.check) for k in KNOB.values()}
 # Axes added after results were committed: left out of point_id at their default value, so that
 # existing output folders keep their point ids (and resume).
 LATE_AXES = ("depth_format", "shading")
 PROTOCOL: dict[str, tuple] = {
-    "warmup": (_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
-    "frames": (_int, 10, lambda v: None if v >= 1 else "must be >= 1"),
-    "rounds": (_int, 3, lambda v: None if v >= 1 else "must be >= 1"),
-    "error": (lambda v: v if isinstance(v, bool) else (_ for _ in ()).throw(TypeError("expected true or false")),
-              True, None),
-    "counters": (lambda v: v if isinstance(v, bool) else (_ for _ in ()).throw(TypeError("expected true or false")),
-                 True, None),
-    "max_reference_work": (_float, 2e9, lambda v: None if v >= 0 else "must be >= 0"),
-    "max_work": (_float_or_none, None, lambda v: None if v is None or v >= 0 else "must be >= 0"),
+    "warmup": (as_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
+    "frames": (as_int, 10, lambda v: None if v >= 1 else "must be >= 1"),
+    "rounds": (as_int, 3, lambda v: None if v >= 1 else "must be >= 1"),
+    "error": (as_bool, True, None),
+    "counters": (as_bool, True, None),
+    "max_reference_work": (as_float, 2e9, lambda v: None if v >= 0 else "must be >= 0"),
+    "max_work": (as_float_or_none, None, lambda v: None if v is None or v >= 0 else "must be >= 0"),
     # Warm-up until steady (harness/timing.py): `warmup` is then the minimum number of frames.
     # warmup_tol = 0 keeps the fixed count (CPU devices, tests).
-    "warmup_tol": (_float, 0.0, lambda v: None if 0 <= v < 1 else "must be in [0, 1)"),
-    "warmup_ms": (_float, 0.0, lambda v: None if v >= 0 else "must be >= 0"),
-    "warmup_max_s": (_float, 2.0, lambda v: None if v > 0 else "must be > 0"),
+    "warmup_tol": (as_float, 0.0, lambda v: None if 0 <= v < 1 else "must be in [0, 1)"),
+    "warmup_ms": (as_float, 0.0, lambda v: None if v >= 0 else "must be >= 0"),
+    "warmup_max_s": (as_float, 2.0, lambda v: None if v > 0 else "must be > 0"),
     # GPU seconds the measured frames of one (point, round) may take; fewer frames (>= 3) past it.
-    "max_point_s": (_float_or_none, None, lambda v: None if v is None or v > 0 else "must be > 0"),
+    "max_point_s": (as_float_or_none, None, lambda v: None if v is None or v > 0 else "must be > 0"),
     # Device calibration (harness/calibrate.py) at the sweep's first resolution, into run.json.
-    "calibrate": (lambda v: v if isinstance(v, bool) else (_ for _ in ()).throw(TypeError("expected true or false")),
-                  False, None),
+    "calibrate": (as_bool, False, None),
 }
 TOP_KEYS = {"name", "description", "protocol", "fixed", "axes", "decal_params", "light_params", "decal_axes",
             "light_axes"}
-# Columns that name a configuration (technique + mode) rather than a workload.
-CONFIG_KEYS = ("decal_technique", "blend", "light_technique", "falloff")
 ERROR_COLUMNS = ("rmse", "max_abs", "psnr", "bad_pixels", "rmse_vs_exact", "max_abs_vs_exact", "psnr_vs_exact")
 STAT_COLUMNS = ("median", "p5", "p95", "mean", "std", "count", "rounds")
 
@@ -224,42 +176,9 @@ def _check_value(src: str, where: str, key: str, v, table: dict):
         v = conv(v)
     except TypeError as exc:
         raise SweepError(f"{src}: {where} {key} = {v!r}: {exc}") from None
-    if check is None:
-        return v
-    if callable(check):
-        msg = check(v)
-        if msg:
-            raise SweepError(f"{src}: {where} {key} = {v!r}: {msg}")
-        return v
-    if check == "resolution":
-        from harness.run import parse_resolution
-        from harness.scene import SceneError
-        try:
-            parse_resolution(v)
-        except SceneError:
-            raise SweepError(f"{src}: {where} {key} = {v!r}: expected WIDTHxHEIGHT, e.g. 320x180 "
-                             "(each 1..16384)") from None
-        return v
-    if check == "shading":
-        from techniques.frame import SHADING_PATHS
-        if v not in SHADING_PATHS:
-            raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(SHADING_PATHS)}")
-        return v
-    if check == "depth_format":
-        if v not in DEPTH_FORMATS:
-            raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(DEPTH_FORMATS)}")
-        return v
-    from techniques.base import BLEND_MODES, FALLOFFS
-    if check == "falloff" and v not in FALLOFFS:
-        raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(FALLOFFS)}")
-    if check == "blend" and v not in BLEND_MODES:
-        raise SweepError(f"{src}: {where} {key} = {v!r}: must be one of {', '.join(BLEND_MODES)}")
-    if check in ("decals", "lights"):
-        import techniques
-        known = techniques.names(check)
-        if v not in known:
-            raise SweepError(f"{src}: {where} {key} = {v!r}: unknown {check} technique; "
-                             f"registered: {', '.join(known)}")
+    msg = check(v) if check is not None and v is not None else None
+    if msg:
+        raise SweepError(f"{src}: {where} {key} = {v!r}: {msg}")
     return v
 
 
@@ -613,24 +532,6 @@ def write_results(df, out: Path):
 
 
 # -- running -------------------------------------------------------------------------------------------
-class _Refs:
-    """Reference images, rendered once per (scene, configuration) and kept for a few points."""
-
-    def __init__(self, size: int = 8):
-        self.cache: OrderedDict = OrderedDict()
-        self.size = size
-
-    def get(self, key, make):
-        if key in self.cache:
-            self.cache.move_to_end(key)
-            return self.cache[key]
-        img = make()
-        self.cache[key] = img
-        while len(self.cache) > self.size:
-            self.cache.popitem(last=False)
-        return img
-
-
 def _label(p: dict) -> str:
     parts = []
     if p["decals"]:
@@ -647,42 +548,11 @@ def _label(p: dict) -> str:
     return f"{p['resolution']} " + ", ".join(parts)
 
 
-def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs: _Refs, scene_key) -> dict:
+def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs, scene_key) -> dict:
     """Untimed: work counters and image error against the brute-force references."""
-    from harness.metrics import image_error
-    from harness.run import render
-    rec: dict = {}
-    notes = []
-    res = render(ctx, scene, frames=1, warmup=0, **_frame_config(p, counters=True))
-    if protocol["counters"]:
-        rec.update({k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()})
-    if not protocol["error"]:
-        return rec
-    dref = "brute-force" if (p["decals"] and p["decal_technique"] != "none") else "none"
-    lref = "brute-force" if (p["lights"] and p["light_technique"] != "none") else "none"
-    work = brute_force_work(p, dref, lref)
-    if work > protocol["max_reference_work"]:
-        rec["note"] = (f"reference skipped: {work:.3g} pixel x items > max_reference_work "
-                       f"{protocol['max_reference_work']:.3g}")
-        return rec
-
-    def ref_image(blend, falloff):
-        if (p["decal_technique"], p["light_technique"], p["blend"], p["falloff"]) == (dref, lref, blend, falloff) \
-                and not p["decal_params"] and not p["light_params"] and p["depth_format"] == AXES["depth_format"][1] \
-                and p["shading"] == AXES["shading"][1]:
-            return res.image
-        key = (scene_key, dref, lref, blend, falloff, p["tau"])
-        return refs.get(key, lambda: render(ctx, scene, frames=1, warmup=0, decals=dref, lights=lref, blend=blend,
-                                            falloff=falloff, tau=p["tau"], counters=False).image)
-
-    e = image_error(res.image, ref_image(p["blend"], p["falloff"]))
-    rec.update({"rmse": e["rmse"], "max_abs": e["max_abs"], "psnr": e["psnr"], "bad_pixels": e["bad_pixels"]})
-    exact_falloff = "physical" if lref == "brute-force" else p["falloff"]
-    ex = image_error(res.image, ref_image("ordered", exact_falloff))
-    rec.update({"rmse_vs_exact": ex["rmse"], "max_abs_vs_exact": ex["max_abs"], "psnr_vs_exact": ex["psnr"]})
-    if notes:
-        rec["note"] = "; ".join(notes)
-    return rec
+    from harness.measure import evaluate
+    return evaluate(ctx, scene, _frame_config(p, counters=True), refs, scene_key, error=protocol["error"],
+                    max_reference_work=protocol["max_reference_work"])
 
 
 def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None = None, progress: bool = True,
@@ -690,6 +560,7 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
     """Run (or resume) a sweep into `out`; returns the path of results.csv.
     `max_tasks` stops after that many (point, round) measurements (a resumable interruption)."""
     from harness import gpu
+    from harness.measure import References
     out = Path(out)
     state = State(out)
     points = spec.points()
@@ -723,7 +594,7 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
         log(f"sweep {spec.name}: {len(points)} points ({n_unsup} cannot run here), {proto['rounds']} rounds; "
             f"{len(tasks)} measurements to do -> {out}")
         scenes: dict = {}
-        refs = _Refs()
+        refs = References(ctx)
         failed: set[str] = set()
         bar = None
         if progress and tasks:
@@ -778,9 +649,9 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
     return out / "results.csv"
 
 
-def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs: _Refs):
+def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
+    from harness.measure import Protocol, timed
     from harness.run import build_scene
-    from techniques.frame import FrameConfig, Renderer
     pid = p["point_id"]
     sspec = scene_spec(p)
     key = astuple(sspec)
@@ -791,38 +662,19 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs: _Refs):
     scene = scenes[key]
     if state.info.get(pid, {}).get("status") != "ok":
         t0 = time.perf_counter()
-        rec = measure_point_metrics(ctx, scene, p, proto, refs, key)
+        rec = measure_point_metrics(ctx, scene, p, proto, refs, key) if proto["counters"] or proto["error"] else {}
+        if not proto["counters"]:
+            rec = {k: v for k, v in rec.items() if not isinstance(v, int) or k == "bad_pixels"}
         rec["metrics_s"] = round(time.perf_counter() - t0, 3)
         state.set_info(pid, {"status": "ok", **rec})
-    t0 = time.perf_counter()
-    with Renderer(ctx, scene, FrameConfig(**_frame_config(p, counters=False))) as r:
-        build_s = time.perf_counter() - t0
-        frames = measure_frames(r, proto)
+    t = timed(ctx, scene, _frame_config(p, counters=False), Protocol.from_dict(proto))
     rec = state.info.get(pid, {})
-    n_warm, converged = frames.pop()
-    warm = {"build_s": round(build_s, 3), "warmup_frames_max": max(n_warm, rec.get("warmup_frames_max", 0)),
+    warm = {"build_s": round(t["build_s"], 3),
+            "warmup_frames_max": max(t["warmup_frames"], rec.get("warmup_frames_max", 0)),
             "warmup_rounds": rec.get("warmup_rounds", 0) + 1,
-            "warmup_unconverged": rec.get("warmup_unconverged", 0) + (0 if converged else 1)}
-    state.add_samples(pid, rnd, frames)
+            "warmup_unconverged": rec.get("warmup_unconverged", 0) + (0 if t["converged"] else 1)}
+    state.add_samples(pid, rnd, t["samples"])
     state.set_info(pid, warm)
-
-
-def measure_frames(r, proto: dict) -> list:
-    """Warm-up and measured frames of one (point, round) under the protocol; the list ends with
-    (warm-up frames, converged) after the per-frame pass times. Fixed-count warm-up when
-    warmup_tol is 0 (converged is then True by definition)."""
-    from harness.timing import frame_budget, warm_up
-    if proto["warmup_tol"] > 0:
-        w = warm_up(lambda: r.render(1)[0], min_frames=proto["warmup"], min_ms=proto["warmup_ms"],
-                    tol=proto["warmup_tol"], max_s=proto["warmup_max_s"])
-        n_warm, converged = w.frames, w.converged
-    else:
-        n_warm, converged = proto["warmup"], True
-        if n_warm:
-            r.render(n_warm)
-    first = r.render(1)
-    n = frame_budget(proto["frames"], first[0]["frame/total"], proto["max_point_s"])
-    return first + (r.render(n - 1) if n > 1 else []) + [(n_warm, converged)]
 
 
 def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None):

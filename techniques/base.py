@@ -7,8 +7,7 @@ from typing import TYPE_CHECKING, Callable
 if TYPE_CHECKING:
     from .frame import Renderer
 
-BLEND_MODES = ("ordered", "layered-wboit")
-FALLOFFS = ("paper", "windowed", "physical")
+from .constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
 
 
 class TechniqueError(ValueError):

@@ -44,18 +44,15 @@ from harness import gpu
 from harness.scene import Scene
 
 from . import get
-from .base import BLEND_MODES, FALLOFFS, TechniqueError
+from .base import TechniqueError
+from .constants import BLEND_MODES, D2_CLAMP, DEPTH_FORMATS, FALLOFFS, PAPER_TAU, SHADING_PATHS, SKY
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
 BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
-D2_CLAMP = 1e-4   # d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite
 GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # albedo, normal, material, position
-SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
-DEPTH_FORMATS = ("d32", "d24s8", "d16")
 SHADE_PATH_IDS = {"deferred": 0, "forward": 1, "visibility-buffer": 2}
 SHADING_STAGES = ("auto", "compute", "raygen")
 REFL_MISS_INDEX = 1  # miss shader of reflection rays in the ray-generation shading pipeline
-SKY = (0.55, 0.65, 0.8)  # shade_main.glsl sky_color() at sky brightness 1
 MAX_REFLECTION_BOUNCES = 8
 
 
@@ -65,7 +62,7 @@ class FrameConfig:
     lights: str | None = "brute-force"
     blend: str = "ordered"
     falloff: str = "windowed"
-    tau: float = 5 / 256
+    tau: float = PAPER_TAU
     counters: bool = True
     depth_format: str = "d32"
     decal_params: dict | None = None

@@ -1,0 +1,165 @@
+"""Measuring one configuration: the one place that renders a (scene, frame configuration),
+times it under a protocol, reads its work counters and compares its image with the brute-force
+references. `render`, `compare`, sweeps, the regression gate's workers and the error maps of
+the CLI are thin drivers of what is here.
+
+References: brute force on the deferred path, with the configuration's reflections,
+  same mode   the configuration's blend mode / falloff (what the technique approximates);
+  exact       `ordered` blending and, where lights are on, the `physical` falloff (every light,
+              no cut-off): what the picture should be.
+"""
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from harness.metrics import flip_error, image_error
+from harness.timing import frame_budget, warm_up
+
+ERROR_KEYS = ("rmse", "max_abs", "psnr", "bad_pixels")
+
+
+@dataclass
+class RenderResult:
+    image: np.ndarray
+    times: dict[str, float]          # median ms per pass over the measured frames
+    samples: list[dict[str, float]]  # every measured frame
+    counters: dict[str, int]
+    counter_image: np.ndarray | None = None
+    config: dict = field(default_factory=dict)
+    reflective_mask: np.ndarray | None = None  # pixels that traced a reflection ray
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How the frames of one measurement are taken (see harness/timing.py).
+    warmup_tol = 0: a fixed count of `warmup` frames; else warm up until steady."""
+    warmup: int = 1
+    frames: int = 5
+    warmup_tol: float = 0.0
+    warmup_ms: float = 0.0
+    warmup_max_s: float = 2.0
+    max_point_s: float | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Protocol":
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+
+
+def time_frames(renderer, protocol: Protocol) -> tuple[list[dict], int, bool]:
+    """Warm-up, then the measured frames: (per-frame pass times, warm-up frames, converged).
+    Converged is True by definition for a fixed-count warm-up."""
+    r = renderer
+    if protocol.warmup_tol > 0:
+        w = warm_up(lambda: r.render(1)[0], min_frames=protocol.warmup, min_ms=protocol.warmup_ms,
+                    tol=protocol.warmup_tol, max_s=protocol.warmup_max_s)
+        n_warm, converged = w.frames, w.converged
+    else:
+        n_warm, converged = protocol.warmup, True
+        if n_warm:
+            r.render(n_warm)
+    first = r.render(1)
+    n = frame_budget(max(protocol.frames, 1), first[0]["frame/total"], protocol.max_point_s)
+    return first + (r.render(n - 1) if n > 1 else []), n_warm, converged
+
+
+def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | None = None, **cfg) -> RenderResult:
+    """Render `scene` with FrameConfig(**cfg): median pass times, counters, the last image."""
+    from techniques.frame import FrameConfig, Renderer
+    config = FrameConfig(**cfg)
+    protocol = protocol or Protocol(warmup=warmup, frames=frames)
+    with Renderer(ctx, scene, config) as r:
+        samples, _, _ = time_frames(r, protocol)
+        times = {k: float(np.median([s[k] for s in samples])) for k in samples[0]}
+        return RenderResult(r.image(), times, samples, r.counter_totals(),
+                            r.counter_image() if config.counters else None, config=cfg,
+                            reflective_mask=r.reflective_mask() if config.reflections else None)
+
+
+def reference_configs(cfg: dict, focus: str | None = None) -> tuple[dict, dict]:
+    """(same-mode, exact) brute-force configurations for a frame configuration dict.
+    focus "decals" / "lights": the exact reference changes only that kind's mode (a decal row
+    over brute-force lights keeps their falloff), so the error is the technique's own."""
+    decals_on = (cfg.get("decals") or "none") != "none"
+    lights_on = (cfg.get("lights") or "none") != "none"
+    keep = {k: cfg[k] for k in ("tau", "reflections", "reflection_roughness", "reflection_bounces") if k in cfg}
+    base = dict(keep, decals="brute-force" if decals_on else "none", lights="brute-force" if lights_on else "none")
+    same = dict(base, blend=cfg.get("blend", "ordered"), falloff=cfg.get("falloff", "windowed"))
+    exact_falloff = "physical" if lights_on and focus != "decals" else same["falloff"]
+    exact = dict(base, blend="ordered" if focus != "lights" else same["blend"], falloff=exact_falloff)
+    return same, exact
+
+
+class References:
+    """Reference renders, made once per (scene, configuration) and kept for a few uses."""
+
+    def __init__(self, ctx, size: int = 8):
+        self.ctx, self.size = ctx, size
+        self.cache: OrderedDict = OrderedDict()
+
+    def get(self, scene, scene_key, cfg: dict) -> RenderResult:
+        key = (scene_key, tuple(sorted((k, repr(v)) for k, v in cfg.items())))
+        if key in self.cache:
+            self.cache.move_to_end(key)
+            return self.cache[key]
+        res = render(self.ctx, scene, frames=1, warmup=0, counters=False, **cfg)
+        self.cache[key] = res
+        while len(self.cache) > self.size:
+            self.cache.popitem(last=False)
+        return res
+
+
+def _is_reference(cfg: dict, ref: dict) -> bool:
+    """Is cfg the reference configuration itself (no technique parameters, default path)?"""
+    if cfg.get("decal_params") or cfg.get("light_params"):
+        return False
+    if cfg.get("depth_format", "d32") != "d32" or cfg.get("shading", "deferred") != "deferred":
+        return False
+    return all(cfg.get(k) == v for k, v in ref.items())
+
+
+def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = True,
+             max_reference_work: float = float("inf"), flip: bool = False,
+             result: RenderResult | None = None, focus: str | None = None) -> dict:
+    """Untimed: the configuration's work counters and its image error against the references.
+    `result`: an untimed render with counters that was already made (else one is made here).
+    Returns counters, rmse/max_abs/psnr/bad_pixels (same mode), *_vs_exact, and with
+    reflections the error on reflective and primary pixels; `note` when the reference was skipped."""
+    res = result or render(ctx, scene, frames=1, warmup=0, **dict(cfg, counters=True))
+    rec: dict = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
+    if not error:
+        return rec
+    same, exact = reference_configs(cfg, focus)
+    pixels = scene.camera.width * scene.camera.height
+    work = pixels * ((len(scene.decals) if same["decals"] != "none" else 0) +
+                     (len(scene.lights) if same["lights"] != "none" else 0))
+    if work > max_reference_work:
+        rec["note"] = (f"reference skipped: {work:.3g} pixel x items > max_reference_work {max_reference_work:.3g}")
+        return rec
+    ref = res if _is_reference(cfg, same) else refs.get(scene, scene_key, same)
+    e = image_error(res.image, ref.image)
+    rec.update({k: e[k] for k in ERROR_KEYS})
+    ex = res if _is_reference(cfg, exact) else refs.get(scene, scene_key, exact)
+    e = image_error(res.image, ex.image)
+    rec.update({"rmse_vs_exact": e["rmse"], "max_abs_vs_exact": e["max_abs"], "psnr_vs_exact": e["psnr"]})
+    if flip:
+        rec["flip"] = flip_error(res.image, ref.image)[0]
+    mask = ref.reflective_mask
+    if mask is not None:
+        refl, prim = image_error(res.image, ref.image, mask), image_error(res.image, ref.image, ~mask)
+        rec.update({"reflective_pixels": int(mask.sum()), "rmse_reflective": refl["rmse"],
+                    "max_abs_reflective": refl["max_abs"], "rmse_primary": prim["rmse"]})
+    return rec
+
+
+def timed(ctx, scene, cfg: dict, protocol: Protocol) -> dict:
+    """Timed frames of one configuration, counters off: samples, warm-up and set-up cost."""
+    from techniques.frame import FrameConfig, Renderer
+    t0 = time.perf_counter()
+    with Renderer(ctx, scene, FrameConfig(**dict(cfg, counters=False))) as r:
+        build_s = time.perf_counter() - t0
+        samples, n_warm, converged = time_frames(r, protocol)
+    return {"samples": samples, "warmup_frames": n_warm, "converged": converged, "build_s": build_s}

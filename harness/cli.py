@@ -133,15 +133,34 @@ def _write_error_maps(ctx, scene, res, a):
           f"{err['max_abs']:.3g}, psnr {err['psnr']:.1f} dB, FLIP {mean_flip:.3g}; maps: {base}, {flip_path}")
 
 
+def cmd_techniques(a) -> int:
+    """Every registered technique with what it supports and its parameters."""
+    import techniques
+    for cls in techniques.all_techniques():
+        modes = cls.blend_modes if cls.kind == "decals" else cls.falloffs
+        print(f"{cls.kind}/{cls.name}: {cls.description or '(no description)'}")
+        print(f"  modes {', '.join(modes)}; shading paths {', '.join(cls.shading_paths)}; "
+              f"needs {', '.join(cls.requires) or 'nothing special'}")
+        for k, prm in cls.params.items():
+            allowed = (f"one of {', '.join(map(str, prm.choices))}" if prm.choices else prm._range().strip())
+            print(f"  --param {cls.kind}.{cls.name}.{k}={prm.default!r}  {prm.help}"
+                  + (f" ({allowed})" if allowed else ""))
+    return 0
+
+
 def cmd_compare(a) -> int:
     import pandas as pd
     from harness.run import build_scene, compare, parse_params
+    params = parse_params(a.param)
     scene = build_scene(_spec(a))
+    for kind in {k for k, _ in params}:
+        if not len(getattr(scene, kind)):
+            raise ValueError(f"--param {kind}.*: the scene has no {kind} (--{kind} N)")
     with gpu.Context(device=a.device) as ctx:
         from techniques.frame import SHADING_PATHS
         paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
         rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
-                       reflections=a.reflections, technique_params=parse_params(a.param))
+                       reflections=a.reflections, technique_params=params)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
                   f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights")
     df = pd.DataFrame(rows)
@@ -172,6 +191,8 @@ def main(argv=None) -> int:
                    help="also time compute ALU, fragment ALU, fill rate and the empty G-buffer at WxH "
                         "(default 1920x1017; use e.g. 320x180 on a CPU device)")
     p.set_defaults(fn=cmd_doctor)
+    p = sub.add_parser("techniques", help="the registered techniques, their modes and parameters")
+    p.set_defaults(fn=cmd_techniques)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     _scene_args(p)
     config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))

@@ -238,9 +238,15 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
             if bad:
                 raise SweepError(f"{source}: [{sect}.{tech}] unknown parameter(s) {', '.join(sorted(bad))}; "
                                  f"known: {', '.join(sorted(known)) or 'none'}")
+            from techniques.base import TechniqueError
             for k, v in table.items():
                 if isinstance(v, list) and not v:
                     raise SweepError(f"{source}: [{sect}.{tech}] {k} = []: a parameter axis needs at least one value")
+                for one in (v if isinstance(v, list) else [v]):
+                    try:
+                        techniques.get(kind, tech).checked_params({k: one})
+                    except TechniqueError as exc:
+                        raise SweepError(f"{source}: [{sect}.{tech}] {exc}") from None
             params[sect][tech] = dict(table)
     tech_axes = {}
     for sect, kind in (("decal_axes", "decals"), ("light_axes", "lights")):

@@ -2,7 +2,10 @@
 lights; what a decal or light looks like lives in the shared shader includes."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
 
 if TYPE_CHECKING:
     from .frame import Renderer
@@ -12,6 +15,54 @@ from .constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the techniqu
 
 class TechniqueError(ValueError):
     """A technique was asked for something it cannot do (unknown name, unsupported mode)."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """A technique parameter: its default, what it means, and the values it may take (the type
+    of the default; `low`/`high` inclusive bounds for numbers, or `choices`). Declared once on
+    the technique; `render`, `compare` and sweeps all check values through it."""
+    default: Any
+    help: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple | None = None
+    high_open: bool = False  # high is excluded
+
+    def check(self, owner: str, key: str, v):
+        """The value to use; TechniqueError naming the technique, the parameter and the value."""
+        kind = type(self.default)
+        bad = f"{owner}: parameter {key} = {v!r}: "
+        if kind is bool:
+            if not isinstance(v, (bool, np.bool_)):
+                raise TechniqueError(bad + "expected true or false")
+            return bool(v)
+        if kind is int:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+                raise TechniqueError(bad + f"expected an integer{self._range()}")
+            v = int(v)
+        elif kind is float:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
+                raise TechniqueError(bad + f"expected a number{self._range()}")
+            v = float(v)
+        elif kind is str and not isinstance(v, str):
+            raise TechniqueError(bad + f"must be one of {', '.join(map(repr, self.choices or ()))}")
+        if self.choices is not None and v not in self.choices:
+            raise TechniqueError(bad + f"must be one of {', '.join(map(repr, self.choices))}")
+        if (self.low is not None and v < self.low) or (self.high is not None and
+                                                        (v >= self.high if self.high_open else v > self.high)):
+            raise TechniqueError(bad + f"must be{self._range()}")
+        return v
+
+    def _range(self) -> str:
+        def num(x):
+            return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+        if self.low is None and self.high is None:
+            return ""
+        if self.high is None:
+            return f" >= {num(self.low)}"
+        close = ")" if self.high_open else "]"
+        return f" in [{num(self.low) if self.low is not None else '-inf'}, {num(self.high)}{close}"
 
 
 class Technique:
@@ -29,17 +80,26 @@ class Technique:
     # ray-generation shader of a ray-tracing pipeline, with this technique's hit shaders.
     shading_stage: str = "compute"
     hit_shaders: dict[str, str] = {}
-    # Parameters the technique accepts, with defaults (a configuration is data).
-    params: dict[str, object] = {}
+    # Parameters the technique accepts (a configuration is data): name -> Param.
+    params: dict[str, Param] = {}
 
     def __init__(self, renderer: "Renderer", params: dict | None = None):
         self.r = renderer
         self.ctx = renderer.ctx
-        unknown = set(params or {}) - set(self.params)
+        self.p = self.checked_params(params)
+
+    @classmethod
+    def checked_params(cls, params: dict | None) -> dict:
+        """Defaults completed and every value checked against its declaration."""
+        owner = f"{cls.kind}/{cls.name}"
+        unknown = set(params or {}) - set(cls.params)
         if unknown:
-            raise TechniqueError(f"{self.kind}/{self.name}: unknown parameter(s) {sorted(unknown)}; "
-                                 f"known: {sorted(self.params)}")
-        self.p = {**self.params, **(params or {})}
+            raise TechniqueError(f"{owner}: unknown parameter(s) {', '.join(sorted(unknown))}; "
+                                 f"known: {', '.join(sorted(cls.params)) or 'none'}")
+        out = {k: p.default for k, p in cls.params.items()}
+        for k, v in (params or {}).items():
+            out[k] = cls.params[k].check(owner, k, v)
+        return out
 
     @classmethod
     def why_not(cls, info) -> str | None:

@@ -1,6 +1,6 @@
 """brute-force: every decal and every light for every pixel, in order. The reference."""
 from . import register
-from .base import Technique
+from .base import Param, Technique
 
 
 @register
@@ -10,9 +10,8 @@ class BruteForceDecals(Technique):
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": True}
     gather_shader = "decals/brute_force.glsl"
-    # extra_work: dummy ALU iterations per pixel and decal (0 = none, the shader is unchanged). Only
-    # for experiments (the regression gate's injected-slowdown test).
-    params = {"extra_work": 0}
+    params = {"extra_work": Param(0, "dummy ALU iterations per pixel and decal, for what-if checks of the "
+                                     "regression gate (0: none, the shader is unchanged)", low=0, high=1 << 16)}
 
     def defines(self):
         n = int(self.p["extra_work"])

@@ -26,7 +26,7 @@ import numpy as np
 from harness import gpu
 
 from . import register
-from .base import Technique, TechniqueError
+from .base import Param, Technique, TechniqueError
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
@@ -117,17 +117,14 @@ class _Clustered(Technique):
     name = "clustered"
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": False}
-    params = {"tile": 16, "slices": 24, "capacity": 64}
+    params = {"tile": Param(16, "screen tile edge of a cluster (pixels)", low=1, high=4096),
+              "slices": Param(24, "depth slices of the froxel grid (exponential in view depth)", low=1, high=4096),
+              "capacity": Param(64, "list entries per cluster; entries past it are dropped and counted",
+                                low=1, high=1 << 20)}
 
     def __init__(self, renderer, params=None):
         super().__init__(renderer, params)
-        vals = {}
-        for k in ("tile", "slices", "capacity"):
-            v = self.p[k]
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise TechniqueError(f"{self.kind}/clustered: parameter {k} = {v!r}: must be an integer >= 1")
-            vals[k] = int(v)
-        self.cluster = ClusteredGrid(self, self.kind, vals["tile"], vals["slices"], vals["capacity"])
+        self.cluster = ClusteredGrid(self, self.kind, self.p["tile"], self.p["slices"], self.p["capacity"])
 
     def bindings(self):
         return self.cluster.bindings()

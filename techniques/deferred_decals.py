@@ -32,7 +32,7 @@ from __future__ import annotations
 from harness import gpu
 
 from . import register
-from .base import Technique, TechniqueError
+from .base import Param, Technique, TechniqueError
 
 _HEAD = "#version 460\n#extension GL_GOOGLE_include_directive : require\n"
 
@@ -74,23 +74,17 @@ class DeferredDecals(Technique):
     shading_paths = ("deferred",)
     capabilities = {"reflections": False}  # decals live in the G-buffer only: reflections can't see them
     gather_shader = "decals/none.glsl"     # decals are already in the G-buffer at shading time
-    params = {"inflate": 0.01,       # relative box inflation (conservative rasterisation)
-              "inflate_abs": 1e-3,   # plus this, in scene units
-              "position": "gbuffer"}  # "gbuffer": read gb_position (fp32, camera-relative);
-    #                                   "depth": reconstruct from the depth buffer (Kim & Pope)
     POSITIONS = ("gbuffer", "depth")
+    params = {"inflate": Param(0.01, "relative box inflation (conservative rasterisation)", low=0, high=1,
+                               high_open=True),
+              "inflate_abs": Param(1e-3, "absolute box inflation (scene units)", low=0, high=1, high_open=True),
+              "position": Param("gbuffer", "where the decal pass gets the surface point: gbuffer (the fp32 "
+                                           "camera-relative position image) or depth (reconstructed from the "
+                                           "depth buffer, Kim & Pope)", choices=POSITIONS)}
 
     def __init__(self, renderer, params=None):
         super().__init__(renderer, params)
         r, ctx = self.r, self.ctx
-        for k in ("inflate", "inflate_abs"):
-            v = self.p[k]
-            if not (isinstance(v, (int, float)) and 0 <= v < 1):
-                raise TechniqueError(f"decals/{self.name}: {k} = {v!r}: must be a number in [0, 1)")
-        if self.p["position"] not in self.POSITIONS:
-            raise TechniqueError(f"decals/{self.name}: position = {self.p['position']!r}: must be one of "
-                                 f"{', '.join(map(repr, self.POSITIONS))} (where the decal pass gets the "
-                                 "surface point: the G-buffer position image, or the depth buffer)")
         self.from_depth = self.p["position"] == "depth"
         w, h = r.width, r.height
         self.n = len(r.decals_np)

@@ -25,7 +25,7 @@ import numpy as np
 from harness import gpu
 
 from . import register
-from .base import Technique, TechniqueError
+from .base import Param, Technique, TechniqueError
 
 PROXIES = ("auto", "box", "icosahedron")
 
@@ -69,20 +69,15 @@ class LightVolumes(Technique):
     shading_paths = ("deferred",)
     capabilities = {"reflections": False}
     gather_shader = "lights/none.glsl"
-    params = {"proxy": "auto",       # auto: icosahedron for windowed, box for paper
-              "inflate": 0.01,       # relative proxy inflation (conservative rasterisation)
-              "inflate_abs": 1e-3}   # plus this, in scene units
+    params = {"proxy": Param("auto", "proxy mesh: auto (icosahedron for windowed, box for paper)", choices=PROXIES),
+              "inflate": Param(0.01, "relative proxy inflation (conservative rasterisation)", low=0, high=1,
+                               high_open=True),
+              "inflate_abs": Param(1e-3, "absolute proxy inflation (scene units)", low=0, high=1, high_open=True)}
 
     def __init__(self, renderer, params=None):
         super().__init__(renderer, params)
         r, ctx = self.r, self.ctx
         proxy = self.p["proxy"]
-        if proxy not in PROXIES:
-            raise TechniqueError(f"lights/{self.name}: proxy = {proxy!r}: must be one of {', '.join(PROXIES)}")
-        for k in ("inflate", "inflate_abs"):
-            v = self.p[k]
-            if not (isinstance(v, (int, float)) and 0 <= v < 1):
-                raise TechniqueError(f"lights/{self.name}: {k} = {v!r}: must be a number in [0, 1)")
         if proxy == "auto":
             proxy = "box" if r.cfg.falloff == "paper" else "icosahedron"
         if proxy != "box" and r.cfg.falloff == "paper":

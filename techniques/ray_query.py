@@ -28,7 +28,7 @@ from harness.gpu.accel import (IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instan
                                morton_order)
 
 from . import register
-from .base import Technique, TechniqueError
+from .base import Param, Technique, TechniqueError
 
 # Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
 # the padded box is conservative so the true-overlap count equals the brute-force one exactly.
@@ -80,19 +80,16 @@ class RayQueryDecals(_RayQueryBase):
                    "each shading point (Hansen & Peters 2021)")
     blend_modes = ("layered-wboit", "ordered")
     gather_shader = "decals/ray_query.glsl"
-    # aabb_scale: multiplies the decal AABBs' half sizes (layout "aabb"); 1.0 = tight boxes. Only
-    # for experiments (the regression gate's injected-regression test doubles the candidates).
-    params = {"layout": "aabb", "k": 8, "aabb_scale": 1.0}
     LAYOUTS = ("aabb", "instances")
+    params = {"layout": Param("aabb", "aabb: one BLAS of decal AABBs (the poster's); instances: a unit-box "
+                                      "BLAS instanced per decal with its own transform", choices=LAYOUTS),
+              "k": Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)",
+                         low=1, high=64),
+              "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight), "
+                                       "for what-if checks", low=1e-3, high=1e3)}
 
     def __init__(self, renderer, params=None):
         super().__init__(renderer, params)
-        if self.p["layout"] not in self.LAYOUTS:
-            raise TechniqueError(f"decals/ray-query: layout {self.p['layout']!r}: must be one of "
-                                 f"{', '.join(self.LAYOUTS)}")
-        k = self.p["k"]
-        if not (isinstance(k, (int, np.integer)) and 1 <= k <= 64):
-            raise TechniqueError(f"decals/ray-query: k = {k!r}: must be an integer in [1, 64]")
         ctx, r = self.ctx, renderer
         d = r.decals_np
         n = len(d)
@@ -171,7 +168,8 @@ class RayQueryLights(_RayQueryBase):
                    "query at each shading point (Hansen & Peters 2021)")
     falloffs = ("paper", "windowed")
     gather_shader = "lights/ray_query.glsl"
-    params = {"paper_cube": False}
+    params = {"paper_cube": Param(False, "test the paper's light cube (half size r) instead of the exact "
+                                         "cut-off sphere: the poster's rule, more candidates")}
 
     def __init__(self, renderer, params=None):
         super().__init__(renderer, params)

@@ -103,7 +103,7 @@ def test_slower_shader_fails(repo):
 def test_doubled_candidates_fail(repo):
     # every decal's AABB grown by sqrt(2): about twice the candidates, the same true overlaps and image
     wide = _commit(repo, "wider AABBs", {"techniques/ray_query.py": (
-        '"aabb_scale": 1.0}', '"aabb_scale": 1.4142}')})
+        '"aabb_scale": Param(1.0,', '"aabb_scale": Param(1.4142,')})
     rc, out = _gate(repo, "--compare", "HEAD", "--candidate", wide, "--json-out", "")
     failed = _failed(out)
     assert rc == 1, out

@@ -142,3 +142,26 @@ def test_carried_cache_is_used_where_there_is_no_compiler(tmp_path, monkeypatch)
     monkeypatch.setattr(shutil, "which", lambda name: None)
     monkeypatch.setattr(shaders, "_compiler_version", lambda: "none")
     assert shaders.compile_file("fill.comp") == a
+
+
+def test_the_package_imports_one_way():
+    """Lower modules never import higher ones: resources and commands know their context only
+    as the object they were given, and only this package imports `vulkan`."""
+    import ast
+    import pathlib
+    order = ["errors", "binding", "device", "validation", "shaders", "resources", "commands", "context",
+             "pipelines", "queries", "accel", "accel_triangles", "rt_pipeline"]
+    pkg = pathlib.Path(gpu.__file__).parent
+    assert sorted(p.stem for p in pkg.glob("*.py") if p.stem != "__init__") == sorted(order)
+    for name in order:
+        tree = ast.parse((pkg / f"{name}.py").read_text())
+        rel = [n for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 1]
+        deps = {n.module for n in rel if n.module} | {a.name for n in rel if not n.module for a in n.names}
+        later = deps & set(order[order.index(name):])
+        assert not later, f"harness.gpu.{name} imports {sorted(later)}, which come after it"
+    root = pkg.parents[1]
+    for path in [*root.glob("harness/*.py"), *root.glob("techniques/*.py"), *root.glob("scripts/*.py")]:
+        tree = ast.parse(path.read_text())
+        mods = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        mods |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 0}
+        assert "vulkan" not in mods, f"{path.relative_to(root)} imports vulkan"

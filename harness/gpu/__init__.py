@@ -1,16 +1,17 @@
-"""The one door to Vulkan. Nothing outside this package imports `vulkan`."""
-from .context import Buffer, Context, DeviceInfo, Image, Sampler, list_devices, lib as _lib
+"""The one door to Vulkan. Nothing outside this package imports `vulkan`.
+
+Modules, bottom up: errors (GpuError and its kinds), binding (the `vulkan` package's handles,
+missing constants, `call`), device (DeviceInfo, probing, instance and device creation),
+validation (validation-layer messages routed to their context), resources (buffers, images,
+samplers), commands (command buffers), context (Context: owns the device and everything it
+creates), pipelines, queries, shaders (GLSL -> SPIR-V), and, imported by name,
+accel, accel_triangles and rt_pipeline (ray tracing).
+"""
 from .commands import Commands
+from .context import Context
+from .device import DeviceInfo, list_devices
 from .errors import GpuError, UnsupportedError, ValidationError
 from .pipelines import BindGroup, ComputePipeline, GraphicsPipeline, SetLayout
 from .queries import StatisticsPool, TimestampPool
+from .resources import Buffer, Image, Sampler
 from .shaders import compile_file, compile_source
-
-# Buffer usage bits a technique may ask for, by name (so techniques never see Vulkan enums).
-USAGE = {
-    "uniform": _lib.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT,
-    "indirect": _lib.VK_BUFFER_USAGE_INDIRECT_BUFFER_BIT,
-    "as_input": 0x80000,
-    "as_storage": 0x100000,
-    "sbt": 0x400,
-}

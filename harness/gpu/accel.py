@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .context import (BUFFER_USAGE_AS_BUILD_INPUT, BUFFER_USAGE_AS_STORAGE, Context, Resource, call, ffi, lib)
+from .binding import BUFFER_USAGE_AS_BUILD_INPUT, BUFFER_USAGE_AS_STORAGE, call, ffi, lib
+from .context import Context
 from .errors import GpuError, UnsupportedError
+from .resources import Resource
 
 # VkAccelerationStructureInstanceKHR, bytes identical to the C struct (64 bytes):
 # m = row-major 3x4 transform, a = customIndex (24 bits) | mask << 24,

@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from .accel import AccelerationStructure
-from .context import Context, lib
+from .binding import lib
+from .context import Context
 from .errors import GpuError
 
 

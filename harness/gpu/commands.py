@@ -1,24 +1,28 @@
-"""Command buffers: recorded once, re-submitted every frame (Python stays off the hot path)."""
+"""Command buffers: recorded once, re-submitted every frame (Python stays off the hot path).
+
+A Commands object belongs to the Context that made it (`ctx.commands()`), whose device and
+command pool it uses; it does not import the context module (the context imports this one).
+"""
 from __future__ import annotations
 
-import numpy as np
 import vulkan as vk
 
-from .context import Buffer, Context, Image, Resource, call, lib, ffi
+from .binding import call, lib
+from .resources import Buffer, Image, Resource
 
 _ALL = lib.VK_PIPELINE_STAGE_ALL_COMMANDS_BIT
 _RW = lib.VK_ACCESS_MEMORY_READ_BIT | lib.VK_ACCESS_MEMORY_WRITE_BIT
 
 
 class Commands(Resource):
-    def __init__(self, ctx: Context):
+    """One primary command buffer of the context's pool, with recording helpers per pass kind."""
+
+    def __init__(self, ctx):
         self.ctx = ctx
         self.handle = call("vkAllocateCommandBuffers", vk.vkAllocateCommandBuffers, ctx.device,
                            vk.VkCommandBufferAllocateInfo(commandPool=ctx.command_pool,
                                                           level=lib.VK_COMMAND_BUFFER_LEVEL_PRIMARY,
                                                           commandBufferCount=1))[0]
-        self._bound_layout = None
-        self._bind_point = None
         self.keep = []  # Python objects a recorded command refers to (pipelines, groups, pools)
 
     def begin(self, one_time: bool = False):
@@ -91,12 +95,6 @@ class Commands(Resource):
         sets = [g.handle for g in groups]
         if sets:
             vk.vkCmdBindDescriptorSets(self.handle, pipeline.bind_point, pipeline.layout, 0, len(sets), sets, 0, None)
-        self._bound_layout = pipeline.layout
-
-    def push(self, data: np.ndarray):
-        arr = np.ascontiguousarray(data)
-        vk.vkCmdPushConstants(self.handle, self._bound_layout, lib.VK_SHADER_STAGE_ALL, 0, arr.nbytes,
-                              ffi.from_buffer(arr))
 
     def dispatch(self, x: int, y: int = 1, z: int = 1):
         if x and y and z:

@@ -2,11 +2,12 @@
 input state; shaders read their vertices from storage buffers)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import vulkan as vk
 
-from .context import Buffer, Context, Image, Resource, Sampler, call, lib, ffi, FORMATS
+from .binding import call, ffi, lib
+from .context import Context
+from .errors import UnsupportedError
+from .resources import FORMATS, Buffer, Image, Resource
 
 DESCRIPTOR_TYPES = {
     "storage_buffer": lib.VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
@@ -119,12 +120,7 @@ class ComputePipeline(_Pipeline):
         ctx._track(self)
 
 
-@dataclass
-class Blend:
-    """Per-attachment blending. 'none', 'over' (src·a + dst·(1−a), dst alpha kept), 'add'."""
-    mode: str = "none"
-
-
+# Per-attachment blending: 'none', 'over' (src·a + dst·(1−a), dst alpha kept), 'add'.
 _BLEND_STATES = {
     "none": dict(blendEnable=0),
     "over": dict(blendEnable=1, srcColorBlendFactor=lib.VK_BLEND_FACTOR_SRC_ALPHA,
@@ -151,7 +147,6 @@ class GraphicsPipeline(_Pipeline):
         """depth_clamp: clamp instead of clipping at the near/far planes (needs the depthClamp
         feature), so a proxy volume reaching past the far plane still covers its pixels."""
         if depth_clamp and not ctx.info.has("depth_clamp"):
-            from .errors import UnsupportedError
             raise UnsupportedError(f"{ctx.info.name} lacks the depthClamp feature")
         self._make_layout(ctx, set_layouts, push_bytes)
         vmod, fmod = _shader_module(ctx, vert_spv), _shader_module(ctx, frag_spv)

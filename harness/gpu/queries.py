@@ -4,7 +4,10 @@ from __future__ import annotations
 import numpy as np
 import vulkan as vk
 
-from .context import Context, Resource, call, lib, ffi
+from .binding import call, ffi, lib
+from .context import Context
+from .errors import UnsupportedError
+from .resources import Resource
 
 
 class TimestampPool(Resource):
@@ -13,7 +16,6 @@ class TimestampPool(Resource):
 
     def __init__(self, ctx: Context, capacity: int = 64):
         if ctx.info.timestamp_valid_bits == 0:
-            from .errors import UnsupportedError
             raise UnsupportedError(f"{ctx.info.name} has no timestamp queries on its compute queue")
         self.ctx, self.capacity, self.labels = ctx, capacity, []
         # Timestamps follow a full barrier, so BOTTOM_OF_PIPE marks the end of the pass before.

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .accel import _align, _raw_proc
-from .context import BUFFER_USAGE_SBT, Context, ffi, lib
+from .binding import BUFFER_USAGE_SBT, ffi, lib
+from .context import Context
 from .errors import GpuError
 from .pipelines import SetLayout, _Pipeline, _shader_module
 

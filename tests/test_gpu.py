@@ -144,6 +144,25 @@ def test_carried_cache_is_used_where_there_is_no_compiler(tmp_path, monkeypatch)
     assert shaders.compile_file("fill.comp") == a
 
 
+def test_preamble_is_version_defines_then_extensions():
+    text = gpu.preamble({"B": 2, "A": True, "C": "float(0.5)", "D": False}, ["GL_EXT_ray_query", "GL_EXT_b"])
+    assert text == ("#version 460\n#extension GL_GOOGLE_include_directive : require\n"
+                    "#define A 1\n#define B 2\n#define C float(0.5)\n#define D 0\n"
+                    "#extension GL_EXT_ray_query : require\n#extension GL_EXT_b : require\n")
+    assert gpu.preamble(version="#version 450") == "#version 450\n#extension GL_GOOGLE_include_directive : require\n"
+
+
+def test_compile_file_puts_the_preamble_after_the_files_version(tmp_path, monkeypatch):
+    root = _shader_tree(tmp_path)
+    monkeypatch.setattr(shaders, "SHADER_DIR", root)
+    seen = []
+    monkeypatch.setattr(shaders, "compile_source", lambda source, stage, name: seen.append((source, stage, name)))
+    shaders.compile_file("fill.comp", {"N": 3})
+    source, stage, name = seen[0]
+    assert source.startswith(shaders.preamble({"N": 3}) + '#line 2 "fill.comp"\n#include "value.glsl"\n')
+    assert (stage, name) == ("comp", "fill.comp")
+
+
 def test_the_package_imports_one_way():
     """Lower modules never import higher ones: resources and commands know their context only
     as the object they were given, and only this package imports `vulkan`."""

@@ -4,7 +4,7 @@ Modules, bottom up: errors (GpuError and its kinds), binding (the `vulkan` packa
 missing constants, `call`), device (DeviceInfo, probing, instance and device creation),
 validation (validation-layer messages routed to their context), resources (buffers, images,
 samplers), commands (command buffers), context (Context: owns the device and everything it
-creates), pipelines, queries, shaders (GLSL -> SPIR-V), and, imported by name,
+creates), pipelines, queries, shaders (GLSL -> SPIR-V, `preamble`), and, imported by name,
 accel, accel_triangles and rt_pipeline (ray tracing).
 """
 from .commands import Commands
@@ -14,4 +14,4 @@ from .errors import GpuError, UnsupportedError, ValidationError
 from .pipelines import BindGroup, ComputePipeline, GraphicsPipeline, SetLayout
 from .queries import StatisticsPool, TimestampPool
 from .resources import Buffer, Image, Sampler
-from .shaders import compile_file, compile_source
+from .shaders import compile_file, compile_source, preamble

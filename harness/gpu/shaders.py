@@ -1,4 +1,5 @@
-"""GLSL -> SPIR-V with a content-hash cache.
+"""GLSL -> SPIR-V with a content-hash cache, and `preamble`, the one place where the head of a
+generated source (#version, #defines, #extensions) is written.
 
 The cache key covers the generated source, the defines, every file the source includes
 (recursively, so an edited include can never leave a stale module), the compiler's version
@@ -15,6 +16,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from .errors import GpuError
@@ -102,23 +104,28 @@ def compile_source(source: str, stage: str, name: str = "shader") -> bytes:
     return data
 
 
+def preamble(defines: Mapping[str, object] | None = None, extensions: Iterable[str] = (),
+             version: str = "#version 460") -> str:
+    """The head of a generated shader source: `version`, the include-directive extension, one
+    `#define NAME VALUE` per entry of `defines`, then one `#extension NAME : require` per entry
+    of `extensions`, in their order. Defines are sorted by name, so the text (and with it the
+    cache key) does not depend on dict order; bools are written 0 / 1, which `#if` can test."""
+    text = version + "\n#extension GL_GOOGLE_include_directive : require\n"
+    text += "".join(f"#define {k} {int(v) if isinstance(v, bool) else v}\n" for k, v in sorted((defines or {}).items()))
+    return text + "".join(f"#extension {e} : require\n" for e in extensions)
+
+
 def compile_file(relpath: str, defines: dict | None = None, prelude: str = "") -> bytes:
     """Compile shaders/<relpath> with #defines (and optional extra text) inserted after #version."""
     path = SHADER_DIR / relpath
     if not path.exists():
         raise GpuError(f"shader file {path} does not exist")
-    return compile_with(relpath, defines or {}, prelude)
-
-
-def compile_with(relpath: str, defines: dict, prelude: str) -> bytes:
-    text = (SHADER_DIR / relpath).read_text()
+    text = path.read_text()
     lines = text.splitlines(keepends=True)
-    head, rest = (lines[0], "".join(lines[1:])) if lines and lines[0].startswith("#version") else ("#version 460\n", text)
-    defs = "".join(f"#define {k} {int(v) if isinstance(v, bool) else v}\n" for k, v in sorted(defines.items()))
-    source = head + "#extension GL_GOOGLE_include_directive : require\n" + defs + prelude + f'#line 2 "{relpath}"\n' + rest
-    stage = path_stage(relpath)
-    return compile_source(source, stage, name=relpath)
-
-
-def path_stage(relpath: str) -> str:
-    return Path(relpath).suffix[1:]
+    if lines and lines[0].startswith("#version"):
+        version, rest = lines[0].rstrip("\n"), "".join(lines[1:])
+    else:
+        version, rest = "#version 460", text
+    # #line keeps compiler messages pointing at the file's own line numbers.
+    source = preamble(defines, version=version) + prelude + f'#line 2 "{relpath}"\n' + rest
+    return compile_source(source, Path(relpath).suffix[1:], name=relpath)

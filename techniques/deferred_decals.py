@@ -16,8 +16,9 @@ The fragment shader reads the camera-relative position from gb_position (param p
 attachment, in GENERAL layout, sampled with texelFetch: then FrameConfig.depth_format sets the
 precision, docs/accuracy.md), and runs the exact oriented-box test + evaluation (decal_eval). The angle fade needs the undecorated G-buffer
 normal, the same one brute force uses, but the normal image is an attachment being blended in
-this pass (reading it would be a feedback loop), so a tiny compute pass ("normal_copy") copies it
-to a scratch rgba16f image first (fp16 -> fp16: bit-exact). Only scenes with angle_fade run it.
+this pass (reading it would be a feedback loop), so a tiny compute pass ("normal_copy",
+shaders/deferred_decals_normal_copy.comp) copies it to a scratch rgba16f image first (fp16 -> fp16:
+bit-exact). Only scenes with angle_fade run it.
 
 Boxes are inflated by a small margin (params) so that rasterisation is conservative: every
 pixel whose point the exact test accepts is covered by a back face that lies measurably behind
@@ -25,7 +26,7 @@ the point (depth precision). The exact test decides; the margin only costs a few
 
 Counters: the shading pass overwrites counters[] after this pass, so the fragment shader counts
 into a buffer of its own (x: fragments = candidates, y: true overlaps) and a pass after shading
-("counters") adds it into counters[].xy.
+("counters", shaders/deferred_decals_counters.comp) adds it into counters[].xy.
 """
 from __future__ import annotations
 
@@ -33,35 +34,6 @@ from harness import gpu
 
 from . import register
 from .base import Technique, TechniqueError
-
-_HEAD = "#version 460\n#extension GL_GOOGLE_include_directive : require\n"
-
-_COPY_SRC = """
-#include "frame.glsl"
-layout(local_size_x = 8, local_size_y = 8) in;
-layout(set = 0, binding = 10, rgba16f) uniform readonly image2D gb_normal;
-layout(set = 1, binding = 0, rgba16f) uniform writeonly image2D ng_copy;
-void main() {
-    ivec2 ip = ivec2(gl_GlobalInvocationID.xy);
-    if (any(greaterThanEqual(uvec2(ip), frame.counts.zw))) return;
-    imageStore(ng_copy, ip, imageLoad(gb_normal, ip));
-}
-"""
-
-_MERGE_SRC = """
-#include "frame.glsl"
-layout(local_size_x = 64) in;
-layout(std430, set = 1, binding = 1) readonly buffer DecalCounts { uvec2 dcount[]; };
-void main() {
-    uint i = gl_GlobalInvocationID.x;
-    if (i >= frame.counts.z * frame.counts.w) return;
-    counters[i].xy += dcount[i];
-}
-"""
-
-
-def _defines(d: dict) -> str:
-    return "".join(f"#define {k} {v}\n" for k, v in sorted(d.items()))
 
 
 @register
@@ -114,13 +86,13 @@ class DeferredDecals(Technique):
             layouts, color_formats=["rgba16f", "rgba16f", "rgba16f"], depth_format=r.cfg.depth_format,
             blend=["over", "over", "over"], depth_test=True, depth_write=False, depth_compare="greater_equal",
             cull="front", depth_clamp=ctx.info.has("depth_clamp")))
-        head = _HEAD + _defines(r.shader_defines())
+        frame_defs = r.shader_defines()
         self.copy_pipeline = r.own(gpu.ComputePipeline(
-            ctx, gpu.compile_source(head + _COPY_SRC, "comp", "deferred_decals_normal_copy"), layouts))
+            ctx, gpu.compile_file("deferred_decals_normal_copy.comp", frame_defs), layouts))
         self.merge_pipeline = None
         if self.counting:
             self.merge_pipeline = r.own(gpu.ComputePipeline(
-                ctx, gpu.compile_source(head + _MERGE_SRC, "comp", "deferred_decals_counters"), layouts))
+                ctx, gpu.compile_file("deferred_decals_counters.comp", frame_defs), layouts))
 
     # -- passes ------------------------------------------------------------------------------------
     def record_reset(self, cmd):

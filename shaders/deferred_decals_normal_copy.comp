@@ -1,0 +1,13 @@
+#version 460
+// deferred-decals, "normal_copy": the angle fade needs the undecorated G-buffer normal, but the
+// decal draw blends into the normal image (reading it there would be a feedback loop), so this
+// pass copies it first to a scratch rgba16f image (fp16 -> fp16: bit-exact).
+#include "frame.glsl"
+layout(local_size_x = 8, local_size_y = 8) in;
+layout(set = 0, binding = 10, rgba16f) uniform readonly image2D gb_normal;
+layout(set = 1, binding = 0, rgba16f) uniform writeonly image2D ng_copy;
+void main() {
+    ivec2 ip = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(uvec2(ip), frame.counts.zw))) return;
+    imageStore(ng_copy, ip, imageLoad(gb_normal, ip));
+}

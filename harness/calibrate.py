@@ -1,8 +1,8 @@
 """Device calibration: what the shared machinery costs on this device, so that a table of
-technique times can be read. Three numbers, each GPU-timed (median of `frames`):
+technique times can be read. Four numbers, each GPU-timed (median of the later half of
+`frames`, past any clock ramp); the shaders are in shaders/calibrate/:
 
-  compute_alu     a fixed ALU kernel in a compute dispatch (the regression gate's yardstick):
-                  GFLOP/s of fused multiply-adds.
+  compute_alu     a fixed ALU loop in a compute dispatch: GFLOP/s of multiply-adds.
   fragment_alu    the same loop in the fragment shader of a full-screen triangle at the run's
                   resolution, one invocation per pixel: GFLOP/s. The lent NVIDIA GPU was seen to
                   run fragment arithmetic far slower than compute; this says by how much.
@@ -17,58 +17,17 @@ from __future__ import annotations
 
 import numpy as np
 
-ALU_SRC = """
-float alu_loop(float a, float b) {
-    for (int k = 0; k < ITERS; ++k) {
-        a = a * 0.99990 + b * 1e-3;
-        b = b * 0.99995 - a * 1e-3;
-    }
-    return a + b;
-}
-"""
-YARDSTICK_SRC = """#version 460
-// decalbench regress yardstick: fixed ALU work that no project code touches.
-layout(local_size_x = 64) in;
-layout(set = 0, binding = 0) buffer Out { float v[]; } o;
-void main() {
-    uint i = gl_GlobalInvocationID.x;
-    float a = float(i) * 1e-4, b = 1.0;
-    for (int k = 0; k < ITERS; ++k) {
-        a = a * 0.99990 + b * 1e-3;
-        b = b * 0.99995 - a * 1e-3;
-    }
-    o.v[i] = a + b;
-}
-"""
 YARD_INVOCATIONS = 16384
-FLOPS_PER_ITER = 8  # two pairs of multiply-add on two values
-
-FULLSCREEN_VERT = """#version 460
-void main() {  // one triangle covering the viewport
-    vec2 p = vec2((gl_VertexIndex << 1) & 2, gl_VertexIndex & 2);
-    gl_Position = vec4(p * 2.0 - 1.0, 0.5, 1.0);
-}
-"""
-FULLSCREEN_FRAG = """#version 460
-layout(location = 0) out vec4 o0;
-layout(location = 1) out vec4 o1;
-layout(location = 2) out vec4 o2;
-layout(location = 3) out vec4 o3;
-""" + ALU_SRC + """
-void main() {
-    float v = ITERS > 0 ? alu_loop(gl_FragCoord.x * 1e-4, 1.0) : gl_FragCoord.x;
-    o0 = vec4(v); o1 = vec4(0.5); o2 = vec4(0.25); o3 = vec4(gl_FragCoord.xy, 0.0, 1.0);
-}
-"""
+FLOPS_PER_ITER = 8  # two pairs of multiply-add on two values (shaders/calibrate/alu_loop.glsl)
+GBUFFER_TARGETS = ["rgba16f", "rgba16f", "rgba16f", "rgba32f"]
 
 
 class Yardstick:
-    """A fixed compute kernel timed with GPU timestamps (also the regression gate's time unit)."""
+    """The fixed compute ALU kernel, timed with GPU timestamps."""
 
     def __init__(self, ctx, iters: int):
         from harness import gpu
         self.ctx, self.iters = ctx, int(iters)
-        src = YARDSTICK_SRC.replace("#version 460\n", f"#version 460\n#define ITERS {self.iters}\n", 1)
         self.res = []
         own = self.res.append
         self.buf = ctx.buffer(YARD_INVOCATIONS * 4)
@@ -77,7 +36,7 @@ class Yardstick:
         own(layout)
         group = gpu.BindGroup(layout, {0: self.buf})
         own(group)
-        pipe = gpu.ComputePipeline(ctx, gpu.compile_source(src, "comp", "regress_yardstick"), [layout])
+        pipe = gpu.ComputePipeline(ctx, gpu.compile_file("calibrate/alu.comp", {"ITERS": self.iters}), [layout])
         own(pipe)
         self.ts = gpu.TimestampPool(ctx, 4)
         own(self.ts)
@@ -107,15 +66,13 @@ class Yardstick:
 
 def _fullscreen_ms(ctx, width: int, height: int, iters: int, frames: int) -> float:
     from harness import gpu
-    defs = {"ITERS": int(iters)}
-    formats = ["rgba16f", "rgba16f", "rgba16f", "rgba32f"]
+    formats = GBUFFER_TARGETS
     res = []
     try:
         targets = [ctx.image(width, height, f) for f in formats]
         res += targets
-        pipe = gpu.GraphicsPipeline(ctx, gpu.compile_source(FULLSCREEN_VERT, "vert", "calibrate_fullscreen"),
-                                    gpu.compile_source(_with_defines(FULLSCREEN_FRAG, defs), "frag",
-                                                       f"calibrate_fragment_{iters}"),
+        pipe = gpu.GraphicsPipeline(ctx, gpu.compile_file("calibrate/fullscreen.vert"),
+                                    gpu.compile_file("calibrate/fullscreen.frag", {"ITERS": int(iters)}),
                                     [], color_formats=formats, depth_format=None, depth_test=False,
                                     depth_write=False, cull="none")
         res.append(pipe)
@@ -141,11 +98,6 @@ def _fullscreen_ms(ctx, width: int, height: int, iters: int, frames: int) -> flo
     finally:
         for r in reversed(res):
             r.release()
-
-
-def _with_defines(src: str, defs: dict) -> str:
-    head = "".join(f"#define {k} {v}\n" for k, v in defs.items())
-    return src.replace("#version 460\n", "#version 460\n" + head, 1)
 
 
 def calibrate(ctx, width: int = 1920, height: int = 1017, frames: int = 30, iters: int = 2000) -> dict:

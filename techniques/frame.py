@@ -402,9 +402,7 @@ class Renderer:
                         tail: str = "") -> str:
         """The generated shading source: defines, extensions, the shared includes, then (gather)
         both techniques' gather functions and shade_main.glsl, then `tail`."""
-        source = "#version 460\n#extension GL_GOOGLE_include_directive : require\n"
-        source += "".join(f"#define {k} {v}\n" for k, v in sorted(defs.items()))
-        source += "".join(f"#extension {e} : require\n" for e in extensions)
+        source = gpu.preamble(defs, extensions)
         source += ('#include "frame.glsl"\n#include "gbuffer_io.glsl"\n#include "blend.glsl"\n'
                    '#include "light.glsl"\n')
         if gather:

@@ -151,9 +151,10 @@ def test_interrupted_sweep_resumes_without_duplicates_or_losses(ctx, tmp_path, m
     assert len(sweep.State(tmp_path).done) == 4
     # 3) rerun: completes the rest
     runs = []
-    orig = sweep._run_task
-    monkeypatch.setattr(sweep, "_run_task", lambda ctx_, p, rnd, *a: (runs.append((p["point_id"], rnd)),
-                                                                       orig(ctx_, p, rnd, *a)))
+    from harness.sweep import runner
+    orig = runner._run_task
+    monkeypatch.setattr(runner, "_run_task", lambda ctx_, p, rnd, *a: (runs.append((p["point_id"], rnd)),
+                                                                        orig(ctx_, p, rnd, *a)))
     df = pd.read_csv(sweep.run_sweep(spec, tmp_path, **quiet))
     assert len(runs) == 4 and len(set(runs)) == 4
     _check_tidy(df, 4, 2, 2)

@@ -1,0 +1,82 @@
+"""What one sweep point needs: its scene, its frame configuration, whether it can run on a
+device, and the commit it was measured at."""
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+
+# -- what a point needs --------------------------------------------------------------------------
+def scene_spec(p: dict):
+    from harness.run import SceneSpec, parse_resolution
+    w, h = parse_resolution(p["resolution"])
+    return SceneSpec(scene=p["scene"], decals=p["decals"], decal_size=p["decal_size"],
+                     rotation_deg=p["rotation_deg"], layers=p["layers"], lights=p["lights"],
+                     light_height=p["light_height"], light_intensity=p["light_intensity"],
+                     width=w, height=h, seed=p["seed"])
+
+
+def brute_force_work(p: dict, decal_technique: str, light_technique: str) -> float:
+    """Pixel x item evaluations of the brute-force parts of a configuration."""
+    from harness.run import parse_resolution
+    w, h = parse_resolution(p["resolution"])
+    n = (p["decals"] if decal_technique == "brute-force" else 0) + \
+        (p["lights"] if light_technique == "brute-force" else 0)
+    return float(w) * h * n
+
+
+def why_not(p: dict, info, protocol: dict) -> str | None:
+    """None when the point can run on this device, else the status to record."""
+    import techniques
+    for kind, key in (("decals", "decal_technique"), ("lights", "light_technique")):
+        try:
+            cls = techniques.get(kind, p[key])
+        except ValueError as exc:
+            return f"unsupported: {exc}"
+        reason = cls.why_not(info)
+        if reason:
+            return f"unsupported: {kind} technique {p[key]!r}: {reason}"
+        if kind == "decals" and p["blend"] not in cls.blend_modes:
+            return (f"unsupported: decals technique {p[key]!r} does not support blend {p['blend']!r} "
+                    f"(supports {', '.join(cls.blend_modes)})")
+        if kind == "lights" and p["falloff"] not in cls.falloffs:
+            return (f"unsupported: lights technique {p[key]!r} does not support falloff {p['falloff']!r} "
+                    f"(supports {', '.join(cls.falloffs)})")
+        shading = p.get("shading", "deferred")
+        if shading not in cls.shading_paths:
+            return (f"unsupported: {kind} technique {p[key]!r} does not support shading path {shading!r} "
+                    f"(supports {', '.join(cls.shading_paths)})")
+    mw = protocol.get("max_work")
+    if mw is not None:
+        work = brute_force_work(p, p["decal_technique"], p["light_technique"])
+        if work > mw:
+            return f"skipped: brute-force work {work:.3g} pixel x items > max_work {mw:.3g}"
+    return None
+
+
+def _frame_config(p: dict, counters: bool, **override) -> dict:
+    cfg = dict(decals=p["decal_technique"], lights=p["light_technique"], blend=p["blend"], falloff=p["falloff"],
+               tau=p["tau"], counters=counters, decal_params=p["decal_params"] or None,
+               light_params=p["light_params"] or None)
+    if p.get("depth_format", "d32") != "d32":  # only when set: FrameConfig before depth_format still works
+        cfg["depth_format"] = p["depth_format"]
+    if p.get("shading", "deferred") != "deferred":
+        cfg["shading"] = p["shading"]
+    cfg.update(override)
+    return cfg
+
+
+def git_commit() -> str:
+    try:
+        root = Path(__file__).resolve().parent.parent
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
+        if out.returncode != 0:
+            return "unknown"
+        commit = out.stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return commit + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+

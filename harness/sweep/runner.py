@@ -1,0 +1,217 @@
+"""Running a sweep: every point once per round, rounds interleaved, in one Vulkan context;
+resumable; the run's metadata (device, driver, commit, calibration) in run.json."""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import astuple
+from pathlib import Path
+
+from .points import _frame_config, git_commit, scene_spec, why_not
+from .spec import Spec, load_spec
+from .state import State, _json_default, build_results, write_results
+
+
+# -- running -------------------------------------------------------------------------------------------
+def _label(p: dict) -> str:
+    parts = []
+    if p["decals"]:
+        parts.append(f"{p['decal_technique']}/{p['blend']} {p['decals']}d@{p['decal_size']:g}")
+    if p["lights"]:
+        parts.append(f"{p['light_technique']}/{p['falloff']} {p['lights']}l@r{math.sqrt(p['light_intensity'] / p['tau']):.2g}")
+    if not parts:
+        parts.append(f"{p['decal_technique']}+{p['light_technique']} (empty)")
+    for k in ("decal_params", "light_params"):
+        if p.get(k):
+            parts.append(json.dumps(p[k], sort_keys=True))
+    if p.get("depth_format", "d32") != "d32":
+        parts.append(p["depth_format"])
+    return f"{p['resolution']} " + ", ".join(parts)
+
+
+def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs, scene_key) -> dict:
+    """Untimed: work counters and image error against the brute-force references."""
+    from harness.measure import evaluate
+    return evaluate(ctx, scene, _frame_config(p, counters=True), refs, scene_key, error=protocol["error"],
+                    max_reference_work=protocol["max_reference_work"])
+
+
+def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None = None, progress: bool = True,
+              max_tasks: int | None = None, make_plots: bool = True, log=print) -> Path:
+    """Run (or resume) a sweep into `out`; returns the path of results.csv.
+    `max_tasks` stops after that many (point, round) measurements (a resumable interruption)."""
+    from harness import gpu
+    from harness.measure import References
+    out = Path(out)
+    state = State(out)
+    points = spec.points()
+    own_ctx = ctx is None
+    if own_ctx:
+        ctx = gpu.Context(device=device)
+    try:
+        info = ctx.info
+        meta = {"device": info.name, "driver": f"{info.driver_name} {info.driver_info}".strip(),
+                "api_version": info.api_version, "commit": git_commit()}
+        proto = spec.protocol
+        calibration = None
+        if proto["calibrate"] and points:
+            from harness.calibrate import calibrate, format_calibration
+            from harness.run import parse_resolution
+            calibration = calibrate(ctx, *parse_resolution(points[0]["resolution"]))
+            log(format_calibration(calibration))
+        _write_run_json(out, spec, points, meta, calibration)
+        for p in points:  # status of points that cannot run here (recomputed: the device may differ)
+            reason = why_not(p, info, proto)
+            old = state.info.get(p["point_id"], {}).get("status")
+            if reason and old != reason:
+                state.set_info(p["point_id"], {"status": reason})
+            elif not reason and old and old != "ok" and not old.startswith("failed"):
+                state.set_info(p["point_id"], {"status": "pending"})
+        runnable = [p for p in points if not why_not(p, info, proto)]
+        tasks = [(r, p) for r in range(1, proto["rounds"] + 1) for p in runnable
+                 if (p["point_id"], r) not in state.done]
+        write_results(build_results(points, state, meta), out)
+        n_unsup = len(points) - len(runnable)
+        log(f"sweep {spec.name}: {len(points)} points ({n_unsup} cannot run here), {proto['rounds']} rounds; "
+            f"{len(tasks)} measurements to do -> {out}")
+        scenes: dict = {}
+        refs = References(ctx)
+        failed: set[str] = set()
+        bar = None
+        if progress and tasks:
+            from tqdm import tqdm
+            bar = tqdm(total=len(tasks), unit="pt", dynamic_ncols=True, file=sys.stderr)
+        n_done = 0
+        last_write = time.perf_counter()
+        try:
+            for rnd, p in tasks:
+                if max_tasks is not None and n_done >= max_tasks:
+                    log(f"stopped after {n_done} measurements (max_tasks); rerun the same command to continue")
+                    break
+                pid = p["point_id"]
+                if bar is not None:
+                    bar.set_description_str(f"r{rnd} {_label(p)}"[:70])
+                if pid in failed:
+                    if bar is not None:
+                        bar.update(1)
+                    continue
+                try:
+                    _run_task(ctx, p, rnd, proto, state, scenes, refs)
+                except KeyboardInterrupt:
+                    raise
+                except Exception as exc:  # one bad point must not lose the sweep
+                    failed.add(pid)
+                    msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+                    state.set_info(pid, {"status": f"failed: {msg}"})
+                    log(f"point {pid} ({_label(p)}) failed: {msg}")
+                n_done += 1
+                if bar is not None:
+                    bar.update(1)
+                # results.csv is derived (resume reads samples.csv and done.jsonl): rewriting it
+                # after every task costs O(samples) each time, so at most every 20 s.
+                if time.perf_counter() - last_write > 20:
+                    write_results(build_results(points, state, meta), out)
+                    last_write = time.perf_counter()
+        finally:
+            if bar is not None:
+                bar.close()
+            write_results(build_results(points, state, meta), out)
+    finally:
+        if own_ctx:
+            ctx.release()
+    if make_plots:
+        try:
+            from harness import plots
+            made = plots.make_plots(out)
+            if made:
+                log(f"plots: {', '.join(p.name for p in made)}")
+        except Exception as exc:  # plots are a convenience; the tables are the result
+            log(f"plots failed: {type(exc).__name__}: {exc}")
+    return out / "results.csv"
+
+
+def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
+    from harness.measure import Protocol, timed
+    from harness.run import build_scene
+    pid = p["point_id"]
+    sspec = scene_spec(p)
+    key = astuple(sspec)
+    if key not in scenes:
+        while len(scenes) >= 2:  # scenes of 1M decals are large: keep the current and the last
+            scenes.pop(next(iter(scenes)))
+        scenes[key] = build_scene(sspec)
+    scene = scenes[key]
+    if state.info.get(pid, {}).get("status") != "ok":
+        t0 = time.perf_counter()
+        rec = measure_point_metrics(ctx, scene, p, proto, refs, key) if proto["counters"] or proto["error"] else {}
+        if not proto["counters"]:
+            rec = {k: v for k, v in rec.items() if not isinstance(v, int) or k == "bad_pixels"}
+        rec["metrics_s"] = round(time.perf_counter() - t0, 3)
+        state.set_info(pid, {"status": "ok", **rec})
+    t = timed(ctx, scene, _frame_config(p, counters=False), Protocol.from_dict(proto))
+    rec = state.info.get(pid, {})
+    warm = {"build_s": round(t["build_s"], 3),
+            "warmup_frames_max": max(t["warmup_frames"], rec.get("warmup_frames_max", 0)),
+            "warmup_rounds": rec.get("warmup_rounds", 0) + 1,
+            "warmup_unconverged": rec.get("warmup_unconverged", 0) + (0 if t["converged"] else 1)}
+    state.add_samples(pid, rnd, t["samples"])
+    state.set_info(pid, warm)
+
+
+def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None):
+    path = out / "run.json"
+    old = {}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+    now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"]}
+    if calibration:
+        run["calibration"] = calibration
+    runs = old.get("runs", []) + [run]
+    doc = {"device": meta["device"], "driver": meta["driver"], "vulkan": meta["api_version"],
+           "resolutions": sorted({p["resolution"] for p in points}), "commit": meta["commit"],
+           "date": old.get("date", now), "runs": runs, "points": len(points), "spec": spec.to_dict()}
+    cal = calibration or old.get("calibration")
+    if cal:
+        doc["calibration"] = cal
+    if old.get("spec") and old["spec"] != doc["spec"]:
+        doc["previous_spec"] = old["spec"]
+    path.write_text(json.dumps(doc, indent=1, default=_json_default))
+
+
+# -- CLI -----------------------------------------------------------------------------------------------
+def cmd_sweep(a) -> int:
+    spec = load_spec(a.spec)
+    out = Path(a.out) if a.out else Path("out") / f"sweep-{spec.name}"
+    if a.dry_run:
+        for p in spec.points():
+            print(f"{p['point_id']}  {_label(p)}")
+        print(f"{len(spec.points())} points x {spec.protocol['rounds']} rounds")
+        return 0
+    t0 = time.perf_counter()
+    path = run_sweep(spec, out, device=a.device, progress=not a.no_progress, max_tasks=a.max_tasks,
+                     make_plots=not a.no_plots)
+    print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def add_cli(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("sweep", help="measure the cartesian product of a TOML spec's axes (resumable)")
+    p.add_argument("spec", help="sweep spec (.toml), or the name of one in harness/specs (e.g. paper-quick)")
+    p.add_argument("--out", default=None, help="output folder (default out/sweep-NAME); rerun to resume")
+    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the plots at the end")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--dry-run", action="store_true", help="list the points and exit")
+    p.add_argument("--max-tasks", type=int, default=None,
+                   help="stop after this many (point, round) measurements (resume later)")
+    p.set_defaults(fn=cmd_sweep)
+    return p

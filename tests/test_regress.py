@@ -28,7 +28,14 @@ def _git(repo, *args):
 def repo(tmp_path_factory):
     """A git repository with one commit: this tree's files as they are now (committed or not)."""
     d = tmp_path_factory.mktemp("regress") / "repo"
-    files = _git(ROOT, "ls-files", "--cached", "--others", "--exclude-standard", "-z").split("\0")
+    d.mkdir()
+    top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=ROOT, capture_output=True, text=True)
+    if top.returncode == 0 and Path(top.stdout.strip()).resolve() == ROOT:
+        files = _git(ROOT, "ls-files", "--cached", "--others", "--exclude-standard", "-z").split("\0")
+    else:  # a snapshot of the tree that is not a git checkout (e.g. a packed copy)
+        skip = {"out", ".venv", "__pycache__", ".git", ".offline"}
+        files = [str(f.relative_to(ROOT)) for f in ROOT.rglob("*")
+                 if f.is_file() and not skip & set(f.relative_to(ROOT).parts)]
     for f in filter(None, files):
         src = ROOT / f
         if src.is_file():

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 if TYPE_CHECKING:
-    from .frame import Renderer
+    from .frame import FrameConfig
 
 from .constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
 
@@ -65,6 +65,28 @@ class Param:
         return f" in [{num(self.low) if self.low is not None else '-inf'}, {num(self.high)}{close}"
 
 
+@dataclass(frozen=True)
+class FrameInputs:
+    """What a technique may use of the frame it is plugged into; made by the renderer before the
+    techniques, read by them (and nothing else of the renderer)."""
+    ctx: Any                      # harness.gpu.Context
+    scene: Any                    # harness.scene.Scene
+    cfg: "FrameConfig"
+    width: int
+    height: int
+    packed_decals: np.ndarray     # (n, 20) float32: the shader's Decal structs in blend order
+    decal_order: np.ndarray       # packed index -> original decal index
+    packed_lights: np.ndarray     # (n, 8) float32: the shader's Light structs
+    frame_layout: Any             # descriptor set 0 of every pass (frame uniforms, scene, G-buffer)
+    frame_group: Any
+    gbuffer: tuple                # the G-buffer images (albedo, normal, material, position)
+    depth: Any                    # the depth image of the geometry pass
+    output: Any                   # the shaded image (rgba32f)
+    defines: dict                 # the frame's shader defines (blend, falloff, counters)
+    own: Callable                 # own(resource) -> resource, released with the frame
+    hit_group: int | None = None  # raygen techniques: this technique's hit group in the shading pipeline
+
+
 class Technique:
     name: str = ""
     kind: str = ""                      # "decals" or "lights"
@@ -80,12 +102,13 @@ class Technique:
     # ray-generation shader of a ray-tracing pipeline, with this technique's hit shaders.
     shading_stage: str = "compute"
     hit_shaders: dict[str, str] = {}
+    glsl_extensions: tuple[str, ...] = ()  # GLSL extensions its gather and hit shaders need
     # Parameters the technique accepts (a configuration is data): name -> Param.
     params: dict[str, Param] = {}
 
-    def __init__(self, renderer: "Renderer", params: dict | None = None):
-        self.r = renderer
-        self.ctx = renderer.ctx
+    def __init__(self, frame: FrameInputs, params: dict | None = None):
+        self.frame = frame
+        self.ctx = frame.ctx
         self.p = self.checked_params(params)
 
     @classmethod

@@ -38,14 +38,14 @@ class ClusteredGrid:
     Usable by any technique that wants clustered lists of decals or lights."""
 
     def __init__(self, technique: Technique, kind: str, tile: int, slices: int, capacity: int):
-        r, ctx = technique.r, technique.ctx
-        self.r, self.ctx, self.kind = r, ctx, kind
-        cam = r.scene.camera
+        frame, ctx = technique.frame, technique.ctx
+        self.frame, self.ctx, self.kind = frame, ctx, kind
+        cam = frame.scene.camera
         self.tile, self.slices, self.capacity = tile, slices, capacity
-        self.tiles_x = (r.width + tile - 1) // tile
-        self.tiles_y = (r.height + tile - 1) // tile
+        self.tiles_x = (frame.width + tile - 1) // tile
+        self.tiles_y = (frame.height + tile - 1) // tile
         self.num_clusters = self.tiles_x * self.tiles_y * slices
-        self.num_items = len(r.scene.decals) if kind == "decals" else len(r.scene.lights)
+        self.num_items = len(frame.scene.decals) if kind == "decals" else len(frame.scene.lights)
         limit = ctx.info.limits["max_storage_buffer_range"]
         if self.num_clusters * capacity * 4 > limit:
             raise TechniqueError(f"{kind}/clustered: {self.num_clusters} clusters x capacity {capacity} x 4 bytes "
@@ -60,22 +60,22 @@ class ClusteredGrid:
         small_max = capacity if capacity > SORT_SHARED_MAX else min(capacity, SORT_SMALL_MAX)
         u[12:16].view(np.uint32)[:] = (capacity, self.num_clusters, small_max, 0)
         self.grid_np = u
-        self.grid = r.own(ctx.uniform_buffer(u))
-        self.counts = r.own(ctx.buffer(self.num_clusters * 4, host_visible=False))
-        self.lists = r.own(ctx.buffer(self.num_clusters * capacity * 4, host_visible=False))
-        self.layout = r.own(gpu.SetLayout(ctx, [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]))
-        self.group = r.own(gpu.BindGroup(self.layout, {0: self.grid, 1: self.counts, 2: self.lists}))
-        layouts = [r.frame_layout, self.layout]
-        self.bin_pipeline = r.own(gpu.ComputePipeline(
+        self.grid = frame.own(ctx.uniform_buffer(u))
+        self.counts = frame.own(ctx.buffer(self.num_clusters * 4, host_visible=False))
+        self.lists = frame.own(ctx.buffer(self.num_clusters * capacity * 4, host_visible=False))
+        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]))
+        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.grid, 1: self.counts, 2: self.lists}))
+        layouts = [frame.frame_layout, self.layout]
+        self.bin_pipeline = frame.own(gpu.ComputePipeline(
             ctx, gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": ITEM_KINDS[kind]}), layouts))
         # Sort: lists of <= small_max entries by an insertion sort per invocation; longer ones
         # (capacity 65..4096) by a bitonic sort per workgroup in shared memory.
-        self.sort_small = r.own(gpu.ComputePipeline(ctx, gpu.compile_file(
+        self.sort_small = frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
             "clustered_sort.comp", {"SORT_LARGE": 0}), layouts))
         # compiled always (so a SPIR-V cache warmed with default parameters holds it), built only
         # when some list can be longer than small_max
         large_spv = gpu.compile_file("clustered_sort.comp", {"SORT_LARGE": 1})
-        self.sort_large = r.own(gpu.ComputePipeline(ctx, large_spv, layouts)) if capacity > small_max else None
+        self.sort_large = frame.own(gpu.ComputePipeline(ctx, large_spv, layouts)) if capacity > small_max else None
         # one workgroup per cluster, 2D beyond 65535 clusters
         self.sort_groups = (min(self.num_clusters, 65535), (self.num_clusters + 65534) // 65535)
 
@@ -87,15 +87,15 @@ class ClusteredGrid:
         cmd.fill(self.counts, 0)  # entries past a cluster's count are never read: lists need no reset
 
     def record_binning(self, cmd):
-        cmd.bind(self.bin_pipeline, [self.r.frame_group, self.group])
+        cmd.bind(self.bin_pipeline, [self.frame.frame_group, self.group])
         cmd.dispatch((self.num_items + 63) // 64)
 
     def record_sort(self, cmd):
         # the two variants sort disjoint clusters: no barrier between them
-        cmd.bind(self.sort_small, [self.r.frame_group, self.group])
+        cmd.bind(self.sort_small, [self.frame.frame_group, self.group])
         cmd.dispatch((self.num_clusters + 63) // 64)
         if self.sort_large is not None:
-            cmd.bind(self.sort_large, [self.r.frame_group, self.group])
+            cmd.bind(self.sort_large, [self.frame.frame_group, self.group])
             cmd.dispatch(*self.sort_groups)
 
     def passes(self):
@@ -122,8 +122,8 @@ class _Clustered(Technique):
               "capacity": Param(64, "list entries per cluster; entries past it are dropped and counted",
                                 low=1, high=1 << 20)}
 
-    def __init__(self, renderer, params=None):
-        super().__init__(renderer, params)
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
         self.cluster = ClusteredGrid(self, self.kind, self.p["tile"], self.p["slices"], self.p["capacity"])
 
     def bindings(self):

@@ -54,38 +54,38 @@ class DeferredDecals(Technique):
                                            "camera-relative position image) or depth (reconstructed from the "
                                            "depth buffer, Kim & Pope)", choices=POSITIONS)}
 
-    def __init__(self, renderer, params=None):
-        super().__init__(renderer, params)
-        r, ctx = self.r, self.ctx
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        frame, ctx = self.frame, self.ctx
         self.from_depth = self.p["position"] == "depth"
-        w, h = r.width, r.height
-        self.n = len(r.decals_np)
-        self.counting = bool(r.cfg.counters)
-        self.ng = r.own(ctx.image(w, h, "rgba16f"))
-        self.counts = r.own(ctx.buffer(w * h * 8 if self.counting else 16))
+        w, h = frame.width, frame.height
+        self.n = len(frame.packed_decals)
+        self.counting = bool(frame.cfg.counters)
+        self.ng = frame.own(ctx.image(w, h, "rgba16f"))
+        self.counts = frame.own(ctx.buffer(w * h * 8 if self.counting else 16))
         bindings, resources = [(0, "storage_image"), (1, "storage_buffer")], {0: self.ng, 1: self.counts}
         if self.from_depth:  # the pass's own (read-only) depth attachment, sampled with texelFetch
-            self.depth_sampler = r.own(ctx.sampler(linear=False))
+            self.depth_sampler = frame.own(ctx.sampler(linear=False))
             bindings.append((2, "sampled_image"))
-            resources[2] = (r.depth, self.depth_sampler)
-        self.layout = r.own(gpu.SetLayout(ctx, bindings))
-        self.group = r.own(gpu.BindGroup(self.layout, resources))
-        defs = dict(r.shader_defines())
+            resources[2] = (frame.depth, self.depth_sampler)
+        self.layout = frame.own(gpu.SetLayout(ctx, bindings))
+        self.group = frame.own(gpu.BindGroup(self.layout, resources))
+        defs = dict(frame.defines)
         defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
                     INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})",
                     POSITION_FROM_DEPTH=int(self.from_depth))
-        layouts = [r.frame_layout, self.layout]
-        self.draw_pipeline = r.own(gpu.GraphicsPipeline(
+        layouts = [frame.frame_layout, self.layout]
+        self.draw_pipeline = frame.own(gpu.GraphicsPipeline(
             ctx, gpu.compile_file("deferred_decals.vert", defs), gpu.compile_file("deferred_decals.frag", defs),
-            layouts, color_formats=["rgba16f", "rgba16f", "rgba16f"], depth_format=r.cfg.depth_format,
+            layouts, color_formats=["rgba16f", "rgba16f", "rgba16f"], depth_format=frame.cfg.depth_format,
             blend=["over", "over", "over"], depth_test=True, depth_write=False, depth_compare="greater_equal",
             cull="front", depth_clamp=ctx.info.has("depth_clamp")))
-        frame_defs = r.shader_defines()
-        self.copy_pipeline = r.own(gpu.ComputePipeline(
+        frame_defs = frame.defines
+        self.copy_pipeline = frame.own(gpu.ComputePipeline(
             ctx, gpu.compile_file("deferred_decals_normal_copy.comp", frame_defs), layouts))
         self.merge_pipeline = None
         if self.counting:
-            self.merge_pipeline = r.own(gpu.ComputePipeline(
+            self.merge_pipeline = frame.own(gpu.ComputePipeline(
                 ctx, gpu.compile_file("deferred_decals_counters.comp", frame_defs), layouts))
 
     # -- passes ------------------------------------------------------------------------------------
@@ -95,7 +95,7 @@ class DeferredDecals(Technique):
 
     def passes_before_shading(self):
         out = []
-        if self.r.scene.angle_fade and self.n:
+        if self.frame.scene.angle_fade and self.n:
             out.append(("normal_copy", self._record_copy))
         out.append(("draw", self._record_draw))
         return out
@@ -104,23 +104,23 @@ class DeferredDecals(Technique):
         return [("counters", self._record_merge)] if self.counting else []
 
     def _record_copy(self, cmd):
-        r = self.r
-        cmd.bind(self.copy_pipeline, [r.frame_group, self.group])
-        cmd.dispatch((r.width + 7) // 8, (r.height + 7) // 8)
+        frame = self.frame
+        cmd.bind(self.copy_pipeline, [frame.frame_group, self.group])
+        cmd.dispatch((frame.width + 7) // 8, (frame.height + 7) // 8)
 
     def _record_draw(self, cmd):
-        r = self.r
+        frame = self.frame
         if not self.n:
             return
-        cmd.begin_rendering(r.width, r.height, list(r.gbuffer[:3]), r.depth, clear_colors=None, clear_depth=None)
-        cmd.bind(self.draw_pipeline, [r.frame_group, self.group])
+        cmd.begin_rendering(frame.width, frame.height, list(frame.gbuffer[:3]), frame.depth, clear_colors=None, clear_depth=None)
+        cmd.bind(self.draw_pipeline, [frame.frame_group, self.group])
         cmd.draw(36 * self.n)
         cmd.end_rendering()
 
     def _record_merge(self, cmd):
-        r = self.r
-        cmd.bind(self.merge_pipeline, [r.frame_group, self.group])
-        cmd.dispatch((r.width * r.height + 63) // 64)
+        frame = self.frame
+        cmd.bind(self.merge_pipeline, [frame.frame_group, self.group])
+        cmd.dispatch((frame.width * frame.height + 63) // 64)
 
     def stats(self):
         return {"vertices": 36 * self.n}

@@ -214,7 +214,7 @@ class Renderer:
                     raise TechniqueError(
                         f"{kind} technique {name!r} enumerates with ray queries, but the shading pass is a "
                         f"ray-generation shader ({why}): use its 'ray-tracing-pipeline' flavour")
-                self.techniques[kind] = cls(self, params)
+                self.techniques[kind] = cls(self._inputs(kind, classes), params)
             self._build_pipelines()
             self._record()
         except BaseException:
@@ -240,6 +240,18 @@ class Renderer:
         if cfg.reflections and not ctx.info.has("ray_query"):
             return "raygen"  # the H100: reflection rays through the ray-tracing pipeline
         return "compute"
+
+    def _inputs(self, kind: str, classes: dict):
+        """What the technique of `kind` may use (techniques.base.FrameInputs). Raygen techniques
+        get their hit group: their index among the raygen techniques in plug order."""
+        from .base import FrameInputs
+        rt = [k for k, c in classes.items() if c.shading_stage == "raygen"]
+        return FrameInputs(ctx=self.ctx, scene=self.scene, cfg=self.cfg, width=self.width, height=self.height,
+                           packed_decals=self.decals_np, decal_order=self.decal_order, packed_lights=self.lights_np,
+                           frame_layout=self.frame_layout, frame_group=self.frame_group,
+                           gbuffer=tuple(self.gbuffer), depth=self.depth, output=self.output,
+                           defines=self.shader_defines(), own=self.own,
+                           hit_group=rt.index(kind) if kind in rt else None)
 
     # -- resources -----------------------------------------------------------------------------
     def own(self, res):
@@ -341,15 +353,15 @@ class Renderer:
         (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
         self.groups = [self.frame_group, dg, lg]
         self.layouts = [self.frame_layout, dl, ll]
-        rt = [t for t in self.techniques.values() if getattr(t, "shading_stage", "compute") == "raygen"]
-        for i, t in enumerate(rt):  # hit group i of the shading pipeline (traceRayEXT's sbtRecordOffset)
-            t.hit_group = i
+        # hit group i of the shading pipeline (traceRayEXT's sbtRecordOffset) = FrameInputs.hit_group
+        rt = sorted((t for t in self.techniques.values() if t.shading_stage == "raygen"),
+                    key=lambda t: t.frame.hit_group)
         # raygen + reflections: the scene's triangle hit group comes after the techniques' AABB groups
         self.reflection_hit_group = len(rt)
         for t in self.techniques.values():
             defs.update(t.defines())
         defs.update(self._shading_defines())
-        exts = [e for t in self.techniques.values() for e in getattr(t, "glsl_extensions", ())]
+        exts = [e for t in self.techniques.values() for e in t.glsl_extensions]
         if self.cfg.reflections and self.shading_stage != "raygen":
             exts = list(dict.fromkeys([*exts, "GL_EXT_ray_query"]))
         name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}-{shading}"

@@ -74,13 +74,13 @@ class LightVolumes(Technique):
                                high_open=True),
               "inflate_abs": Param(1e-3, "absolute proxy inflation (scene units)", low=0, high=1, high_open=True)}
 
-    def __init__(self, renderer, params=None):
-        super().__init__(renderer, params)
-        r, ctx = self.r, self.ctx
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        frame, ctx = self.frame, self.ctx
         proxy = self.p["proxy"]
         if proxy == "auto":
-            proxy = "box" if r.cfg.falloff == "paper" else "icosahedron"
-        if proxy != "box" and r.cfg.falloff == "paper":
+            proxy = "box" if frame.cfg.falloff == "paper" else "icosahedron"
+        if proxy != "box" and frame.cfg.falloff == "paper":
             raise TechniqueError(f"lights/{self.name}: proxy {proxy!r} does not contain the paper falloff's cube; "
                                  "use proxy 'box'")
         self.proxy = proxy
@@ -88,16 +88,16 @@ class LightVolumes(Technique):
         arr = np.zeros((len(verts), 4), np.float32)
         arr[:, :3] = verts
         self.proxy_vertices = len(verts)
-        self.n = len(r.lights_np)
-        self.proxy_buf = r.own(ctx.array_buffer(arr))
-        self.layout = r.own(gpu.SetLayout(ctx, [(0, "storage_buffer")]))
-        self.group = r.own(gpu.BindGroup(self.layout, {0: self.proxy_buf}))
-        defs = dict(r.shader_defines())
+        self.n = len(frame.packed_lights)
+        self.proxy_buf = frame.own(ctx.array_buffer(arr))
+        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "storage_buffer")]))
+        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.proxy_buf}))
+        defs = dict(frame.defines)
         defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
                     INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})")
-        self.pipeline = r.own(gpu.GraphicsPipeline(
+        self.pipeline = frame.own(gpu.GraphicsPipeline(
             ctx, gpu.compile_file("light_volumes.vert", defs), gpu.compile_file("light_volumes.frag", defs),
-            [r.frame_layout, self.layout], color_formats=["rgba32f"], depth_format=r.cfg.depth_format,
+            [frame.frame_layout, self.layout], color_formats=["rgba32f"], depth_format=frame.cfg.depth_format,
             blend=["add"], depth_test=True, depth_write=False, depth_compare="greater_equal", cull="front",
             depth_clamp=ctx.info.has("depth_clamp")))
 
@@ -105,11 +105,11 @@ class LightVolumes(Technique):
         return [("volumes", self._record)]
 
     def _record(self, cmd):
-        r = self.r
+        frame = self.frame
         if not self.n:
             return
-        cmd.begin_rendering(r.width, r.height, [r.output], r.depth, clear_colors=None, clear_depth=None)
-        cmd.bind(self.pipeline, [r.frame_group, self.group])
+        cmd.begin_rendering(frame.width, frame.height, [frame.output], frame.depth, clear_colors=None, clear_depth=None)
+        cmd.bind(self.pipeline, [frame.frame_group, self.group])
         cmd.draw(self.proxy_vertices, self.n)
         cmd.end_rendering()
 

@@ -53,7 +53,7 @@ class _RayQueryBase(Technique):
     capabilities = {"reflections": True}  # the zero-length query works at any point, e.g. a reflection hit
 
     def _own(self, res):
-        return self.r.own(res)
+        return self.frame.own(res)
 
     def _empty_tlas(self):
         """A valid, built, empty TLAS for the descriptor when there is nothing to find."""
@@ -85,13 +85,13 @@ class RayQueryDecals(_RayQueryBase):
                                       "BLAS instanced per decal with its own transform", choices=LAYOUTS),
               "k": Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)",
                          low=1, high=64),
-              "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight), "
-                                       "for what-if checks", low=1e-3, high=1e3)}
+              "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight; never "
+                                       "below 1, so boxes stay conservative), for what-if checks", low=1, high=1e3)}
 
-    def __init__(self, renderer, params=None):
-        super().__init__(renderer, params)
-        ctx, r = self.ctx, renderer
-        d = r.decals_np
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        ctx = self.ctx
+        d = frame.packed_decals
         n = len(d)
         self.n = n
         self.stats_buf = self._own(ctx.buffer(16))
@@ -102,15 +102,13 @@ class RayQueryDecals(_RayQueryBase):
             self.map = self._own(ctx.buffer(16))
             return
         if self.p["layout"] == "aabb":
-            order = r.decal_order
-            lo, hi = r.scene.decals.aabbs()
-            scale = float(self.p["aabb_scale"])
-            if not (np.isfinite(scale) and scale >= 1.0):
-                raise TechniqueError(f"decals/ray-query: aabb_scale = {scale!r}: must be >= 1 (boxes stay conservative)")
+            order = frame.decal_order
+            lo, hi = frame.scene.decals.aabbs()
+            scale = self.p["aabb_scale"]
             if scale != 1.0:
                 mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
                 lo, hi = mid - half, mid + half
-            cam = r.scene.camera.position
+            cam = frame.scene.camera.position
             aabbs = _padded(lo[order] - cam, hi[order] - cam)
             self.blas, self.tlas, prim_map = self._aabb_structures(aabbs)
             self.map = self._own(ctx.array_buffer(prim_map))
@@ -155,7 +153,7 @@ class RayQueryDecals(_RayQueryBase):
         return list(self._passes)
 
     def stats(self):
-        if self.r.cfg.blend != "ordered":
+        if self.frame.cfg.blend != "ordered":
             return {}
         s = self.stats_buf.read(np.uint32, 2)
         return {"kbuffer_overflow_pixels": int(s[0]), "kbuffer_dropped": int(s[1])}
@@ -171,10 +169,10 @@ class RayQueryLights(_RayQueryBase):
     params = {"paper_cube": Param(False, "test the paper's light cube (half size r) instead of the exact "
                                          "cut-off sphere: the poster's rule, more candidates")}
 
-    def __init__(self, renderer, params=None):
-        super().__init__(renderer, params)
-        ctx, r = self.ctx, renderer
-        li = r.lights_np
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        ctx = self.ctx
+        li = frame.packed_lights
         self.n = len(li)
         self.blas = self.tlas = None
         self._passes = []

@@ -13,7 +13,7 @@ technique's TLAS. Each technique owns one procedural hit group:
       (decal_eval + accum_add / light_inside + light_eval) into the ray payload, then
       ignoreIntersectionEXT so traversal continues.
 The renderer numbers the hit groups of the shading pipeline in plug order (decals first) and
-sets `hit_group`; the shader passes it as traceRayEXT's sbtRecordOffset (instances keep sbt
+hands each its number (FrameInputs.hit_group); the shader passes it as traceRayEXT's sbtRecordOffset (instances keep sbt
 offset 0, so the TLAS is byte-for-byte ray-query's). One empty miss shader.
 
 Decal payload: the shading point and normal, the two counters, and either the layered-wboit
@@ -42,11 +42,10 @@ class RtPipelineDecals(RayQueryDecals):
     shading_paths = ("deferred", "visibility-buffer")  # no traceRayEXT in fragment shaders: no forward
     gather_shader = "rt/decals_gather.glsl"
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/decals_anyhit.glsl"}
-    hit_group = 0  # set by the renderer
 
     def defines(self):
         return {"RTD_LAYOUT": self.LAYOUTS.index(self.p["layout"]), "RTD_K": int(self.p["k"]),
-                "RTD_HIT_GROUP": int(self.hit_group)}
+                "RTD_HIT_GROUP": int(self.frame.hit_group)}
 
 
 @register
@@ -61,7 +60,6 @@ class RtPipelineLights(RayQueryLights):
     shading_paths = ("deferred", "visibility-buffer")  # no traceRayEXT in fragment shaders: no forward
     gather_shader = "rt/lights_gather.glsl"
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/lights_anyhit.glsl"}
-    hit_group = 0
 
     def defines(self):
-        return {"RTL_PAPER_CUBE": int(bool(self.p["paper_cube"])), "RTL_HIT_GROUP": int(self.hit_group)}
+        return {"RTL_PAPER_CUBE": int(bool(self.p["paper_cube"])), "RTL_HIT_GROUP": int(self.frame.hit_group)}

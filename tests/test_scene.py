@@ -29,7 +29,9 @@ from harness.scene import (
     with_lights,
 )
 
-ZDM2 = Path("/work/shared/scenes/zdm2")
+# Shared scene data is not in the repository: it lives in ../shared beside the repository root.
+SHARED_SCENES = Path(__file__).resolve().parents[1].parent / "shared" / "scenes"
+ZDM2 = SHARED_SCENES / "zdm2"
 
 
 def _arrays(obj) -> dict[str, np.ndarray]:
@@ -575,7 +577,7 @@ def test_obj_mesh_loading_small(tmp_path):
 def test_zdm2_loads(fname):
     path = ZDM2 / fname
     if not path.is_file():
-        pytest.skip(f"{path} not present (shared scene data missing)")
+        pytest.skip(f"shared scene data missing: no {fname} in ../shared/scenes/zdm2 beside the repository")
     t0 = time.perf_counter()
     s = load_scene(str(path))
     s.validate()

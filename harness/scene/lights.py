@@ -1,0 +1,71 @@
+"""Lights: point lights (position, colour, intensity) and their influence radius."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import numpy as np
+
+from .validation import SceneError, check_array, check_finite, coerce, format_value, raise_at
+
+# field: (dtype, shape of one element); one table drives coercion, empty(), concat(), subset()
+# and validate(), so a new Lights field cannot be forgotten in one of them.
+_LIGHT_FIELDS = {
+    "position": (np.float64, (3,)),
+    "color": (np.float32, (3,)),
+    "intensity": (np.float32, ()),
+}
+
+
+@dataclass(eq=False)
+class Lights:
+    position: np.ndarray  # (M,3) float64
+    color: np.ndarray  # (M,3) float32
+    intensity: np.ndarray  # (M,) float32
+
+    def __post_init__(self) -> None:
+        for nm, (dt, _) in _LIGHT_FIELDS.items():
+            setattr(self, nm, coerce(f"lights.{nm}", getattr(self, nm), dt))
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    @staticmethod
+    def empty() -> "Lights":
+        return Lights(**{nm: np.zeros((0,) + tail, dt) for nm, (dt, tail) in _LIGHT_FIELDS.items()})
+
+    @staticmethod
+    def concat(*parts: "Lights | Iterable[Lights]") -> "Lights":
+        if len(parts) == 1 and not isinstance(parts[0], Lights):
+            parts = tuple(parts[0])
+        if not parts:
+            return Lights.empty()
+        return Lights(**{nm: np.concatenate([getattr(p, nm) for p in parts]) for nm in _LIGHT_FIELDS})
+
+    def subset(self, idx: Any) -> "Lights":
+        idx = np.asarray(idx)
+        return Lights(**{nm: getattr(self, nm)[idx] for nm in _LIGHT_FIELDS})
+
+    def radius(self, tau: float) -> np.ndarray:
+        """(M,) float32 influence radius where I/d^2 falls to tau: sqrt(I/tau)."""
+        try:
+            t = float(tau)
+        except (TypeError, ValueError):
+            raise SceneError(f"lights.radius tau = {format_value(tau)}: must be a number > 0") from None
+        if not (math.isfinite(t) and t > 0):
+            raise SceneError(f"lights.radius tau = {format_value(tau)}: must be > 0")
+        return np.sqrt(self.intensity.astype(np.float64) / t).astype(np.float32)
+
+    def validate(self) -> None:
+        check_array("lights.position", self.position, (None, 3), np.float64)
+        N = self.position.shape[0]
+        for nm, (dt, tail) in _LIGHT_FIELDS.items():
+            check_array(f"lights.{nm}", getattr(self, nm), (N,) + tail, dt)
+        for nm in _LIGHT_FIELDS:
+            check_finite(f"lights.{nm}", getattr(self, nm))
+        c = self.color
+        raise_at("lights.color", c, c < 0, "must be >= 0")
+        i = self.intensity
+        raise_at("lights.intensity", i, i < 0, "must be >= 0")

@@ -1,0 +1,26 @@
+"""load_scene: one entry point for every scene source, chosen by name or file suffix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .builtin import BUILTIN_SCENES, builtin_scene
+from .mesh import MESH_SUFFIXES, load_mesh_scene
+from .model import Scene
+from .toml_scene import load_toml_scene
+from .validation import SceneError
+
+
+def load_scene(spec: str, seed: int = 0, width: int = 320, height: int = 180) -> Scene:
+    """A builtin name, a mesh file (.glb/.gltf/.obj) or a .toml scene file."""
+    spec_s = str(spec)
+    if spec_s in BUILTIN_SCENES:
+        return builtin_scene(spec_s, seed=seed, width=width, height=height)
+    p = Path(spec_s)
+    suf = p.suffix.lower()
+    if suf == ".toml":
+        return load_toml_scene(p, seed=seed, width=width, height=height)
+    if suf in MESH_SUFFIXES:
+        return load_mesh_scene(p, width=width, height=height)
+    raise SceneError(f"scene = {spec_s!r}: not a builtin ({', '.join(BUILTIN_SCENES)}) "
+                     f"nor a {'/'.join(MESH_SUFFIXES)}/.toml file")

@@ -1,0 +1,137 @@
+"""Mesh files as scenes: .glb / .gltf / .obj loaded through trimesh (world transforms applied,
+one surface material per distinct file material) and a camera placed from the mesh bounds."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from .builtin import _scene_common
+from .camera import Camera
+from .geometry import Geometry, Materials
+from .model import Scene
+from .validation import SceneError
+from .vectors import Y_AXIS
+
+MESH_SUFFIXES = (".glb", ".gltf", ".obj")
+
+
+def camera_for_bounds(lo: np.ndarray, hi: np.ndarray, width: int = 320, height: int = 180) -> Camera:
+    """Camera near an upper corner of the bounding box, INSIDE it, looking at the centre.
+
+    (Inside rather than outside: maps such as zdm2 have an enclosing hull.)
+    near/far scale with the bounding-box diagonal.
+    """
+    lo = np.asarray(lo, np.float64)
+    hi = np.asarray(hi, np.float64)
+    ext = hi - lo
+    diag = float(np.linalg.norm(ext)) or 1.0
+    centre = (lo + hi) / 2
+    pos = centre + ext * np.array([0.35, 0.3, 0.35])
+    tgt = centre - ext * np.array([0.0, 0.2, 0.0])
+    return Camera(pos, tgt, fov_y_deg=60.0, near=diag * 1e-3, far=diag * 2.0, width=width, height=height)
+
+
+def _mesh_material(geom) -> tuple[str, np.ndarray, float, float]:
+    """(key, albedo rgb, roughness, metalness) from a trimesh visual."""
+    vis = getattr(geom, "visual", None)
+    mat = getattr(vis, "material", None)
+    grey = np.array([0.6, 0.6, 0.6])
+    if mat is None:
+        return "default", grey, 0.8, 0.0
+    key = getattr(mat, "name", None) or f"material_{id(mat)}"
+    col = None
+    rough, metal = 0.8, 0.0
+    bcf = getattr(mat, "baseColorFactor", None)
+    if bcf is not None:
+        col = np.asarray(bcf, np.float64)[:3]
+        col = col / 255.0 if col.max() > 1.0 else col
+        rf = getattr(mat, "roughnessFactor", None)
+        mf = getattr(mat, "metallicFactor", None)
+        rough = 1.0 if rf is None else float(rf)
+        metal = 1.0 if mf is None else float(mf)
+    else:
+        d = getattr(mat, "diffuse", None)
+        if d is not None:
+            col = np.asarray(d, np.float64)[:3] / 255.0
+    if col is None or col.shape != (3,) or not np.all(np.isfinite(col)):
+        col = grey
+    return key, np.clip(col, 0, 1), float(np.clip(rough, 0.02, 1)), float(np.clip(metal, 0, 1))
+
+
+def _area_weighted_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(V,3) vertex normals = normalised sum of adjacent face cross products (vectorised)."""
+    cr = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    out = np.zeros((len(V), 3))
+    flat = F.ravel()
+    for k in range(3):  # 3 components, not a loop over elements
+        out[:, k] = np.bincount(flat, weights=np.repeat(cr[:, k], 3), minlength=len(V))
+    return out
+
+
+def _mesh_vertex_normals(geom) -> np.ndarray:
+    """Normals stored in the file when trimesh has them, else computed here (trimesh's own
+    fallback without scipy is very slow and noisy)."""
+    cache = getattr(geom, "_cache", None)
+    try:
+        has = cache is not None and "vertex_normals" in cache
+    except Exception:
+        has = False
+    V = np.asarray(geom.vertices, np.float64)
+    if has:
+        n = np.asarray(geom.vertex_normals, np.float64)
+        if n.shape == V.shape:
+            return n
+    return _area_weighted_normals(V, np.asarray(geom.faces, np.int64))
+
+
+def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Scene:
+    """.glb / .gltf / .obj through trimesh: all meshes with world transforms applied."""
+    import trimesh  # local import: loading is optional for builtin scenes
+
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: mesh file not found")
+    try:
+        ts = trimesh.load(str(path), force="scene")
+    except Exception as e:  # trimesh raises many kinds
+        raise SceneError(f"{path}: cannot load mesh: {type(e).__name__}: {e}") from None
+    parts: list[Geometry] = []
+    mat_keys: dict[str, int] = {}
+    mat_rows: list[tuple[np.ndarray, float, float]] = []
+    for node in ts.graph.nodes_geometry:  # loop over meshes (few), not triangles
+        T, gname = ts.graph[node]
+        geom = ts.geometry.get(gname)
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue
+        T = np.asarray(T, np.float64)
+        M3 = T[:3, :3]
+        V = np.asarray(geom.vertices, np.float64) @ M3.T + T[:3, 3]
+        nrm = _mesh_vertex_normals(geom)
+        nrm = nrm @ np.linalg.inv(M3)  # inverse-transpose transform
+        ln = np.linalg.norm(nrm, axis=1, keepdims=True)
+        nrm = np.where(ln > 1e-12, nrm / np.where(ln > 1e-12, ln, 1), Y_AXIS)
+        F = np.asarray(geom.faces, np.int64)
+        if np.linalg.det(M3) < 0:
+            F = F[:, ::-1]
+        key, col, rough, metal = _mesh_material(geom)
+        if key not in mat_keys:
+            mat_keys[key] = len(mat_rows)
+            mat_rows.append((col, rough, metal))
+        mid = mat_keys[key]
+        parts.append(Geometry(V, nrm.astype(np.float32), F.astype(np.uint32),
+                              np.full(len(F), mid, np.uint32)))
+    if not parts:
+        raise SceneError(f"{path}: no triangle meshes found")
+    geom = Geometry.concat(parts)
+    mats = Materials(
+        albedo=np.array([r[0] for r in mat_rows], np.float32),
+        roughness=np.array([r[1] for r in mat_rows], np.float32),
+        metalness=np.array([r[2] for r in mat_rows], np.float32),
+        names=tuple(mat_keys),
+    )
+    lo, hi = geom.bounds()
+    sc = _scene_common(path.stem, geom, camera_for_bounds(lo, hi, width, height))
+    return dataclasses.replace(sc, materials=mats)

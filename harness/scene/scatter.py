@@ -1,0 +1,160 @@
+"""Random placement on a scene's surfaces: area-weighted surface sampling (optionally only what
+the camera sees), decal frames from surface normals, and scatter_decals / scatter_lights.
+
+Everything is seeded: the same scene, counts, parameters and seed give the same arrays."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .decals import MAX_LAYERS, Decals
+from .lights import Lights
+from .model import Scene
+from .validation import SceneError, format_value
+from .vectors import X_AXIS, Y_AXIS, normalize
+
+
+def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only: bool = True,
+                   front_facing: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Area-weighted random surface points and their (unit, float64) face normals.
+
+    With visible_only, only points inside the camera frustum are kept (oversample
+    and reject in batches; deterministic for a given rng state).  With
+    front_facing (only used together with visible_only) points on surfaces facing
+    away from the camera are rejected too.  No occlusion test.
+    Face normals are oriented to agree with the interpolated vertex normals.
+    """
+    n = int(n)
+    if n < 0:
+        raise SceneError(f"count = {n}: must be >= 0")
+    g = scene.geometry
+    if n == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    a, b, c = g.triangle_vertices()
+    cr = np.cross(b - a, c - a)
+    area = 0.5 * np.linalg.norm(cr, axis=1)
+    total = area.sum()
+    if not (total > 0):
+        raise SceneError(f"geometry: total surface area {format_value(total)}: cannot sample surface points")
+    fn = normalize(cr)
+    # orient geometric normals like the shading normals (handles CW-wound imports)
+    idx = g.indices.astype(np.intp)
+    vn = g.normals[idx].astype(np.float64).sum(axis=1)
+    fn = np.where((np.einsum("ij,ij->i", fn, vn) < 0)[:, None], -fn, fn)
+    cdf = np.cumsum(area)
+    cdf /= cdf[-1]
+
+    def draw(m: int) -> tuple[np.ndarray, np.ndarray]:
+        t = np.minimum(np.searchsorted(cdf, rng.random(m), side="right"), len(cdf) - 1)
+        r1 = np.sqrt(rng.random(m))
+        r2 = rng.random(m)
+        w0 = (1 - r1)[:, None]
+        w1 = (r1 * (1 - r2))[:, None]
+        w2 = (r1 * r2)[:, None]
+        p = w0 * a[t] + w1 * b[t] + w2 * c[t]
+        return p, fn[t]
+
+    if not visible_only:
+        return draw(n)
+    cam = scene.camera
+    got_p, got_n, have = [], [], 0
+    batch = max(4096, 2 * n)
+    for _ in range(64):
+        p, nr = draw(batch)
+        keep = cam.in_frustum(p)
+        if front_facing:
+            keep &= np.einsum("ij,ij->i", cam.position - p, nr) > 0
+        p, nr = p[keep], nr[keep]
+        got_p.append(p)
+        got_n.append(nr)
+        have += len(p)
+        if have >= n:
+            break
+        frac = max(have, 1) / (batch * len(got_p))
+        batch = int(min(max(4096, 1.3 * (n - have) / frac), 8_000_000))
+    if have < n:
+        raise SceneError(f"{scene.name}: only {have} of {n} surface samples visible from the camera")
+    return np.concatenate(got_p)[:n], np.concatenate(got_n)[:n]
+
+
+def decal_frames(normals: np.ndarray, spin_rad: Any = 0.0, tilt_rad: Any = 0.0) -> np.ndarray:
+    """(N,3,3) float64 rotations (columns x, y, z): z = normal, x spun by spin about z,
+    then the box tilted about its local x axis by tilt."""
+    z = normalize(np.asarray(normals, np.float64).reshape(-1, 3))
+    N = z.shape[0]
+    ref = np.where((np.abs(z[:, 1]) < 0.9)[:, None], Y_AXIS, X_AXIS)
+    t0 = normalize(np.cross(ref, z))
+    b0 = np.cross(z, t0)
+    sp = np.broadcast_to(np.asarray(spin_rad, np.float64), (N,))[:, None]
+    x = np.cos(sp) * t0 + np.sin(sp) * b0
+    y = np.cross(z, x)
+    tl = np.broadcast_to(np.asarray(tilt_rad, np.float64), (N,))[:, None]
+    y2 = np.cos(tl) * y + np.sin(tl) * z
+    z2 = -np.sin(tl) * y + np.cos(tl) * z
+    return np.stack([x, y2, z2], axis=2)
+
+
+def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
+                   rotation_deg: float | None = None, thickness: float = 0.25, layers: int = 1,
+                   seed: int = 0, visible_only: bool = True) -> Decals:
+    """n decals centred on surface points, projecting along the surface normal.
+
+    half_extents = (size/2, size/2, thickness*size/2) * s with one scale factor
+    s ~ U[1-jitter, 1+jitter] per decal.  rotation_deg tilts each box about its
+    local x axis (z then no longer equals the normal).
+    """
+    if not (size > 0 and math.isfinite(size)):
+        raise SceneError(f"decals.size = {format_value(size)}: must be > 0")
+    if not (0 <= size_jitter < 1):
+        raise SceneError(f"decals.size_jitter = {format_value(size_jitter)}: must be in [0, 1)")
+    if not (thickness > 0 and math.isfinite(thickness)):
+        raise SceneError(f"decals.thickness = {format_value(thickness)}: must be > 0")
+    if not (1 <= int(layers) <= MAX_LAYERS):
+        raise SceneError(f"decals.layers = {format_value(layers)}: must be in [1, {MAX_LAYERS}]")
+    rng = np.random.default_rng(seed)
+    p, nr = sample_surface(scene, n, rng, visible_only)
+    n = len(p)
+    spin = rng.uniform(0.0, 2 * math.pi, n)
+    tilt = 0.0 if rotation_deg is None else np.radians(np.asarray(rotation_deg, np.float64))
+    R = decal_frames(nr, spin, tilt)
+    s = 1.0 + size_jitter * rng.uniform(-1.0, 1.0, n)
+    he = np.array([size / 2, size / 2, thickness * size / 2])[None, :] * s[:, None]
+    return Decals(
+        center=p,
+        rotation=R.astype(np.float32),
+        half_extents=he.astype(np.float32),
+        layer=rng.integers(0, int(layers), n).astype(np.uint32),
+        weight=rng.uniform(0.5, 2.0, n).astype(np.float32),
+        material=rng.integers(0, len(scene.decal_materials), n).astype(np.uint32),
+        opacity=np.ones(n, np.float32),
+    )
+
+
+def _hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    k = (np.array([5.0, 3.0, 1.0])[None, :] + h[:, None] * 6.0) % 6.0
+    return v[:, None] - v[:, None] * s[:, None] * np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0)
+
+
+def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float = 0.05,
+                   seed: int = 0, visible_only: bool = True, intensity_jitter: float = 0.0) -> Lights:
+    """n point lights at surface point + height * normal, saturated random hues.
+
+    Seeded with default_rng([seed, 1]) so lights and decals with the same seed
+    do not sit on the same points.
+    """
+    if not (math.isfinite(height)):
+        raise SceneError(f"lights.height = {format_value(height)}: must be finite")
+    if not (intensity >= 0 and math.isfinite(intensity)):
+        raise SceneError(f"lights.intensity = {format_value(intensity)}: must be >= 0")
+    if not (0 <= intensity_jitter < 1):
+        raise SceneError(f"lights.intensity_jitter = {format_value(intensity_jitter)}: must be in [0, 1)")
+    rng = np.random.default_rng([int(seed), 1])
+    p, nr = sample_surface(scene, n, rng, visible_only)
+    n = len(p)
+    col = _hsv_to_rgb(rng.random(n), rng.uniform(0.6, 1.0, n), np.ones(n))
+    inten = intensity * (1.0 + intensity_jitter * rng.uniform(-1.0, 1.0, n))
+    return Lights(position=p + height * nr, color=col.astype(np.float32),
+                  intensity=inten.astype(np.float32))

@@ -1,0 +1,308 @@
+"""TOML scene files: a built-in scene or a mesh, with the camera, lighting, decals and lights
+set in the file.
+
+Top level: exactly one of ``base`` (a built-in scene name) or ``mesh`` (a .glb/.gltf/.obj path,
+relative to the TOML file); optional ``seed`` (integer; default the caller's), ``name`` (default
+the file stem), ``sun_direction`` (3 numbers, normalised here), ``sun_color`` (3 numbers),
+``ambient`` and ``angle_fade`` (true / false).
+
+``[camera]``: ``position``, ``target``, ``up`` (3 numbers each), ``fov_y_deg``, ``near``,
+``far``; keys left out keep the base scene's camera.
+
+``[decals]`` is either generated, ``count`` with the scatter_decals parameters ``size``,
+``size_jitter``, ``rotation_deg``, ``thickness``, ``layers``, ``seed``, ``visible_only``; or
+explicit, ``center`` (N x 3) with ``half_extents``, ``layer``, ``weight``, ``material``,
+``opacity`` (one per decal or one for all) and either ``rotation`` (3 x 3, columns = local x, y, z)
+or ``normal``, ``spin_deg`` and ``rotation_deg``.
+
+``[lights]`` likewise: generated, ``count`` with ``height``, ``intensity``, ``intensity_jitter``,
+``seed``, ``visible_only``; or explicit, ``position`` (N x 3) with ``color`` and ``intensity``.
+
+Unknown keys and values of the wrong type or shape raise SceneError naming the file, the key and
+the value; the finished scene is validated before it is returned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .builtin import BUILTIN_SCENES, builtin_scene
+from .decals import Decals
+from .lights import Lights
+from .mesh import MESH_SUFFIXES, load_mesh_scene
+from .model import Scene, with_decals, with_lights
+from .scatter import decal_frames, scatter_decals, scatter_lights
+from .validation import SceneError, first_bad, format_value
+from .vectors import Y_AXIS
+
+_TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "decals", "lights",
+             "sun_direction", "sun_color", "ambient", "angle_fade"}
+_CAMERA_KEYS = {"position", "target", "up", "fov_y_deg", "near", "far"}
+_DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", "layers", "seed",
+                   "visible_only"}
+_DECAL_EXPLICIT_KEYS = {"center", "half_extents", "normal", "spin_deg", "rotation_deg", "rotation",
+                        "layer", "weight", "material", "opacity"}
+_LIGHT_GEN_KEYS = {"count", "height", "intensity", "intensity_jitter", "seed", "visible_only"}
+_LIGHT_EXPLICIT_KEYS = {"position", "color", "intensity"}
+
+
+class _Toml:
+    """Typed reads from a parsed TOML document; every failure names the file, key and value."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def err(self, key: str, value: Any, what: str) -> SceneError:
+        return SceneError(f"{self.path}: {key} = {format_value(value)}: {what}")
+
+    def check_keys(self, tbl: dict, allowed: set, where: str) -> None:
+        for k in tbl:
+            if k not in allowed:
+                full = f"{where}.{k}" if where else k
+                raise self.err(full, tbl[k], f"unknown key (allowed: {', '.join(sorted(allowed))})")
+
+    def num(self, tbl: dict, key: str, where: str, default=None, integer=False):
+        if key not in tbl:
+            return default
+        v = tbl[key]
+        full = f"{where}.{key}" if where else key
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.err(full, v, "must be an integer" if integer else "must be a number")
+        if integer and not isinstance(v, int):
+            raise self.err(full, v, "must be an integer")
+        return v
+
+    def boolean(self, tbl: dict, key: str, where: str, default=None):
+        if key not in tbl:
+            return default
+        v = tbl[key]
+        if not isinstance(v, bool):
+            raise self.err(f"{where}.{key}" if where else key, v, "must be true or false")
+        return v
+
+    def string(self, tbl: dict, key: str, default=None):
+        if key not in tbl:
+            return default
+        v = tbl[key]
+        if not isinstance(v, str):
+            raise self.err(key, v, "must be a string")
+        return v
+
+    def array(self, tbl: dict, key: str, where: str, tails: Sequence[tuple], dtype=np.float64,
+              default=None) -> np.ndarray | None:
+        """Numeric array whose shape is one of `tails` (None = any length)."""
+        if key not in tbl:
+            return default
+        v = tbl[key]
+        full = f"{where}.{key}"
+        try:
+            a = np.array(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise self.err(full, v, "must be a (nested) list of numbers") from None
+        if a.dtype == object or _has_bool(v):
+            raise self.err(full, v, "must be a (nested) list of numbers")
+        for tail in tails:
+            if a.ndim == len(tail) and all(t is None or t == s for t, s in zip(tail, a.shape)):
+                break
+        else:
+            want = " or ".join("(" + ", ".join("N" if t is None else str(t) for t in tl) + ")"
+                               for tl in tails)
+            raise self.err(full, v, f"shape {a.shape} must be {want}")
+        if np.dtype(dtype).kind in "iu":
+            if not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
+                raise self.err(full, v, "must be integers")
+            if np.any(a < 0):
+                raise self.err(full, v, "must be >= 0")
+        return a.astype(dtype)
+
+    def table(self, doc: dict, key: str) -> dict:
+        v = doc.get(key, {})
+        if not isinstance(v, dict):
+            raise self.err(key, v, "must be a table")
+        return v
+
+
+def _has_bool(v: Any) -> bool:
+    if isinstance(v, bool):
+        return True
+    if isinstance(v, list):
+        return any(_has_bool(x) for x in v)
+    return False
+
+
+def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: int = 180) -> Scene:
+    """The scene a TOML file describes (format in the module docstring), at width x height."""
+    path = Path(path)
+    t = _Toml(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: scene file not found")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SceneError(f"{path}: invalid TOML: {e}") from None
+    t.check_keys(doc, _TOP_KEYS, "")
+    seed = t.num(doc, "seed", "", seed, integer=True)
+    base = t.string(doc, "base")
+    mesh = t.string(doc, "mesh")
+    if (base is None) == (mesh is None):
+        raise SceneError(f"{path}: base = {format_value(base)}, mesh = {format_value(mesh)}: "
+                         f"exactly one of 'base' or 'mesh' is required")
+    if base is not None:
+        if base not in BUILTIN_SCENES:
+            raise t.err("base", base, f"unknown builtin scene (known: {', '.join(BUILTIN_SCENES)})")
+        scene = builtin_scene(base, seed=seed, width=width, height=height)
+    else:
+        mp = (path.parent / mesh) if not Path(mesh).is_absolute() else Path(mesh)
+        if mp.suffix.lower() not in MESH_SUFFIXES:
+            raise t.err("mesh", mesh, f"must be a {'/'.join(MESH_SUFFIXES)} file")
+        if not mp.is_file():
+            raise t.err("mesh", mesh, f"file not found ({mp})")
+        try:
+            scene = load_mesh_scene(mp, width=width, height=height)
+        except SceneError as e:
+            raise SceneError(f"{path}: mesh: {e}") from None
+    name = t.string(doc, "name", path.stem)
+    scene = dataclasses.replace(scene, name=name)
+
+    # camera
+    ct = t.table(doc, "camera")
+    t.check_keys(ct, _CAMERA_KEYS, "camera")
+    cam = scene.camera
+    kw: dict[str, Any] = {}
+    for k in ("position", "target", "up"):
+        a = t.array(ct, k, "camera", [(3,)])
+        if a is not None:
+            kw[k] = a
+    for k in ("fov_y_deg", "near", "far"):
+        v = t.num(ct, k, "camera")
+        if v is not None:
+            kw[k] = float(v)
+    if kw:
+        cam = dataclasses.replace(cam, **kw)
+        cam.__post_init__()
+
+    # global lighting
+    extra: dict[str, Any] = {}
+    sd = t.array(doc, "sun_direction", "scene", [(3,)])
+    if sd is not None:
+        nrm = np.linalg.norm(sd)
+        if not (nrm > 0):
+            raise t.err("sun_direction", doc["sun_direction"], "must be non-zero")
+        extra["sun_direction"] = sd / nrm
+    sc = t.array(doc, "sun_color", "scene", [(3,)])
+    if sc is not None:
+        extra["sun_color"] = sc.astype(np.float32)
+    amb = t.num(doc, "ambient", "")
+    if amb is not None:
+        extra["ambient"] = float(amb)
+    af = t.boolean(doc, "angle_fade", "")
+    if af is not None:
+        extra["angle_fade"] = af
+    scene = dataclasses.replace(scene, camera=cam, **extra)
+
+    # decals
+    dt = t.table(doc, "decals")
+    if dt:
+        if "center" in dt:
+            t.check_keys(dt, _DECAL_EXPLICIT_KEYS, "decals")
+            scene = with_decals(scene, _explicit_decals(t, dt))
+        else:
+            t.check_keys(dt, _DECAL_GEN_KEYS, "decals")
+            count = t.num(dt, "count", "decals", None, integer=True)
+            if count is None:
+                raise SceneError(f"{path}: decals: needs 'count' (generated) or 'center' (explicit)")
+            if count < 0:
+                raise t.err("decals.count", count, "must be >= 0")
+            try:
+                d = scatter_decals(
+                    scene, count,
+                    size=float(t.num(dt, "size", "decals", 0.5)),
+                    size_jitter=float(t.num(dt, "size_jitter", "decals", 0.0)),
+                    rotation_deg=t.num(dt, "rotation_deg", "decals", None),
+                    thickness=float(t.num(dt, "thickness", "decals", 0.25)),
+                    layers=t.num(dt, "layers", "decals", 1, integer=True),
+                    seed=t.num(dt, "seed", "decals", seed, integer=True),
+                    visible_only=t.boolean(dt, "visible_only", "decals", True),
+                )
+            except SceneError as e:
+                raise SceneError(f"{path}: {e}") from None
+            scene = with_decals(scene, d)
+
+    # lights
+    lt = t.table(doc, "lights")
+    if lt:
+        if "position" in lt:
+            t.check_keys(lt, _LIGHT_EXPLICIT_KEYS, "lights")
+            pos = t.array(lt, "position", "lights", [(None, 3)])
+            n = len(pos)
+            col = t.array(lt, "color", "lights", [(n, 3), (3,)], default=np.ones(3))
+            inten = t.array(lt, "intensity", "lights", [(n,), ()], default=np.array(0.05))
+            lights = Lights(pos, np.broadcast_to(col, (n, 3)).astype(np.float32),
+                            np.broadcast_to(inten, (n,)).astype(np.float32))
+            scene = with_lights(scene, lights)
+        else:
+            t.check_keys(lt, _LIGHT_GEN_KEYS, "lights")
+            count = t.num(lt, "count", "lights", None, integer=True)
+            if count is None:
+                raise SceneError(f"{path}: lights: needs 'count' (generated) or 'position' (explicit)")
+            if count < 0:
+                raise t.err("lights.count", count, "must be >= 0")
+            try:
+                lights = scatter_lights(
+                    scene, count,
+                    height=float(t.num(lt, "height", "lights", 0.1)),
+                    intensity=float(t.num(lt, "intensity", "lights", 0.05)),
+                    intensity_jitter=float(t.num(lt, "intensity_jitter", "lights", 0.0)),
+                    seed=t.num(lt, "seed", "lights", seed, integer=True),
+                    visible_only=t.boolean(lt, "visible_only", "lights", True),
+                )
+            except SceneError as e:
+                raise SceneError(f"{path}: {e}") from None
+            scene = with_lights(scene, lights)
+    try:
+        scene.validate()
+    except SceneError as e:
+        raise SceneError(f"{path}: {e}") from None
+    return scene
+
+
+def _explicit_decals(t: _Toml, dt: dict) -> Decals:
+    c = t.array(dt, "center", "decals", [(None, 3)])
+    n = len(c)
+    he = t.array(dt, "half_extents", "decals", [(n, 3), (3,)], default=np.array([0.25, 0.25, 0.0625]))
+    he = np.broadcast_to(he, (n, 3))
+    if "rotation" in dt:
+        for k in ("normal", "spin_deg", "rotation_deg"):
+            if k in dt:
+                raise t.err(f"decals.{k}", dt[k], "cannot be combined with decals.rotation")
+        R = t.array(dt, "rotation", "decals", [(n, 3, 3), (3, 3)])
+        R = np.broadcast_to(R, (n, 3, 3))
+    else:
+        nrm = t.array(dt, "normal", "decals", [(n, 3), (3,)], default=Y_AXIS)
+        nrm = np.broadcast_to(nrm, (n, 3))
+        ln = np.linalg.norm(nrm, axis=1)
+        i = first_bad(~(ln > 0))
+        if i is not None:
+            raise t.err(f"decals.normal[{i}]", nrm[i], "must be non-zero")
+        spin = t.array(dt, "spin_deg", "decals", [(n,), ()], default=np.array(0.0))
+        tilt = t.array(dt, "rotation_deg", "decals", [(n,), ()], default=np.array(0.0))
+        R = decal_frames(nrm, np.radians(spin), np.radians(tilt))
+
+    def col(key, default, dtype):
+        a = t.array(dt, key, "decals", [(n,), ()], dtype=dtype, default=np.array(default, dtype))
+        return np.broadcast_to(a, (n,)).astype(dtype)
+
+    return Decals(
+        center=c,
+        rotation=R.astype(np.float32),
+        half_extents=he.astype(np.float32),
+        layer=col("layer", 0, np.uint32),
+        weight=col("weight", 1.0, np.float32),
+        material=col("material", 0, np.uint32),
+        opacity=col("opacity", 1.0, np.float32),
+    )

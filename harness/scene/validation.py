@@ -1,0 +1,96 @@
+"""SceneError and the checks behind every ``validate()`` in the scene model.
+
+Messages are one line, ``<field> = <value>: <what is wrong>``, with ``[<index>]`` after the field
+naming the first bad row of an array, so a user can find the offending entry in a large array or
+a TOML file.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+# Tolerances of the orthonormality (decal rotations) and unit-length (normals, sun
+# direction) checks.
+ORTHONORMAL_TOL = 1e-3
+UNIT_TOL = 1e-3
+
+
+class SceneError(ValueError):
+    """Invalid scene data.  The message is one line naming the field and value."""
+
+
+def format_value(value: Any) -> str:
+    """Short human form of a scalar / array for error messages."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value)).lower()
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        x = float(value)
+        if math.isnan(x):
+            return "nan"
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        s = f"{x:.7g}"
+        if "e" not in s and "." not in s:
+            s += ".0"
+        return s
+    return repr(value)
+
+
+def first_bad(bad: np.ndarray) -> int | None:
+    """Index along axis 0 of the first row holding a True, or None."""
+    if bad.size == 0:
+        return None
+    rows = bad.reshape(bad.shape[0], -1).any(axis=1) if bad.ndim > 1 else bad
+    if not rows.any():
+        return None
+    return int(np.argmax(rows))
+
+
+def raise_at(name: str, arr: np.ndarray, bad: np.ndarray, what: str) -> None:
+    """Raise SceneError naming the first row of `arr` where `bad` holds."""
+    i = first_bad(bad)
+    if i is not None:
+        raise SceneError(f"{name}[{i}] = {format_value(arr[i])}: {what}")
+
+
+def check_array(name: str, arr: Any, shape: tuple, dtype) -> None:
+    """shape entries: int (exact) or None (any)."""
+    if not isinstance(arr, np.ndarray):
+        raise SceneError(f"{name} = {type(arr).__name__}: must be a numpy array")
+    if arr.dtype != np.dtype(dtype):
+        raise SceneError(f"{name}.dtype = {arr.dtype}: must be {np.dtype(dtype)}")
+    ok = arr.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, arr.shape))
+    if not ok:
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise SceneError(f"{name}.shape = {arr.shape}: must be {want}")
+
+
+def check_finite(name: str, arr: np.ndarray) -> None:
+    if arr.dtype.kind == "f":
+        raise_at(name, arr, ~np.isfinite(arr), "must be finite")
+
+
+def coerce(name: str, x: Any, dtype) -> np.ndarray:
+    """np.asarray with a clear error for values the dtype cannot hold."""
+    dtype = np.dtype(dtype)
+    if isinstance(x, np.ndarray) and x.dtype == dtype:
+        return x
+    try:
+        a = np.asarray(x)
+        if dtype.kind == "u" and a.dtype.kind in "iu" and a.size and a.min() < 0:
+            flat = a.reshape(a.shape[0], -1) if a.ndim > 1 else a
+            raise_at(name, a, (flat < 0), "must be >= 0")
+        return np.ascontiguousarray(a, dtype=dtype)
+    except SceneError:
+        raise
+    except (TypeError, ValueError, OverflowError) as e:
+        raise SceneError(f"{name} = {format_value(x)}: cannot convert to {dtype} ({e})") from None

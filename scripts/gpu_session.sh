@@ -30,7 +30,8 @@ for part in "$@"; do
     doctor) { nvidia-smi || true; off decalbench doctor --calibrate; } > "$res/doctor.txt" 2>&1 ;;
     tests) within bash "$root/scripts/run_offline.sh" pytest -q -rfEs --timeout 300 tests > "$res/tests.log" 2>&1
            tail -5 "$res/tests.log" ;;
-    paper) within bash "$root/scripts/run_offline.sh" decalbench paper --out "$res/paper" --rounds 2 --frames 10 \
+    paper) within bash "$root/scripts/run_offline.sh" decalbench paper --out "$res/paper" \
+             --rounds "${PAPER_ROUNDS:-2}" --frames "${PAPER_FRAMES:-10}" \
              --no-progress 2>&1 | tee -a "$res/paper.log" | grep -v "^point " | tail -20 ;;
     layouts) within bash "$root/scripts/run_offline.sh" decalbench sweep gpu-layouts.toml --out "$res/layouts" \
                --no-progress 2>&1 | tee -a "$res/layouts.log" | tail -5 ;;

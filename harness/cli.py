@@ -222,6 +222,10 @@ def main(argv=None) -> int:
     except (SceneError, gpu.GpuError, ValueError) as exc:
         print(f"decalbench {a.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # what was measured is on disk (sweeps resume from it)
+        print(f"decalbench {a.command}: interrupted"
+              + ("; rerun the same command to continue" if a.command in ("sweep", "paper") else ""), file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -122,10 +122,6 @@ def _gmean(v) -> float:
     return float(np.exp(np.mean(np.log(v))))
 
 
-def _missing(kind, techs, registered):
-    return [t for t in techs if t not in registered.get(kind, ())]
-
-
 def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
     """tables: {'decals': df, 'lights': df} (results.csv tables; either may be missing).
     registered: {'decals': [...], 'lights': [...]} for 'not measured' reasons.

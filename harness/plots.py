@@ -183,7 +183,7 @@ def plot_vs(df, x: str, pass_: str = "frame/total", path=None):
     if mode is True or mode == "auto":
         _set_scale(ax, "y", d["median"], "auto" if mode == "auto" else True)
     ax.set_xlabel(label)
-    ax.set_ylabel(f"GPU time (ms): median, band p5–p95")
+    ax.set_ylabel("GPU time (ms): median, band p5–p95")
     ax.set_title(_title(d, pass_), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="best")

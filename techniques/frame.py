@@ -45,7 +45,8 @@ from harness.scene import Scene
 
 from . import get
 from .base import TechniqueError
-from .constants import BLEND_MODES, D2_CLAMP, DEPTH_FORMATS, FALLOFFS, PAPER_TAU, SHADING_PATHS, SKY
+from .packing import frame_uniforms, pack_decals, pack_geometry, pack_lights
+from .constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, PAPER_TAU, SHADING_PATHS, SKY
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
 BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
@@ -72,64 +73,6 @@ class FrameConfig:
     reflection_roughness: float = 0.1   # surfaces with roughness below this reflect
     reflection_bounces: int = 2         # reflection rays per pixel at most
     shading_stage: str = "auto"         # "auto" | "compute" | "raygen" (deferred / visibility-buffer)
-
-
-def pack_decals(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Decals in blend order as the shader's Decal struct (80 bytes), camera-relative.
-    Returns (packed, order) with order[i] = original index of packed decal i."""
-    d = scene.decals
-    order = d.sort_order().astype(np.int64)
-    n = len(order)
-    out = np.zeros((n, 20), dtype=np.float32)
-    out[:, 0:3] = d.center[order] - scene.camera.position  # float64 subtraction, then cast
-    out[:, 3] = d.weight[order]
-    rot = d.rotation[order]
-    for k in range(3):  # the three axes: columns of R
-        out[:, 4 + 4 * k:7 + 4 * k] = rot[:, :, k]
-        out[:, 7 + 4 * k] = d.half_extents[order, k]
-    info = out[:, 16:20].view(np.uint32)
-    info[:, 0] = d.material[order]
-    info[:, 1] = d.layer[order]
-    info[:, 2] = order
-    info[:, 3] = d.opacity[order].astype(np.float32).view(np.uint32)
-    return out, order
-
-
-def pack_lights(scene: Scene, tau: float) -> np.ndarray:
-    li = scene.lights
-    out = np.zeros((len(li), 8), dtype=np.float32)
-    out[:, 0:3] = li.position - scene.camera.position
-    out[:, 3] = li.radius(tau)
-    out[:, 4:7] = li.color
-    out[:, 7] = li.intensity
-    return out
-
-
-def pack_geometry(scene: Scene) -> np.ndarray:
-    g = scene.geometry
-    idx = g.indices.reshape(-1)
-    out = np.zeros((idx.size, 8), dtype=np.float32)
-    out[:, 0:3] = g.positions[idx] - scene.camera.position
-    out[:, 3] = np.repeat(g.material, 3).astype(np.uint32).view(np.float32)
-    out[:, 4:7] = g.normals[idx]
-    return out
-
-
-def frame_uniforms(scene: Scene, cfg: FrameConfig) -> np.ndarray:
-    cam = scene.camera
-    view = np.eye(4)
-    view[:3, :3] = cam.view_rotation()
-    view_proj = cam.projection() @ view
-    u = np.zeros(48, dtype=np.float32)
-    u[0:16] = view_proj.T.reshape(-1)  # GLSL matrices are column-major
-    u[16:32] = np.linalg.inv(view_proj).T.reshape(-1)
-    u[32:35] = scene.sun_direction
-    u[35] = scene.ambient
-    u[36:39] = scene.sun_color
-    u[39] = 1.0
-    u[40:44].view(np.uint32)[:] = (len(scene.decals), len(scene.lights), cam.width, cam.height)
-    u[44:48] = (cfg.tau, 1.0 if scene.angle_fade else 0.0, D2_CLAMP, 0.0)
-    return u
 
 
 class Renderer:
@@ -487,7 +430,7 @@ class Renderer:
         return out
 
     def render_host_overhead(self, frames: int = 100) -> dict[str, float]:
-        """Host time between frames vs GPU frame time (issue 2's 5 % budget)."""
+        """Host time between frames against GPU frame time (Python must stay off the hot path)."""
         gpu_ms, host_gaps = [], []
         t_prev = None
         for _ in range(frames):

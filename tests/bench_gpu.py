@@ -36,7 +36,7 @@ def test_bench_brute_force(benchmark, ctx, decals, lights):
 
 
 def test_bench_scene_build_100k(benchmark):
-    """Issue 2: a scene with 100k decals and 100k lights builds in under a second (host time)."""
+    """A scene with 100k decals and 100k lights builds in under a second (host time)."""
     spec = SceneSpec(decals=100_000, lights=100_000, width=1920, height=1017)
     scene = benchmark.pedantic(build_scene, args=(spec,), rounds=3, iterations=1, warmup_rounds=1)
     assert len(scene.decals) == 100_000 and len(scene.lights) == 100_000

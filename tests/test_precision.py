@@ -1,4 +1,4 @@
-"""Precision knobs (issue 7): deferred-decals position = "gbuffer" | "depth" and the depth format.
+"""Precision knobs: deferred-decals position = "gbuffer" | "depth" and the depth format.
 
 position = "depth" reconstructs the camera-relative point from the depth buffer with
 frame.inv_view_proj (Kim & Pope) instead of reading the fp32 position image; brute force (the

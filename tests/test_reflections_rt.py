@@ -1,4 +1,4 @@
-"""Reflections through the ray-tracing pipeline (issue 9): where a device has no ray queries (the
+"""Reflections through the ray-tracing pipeline: where a device has no ray queries (the
 H100), or a technique shades in a ray-generation shader, the shading pass is a ray-generation
 shader and the reflection rays are traced with traceRayEXT against the scene's triangle TLAS
 (triangle hit group after the techniques' AABB hit groups, its own miss shader). Only the

@@ -1,4 +1,4 @@
-"""Shading paths (deferred / forward / visibility buffer) and ray-traced reflections (issue 9).
+"""Shading paths (deferred / forward / visibility buffer) and ray-traced reflections.
 
 Tolerances (display values, harness.metrics.image_error):
   forward vs deferred: the deferred path stores albedo, normal and roughness in fp16 G-buffer

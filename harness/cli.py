@@ -72,10 +72,10 @@ def cmd_doctor(a) -> int:
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
     from harness.run import build_scene, parse_params, render
-    t0 = time.perf_counter()
-    scene = build_scene(_spec(a))
-    t_scene = time.perf_counter() - t0
     with gpu.Context(device=a.device) as ctx:
+        t0 = time.perf_counter()
+        scene = build_scene(_spec(a), ctx)
+        t_scene = time.perf_counter() - t0
         params = parse_params(a.param)
         known = {("decals", a.decal_technique), ("lights", a.light_technique)}
         unused = [f"{k}.{t}" for k, t in params if (k, t) not in known]
@@ -152,11 +152,11 @@ def cmd_compare(a) -> int:
     import pandas as pd
     from harness.run import build_scene, compare, parse_params
     params = parse_params(a.param)
-    scene = build_scene(_spec(a))
     for kind in {k for k, _ in params}:
-        if not len(getattr(scene, kind)):
+        if not getattr(a, kind):
             raise ValueError(f"--param {kind}.*: the scene has no {kind} (--{kind} N)")
     with gpu.Context(device=a.device) as ctx:
+        scene = build_scene(_spec(a), ctx)
         from techniques.frame import SHADING_PATHS
         paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
         rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,

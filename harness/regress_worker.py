@@ -125,7 +125,7 @@ class Worker:
             key = point_key(p)
             skey = astuple(scene_spec(p))
             if skey not in scenes:
-                scenes[skey] = build_scene(scene_spec(p))
+                scenes[skey] = build_scene(scene_spec(p), ctx)
             metrics = evaluate(ctx, scenes[skey], _frame_config(p, counters=True), refs, skey)
             counters = {k: int(v) for k, v in metrics.items() if isinstance(v, int) and not isinstance(v, bool)}
             errors = {k: float(metrics[k]) for k in ERROR_KEYS if k in metrics}

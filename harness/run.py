@@ -2,6 +2,7 @@
 shared core of `decalbench render` and `decalbench compare` (and of the tests)."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,19 +69,39 @@ def parse_params(items: list[str]) -> dict:
     return out
 
 
-def build_scene(spec: SceneSpec) -> Scene:
+def build_scene(spec: SceneSpec, ctx=None) -> Scene:
+    """The scene of a spec with its decals and lights scattered on visible surfaces.
+    With a context (`ctx`), placement sees what the camera sees (harness.placement): occluded
+    surface gets nothing, a mesh with no authored camera gets a viewpoint that sees the level,
+    and a mesh with no declared scale is measured, so sizes, heights and radii follow it.
+    Without one, placement keeps the frustum test only (no occlusion) and the scale 1."""
     for name in ("decals", "lights"):
         if getattr(spec, name) < 0:
             raise SceneError(f"--{name} {getattr(spec, name)}: must be >= 0")
     if not (np.isfinite(spec.decal_size) and spec.decal_size > 0):
         raise SceneError(f"--decal-size {spec.decal_size}: must be a positive number")
     scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height)
+    visible, scale = None, scene.scale or 1.0
+    if ctx is not None and (spec.decals or spec.lights or not scene.camera_authored):
+        from harness.placement import View, choose_viewpoint, scene_scale, visibility_test
+        if not scene.camera_authored:
+            cam, _ = choose_viewpoint(ctx, scene)
+            scene = dataclasses.replace(scene, camera=cam, camera_authored=True)
+        view = View.render(ctx, scene)
+        if not view.covered.any():
+            raise SceneError(f"{scene.name}: the camera sees no surface (an empty view): give the scene a camera")
+        visible = visibility_test(view, scene.camera)
+        if scene.scale is None:
+            scale = scene_scale(scene, visible)
+    scene = dataclasses.replace(scene, scale=scale)
     if spec.decals:
-        scene = with_decals(scene, scatter_decals(scene, spec.decals, size=spec.decal_size,
-                                                  rotation_deg=spec.rotation_deg, layers=spec.layers, seed=spec.seed))
+        scene = with_decals(scene, scatter_decals(scene, spec.decals, size=spec.decal_size * scale,
+                                                  rotation_deg=spec.rotation_deg, layers=spec.layers, seed=spec.seed,
+                                                  visible=visible))
     if spec.lights:
-        scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height,
-                                                  intensity=spec.light_intensity, seed=spec.seed))
+        scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height * scale,
+                                                  intensity=spec.light_intensity * scale * scale, seed=spec.seed,
+                                                  visible=visible))
     return scene
 
 

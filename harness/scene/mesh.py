@@ -134,4 +134,4 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Sc
     )
     lo, hi = geom.bounds()
     sc = _scene_common(path.stem, geom, camera_for_bounds(lo, hi, width, height))
-    return dataclasses.replace(sc, materials=mats)
+    return dataclasses.replace(sc, materials=mats, camera_authored=False, scale=None)

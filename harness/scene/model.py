@@ -32,6 +32,12 @@ class Scene:
     sun_color: np.ndarray  # (3,) float32
     ambient: float
     angle_fade: bool = True
+    # Where the camera came from: False for a mesh framed automatically from its bounds, which
+    # placement (harness.placement) may replace by a viewpoint that sees the level.
+    camera_authored: bool = True
+    # The scene's size in the built-in scenes' units (decal sizes, light heights and radii are
+    # multiplied by it); None: measured from the view (loaded meshes without a declared scale).
+    scale: float | None = 1.0
 
     def __post_init__(self) -> None:
         self.sun_direction = coerce("sun_direction", self.sun_direction, np.float64)

@@ -18,14 +18,15 @@ from .vectors import X_AXIS, Y_AXIS, normalize
 
 
 def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only: bool = True,
-                   front_facing: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                   front_facing: bool = True, visible=None) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted random surface points and their (unit, float64) face normals.
 
     With visible_only, only points inside the camera frustum are kept (oversample
     and reject in batches; deterministic for a given rng state).  With
     front_facing (only used together with visible_only) points on surfaces facing
-    away from the camera are rejected too.  No occlusion test.
-    Face normals are oriented to agree with the interpolated vertex normals.
+    away from the camera are rejected too.  `visible(points) -> bool mask` adds an
+    occlusion test (harness.placement: against a G-buffer of the scene); without it
+    there is none.  Face normals are oriented to agree with the interpolated vertex normals.
     """
     n = int(n)
     if n < 0:
@@ -67,6 +68,8 @@ def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only:
         keep = cam.in_frustum(p)
         if front_facing:
             keep &= np.einsum("ij,ij->i", cam.position - p, nr) > 0
+        if visible is not None and keep.any():
+            keep[keep] = visible(p[keep])
         p, nr = p[keep], nr[keep]
         got_p.append(p)
         got_n.append(nr)
@@ -76,7 +79,9 @@ def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only:
         frac = max(have, 1) / (batch * len(got_p))
         batch = int(min(max(4096, 1.3 * (n - have) / frac), 8_000_000))
     if have < n:
-        raise SceneError(f"{scene.name}: only {have} of {n} surface samples visible from the camera")
+        raise SceneError(f"{scene.name}: only {have} of {n} surface samples visible from the camera "
+                         f"(tried {sum(map(len, got_p)) and batch * len(got_p)} points): the view sees too "
+                         "little surface; choose another camera or fewer items")
     return np.concatenate(got_p)[:n], np.concatenate(got_n)[:n]
 
 
@@ -99,7 +104,7 @@ def decal_frames(normals: np.ndarray, spin_rad: Any = 0.0, tilt_rad: Any = 0.0) 
 
 def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
                    rotation_deg: float | None = None, thickness: float = 0.25, layers: int = 1,
-                   seed: int = 0, visible_only: bool = True) -> Decals:
+                   seed: int = 0, visible_only: bool = True, visible=None) -> Decals:
     """n decals centred on surface points, projecting along the surface normal.
 
     half_extents = (size/2, size/2, thickness*size/2) * s with one scale factor
@@ -115,7 +120,7 @@ def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float =
     if not (1 <= int(layers) <= MAX_LAYERS):
         raise SceneError(f"decals.layers = {format_value(layers)}: must be in [1, {MAX_LAYERS}]")
     rng = np.random.default_rng(seed)
-    p, nr = sample_surface(scene, n, rng, visible_only)
+    p, nr = sample_surface(scene, n, rng, visible_only, visible=visible)
     n = len(p)
     spin = rng.uniform(0.0, 2 * math.pi, n)
     tilt = 0.0 if rotation_deg is None else np.radians(np.asarray(rotation_deg, np.float64))
@@ -139,7 +144,8 @@ def _hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float = 0.05,
-                   seed: int = 0, visible_only: bool = True, intensity_jitter: float = 0.0) -> Lights:
+                   seed: int = 0, visible_only: bool = True, intensity_jitter: float = 0.0,
+                   visible=None) -> Lights:
     """n point lights at surface point + height * normal, saturated random hues.
 
     Seeded with default_rng([seed, 1]) so lights and decals with the same seed
@@ -152,7 +158,7 @@ def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float =
     if not (0 <= intensity_jitter < 1):
         raise SceneError(f"lights.intensity_jitter = {format_value(intensity_jitter)}: must be in [0, 1)")
     rng = np.random.default_rng([int(seed), 1])
-    p, nr = sample_surface(scene, n, rng, visible_only)
+    p, nr = sample_surface(scene, n, rng, visible_only, visible=visible)
     n = len(p)
     col = _hsv_to_rgb(rng.random(n), rng.uniform(0.6, 1.0, n), np.ones(n))
     inten = intensity * (1.0 + intensity_jitter * rng.uniform(-1.0, 1.0, n))

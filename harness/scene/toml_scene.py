@@ -2,7 +2,9 @@
 set in the file.
 
 Top level: exactly one of ``base`` (a built-in scene name) or ``mesh`` (a .glb/.gltf/.obj path,
-relative to the TOML file); optional ``seed`` (integer; default the caller's), ``name`` (default
+relative to the TOML file); optional ``seed`` (integer; default the caller's), ``scale`` (the
+scene's size in the built-in scenes' units: generated decal sizes and light heights/radii are
+multiplied by it; default 1 for a built-in base, measured from the view for a mesh), ``name`` (default
 the file stem), ``sun_direction`` (3 numbers, normalised here), ``sun_color`` (3 numbers),
 ``ambient`` and ``angle_fade`` (true / false).
 
@@ -41,7 +43,7 @@ from .validation import SceneError, first_bad, format_value
 from .vectors import Y_AXIS
 
 _TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "decals", "lights",
-             "sun_direction", "sun_color", "ambient", "angle_fade"}
+             "sun_direction", "sun_color", "ambient", "angle_fade", "scale"}
 _CAMERA_KEYS = {"position", "target", "up", "fov_y_deg", "near", "far"}
 _DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", "layers", "seed",
                    "visible_only"}
@@ -185,6 +187,15 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     if kw:
         cam = dataclasses.replace(cam, **kw)
         cam.__post_init__()
+        extra_cam = {"camera_authored": True}
+    else:
+        extra_cam = {}
+    scale = t.num(doc, "scale", "")
+    if scale is not None:
+        if not (scale > 0 and np.isfinite(scale)):
+            raise t.err("scale", doc["scale"], "must be a positive number (the scene's size in the built-in "
+                                               "scenes' units)")
+        extra_cam["scale"] = float(scale)
 
     # global lighting
     extra: dict[str, Any] = {}
@@ -203,7 +214,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     af = t.boolean(doc, "angle_fade", "")
     if af is not None:
         extra["angle_fade"] = af
-    scene = dataclasses.replace(scene, camera=cam, **extra)
+    scene = dataclasses.replace(scene, camera=cam, **extra, **extra_cam)
 
     # decals
     dt = t.table(doc, "decals")

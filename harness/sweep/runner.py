@@ -144,7 +144,7 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     if key not in scenes:
         while len(scenes) >= 2:  # scenes of 1M decals are large: keep the current and the last
             scenes.pop(next(iter(scenes)))
-        scenes[key] = build_scene(sspec)
+        scenes[key] = build_scene(sspec, ctx)
     scene = scenes[key]
     if state.info.get(pid, {}).get("status") != "ok":
         t0 = time.perf_counter()

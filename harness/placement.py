@@ -1,0 +1,134 @@
+"""Placement on what the camera sees, in the scene's own scale, from a viewpoint that sees the
+level: the three things a loaded level needs before its decals and lights carry work.
+
+The view (`View`) is one G-buffer render of the bare scene at the run's resolution: per pixel the
+camera-relative position of the visible surface (occlusion included: it is the depth test).
+  - visibility: a surface point is visible when it projects into the image and is not farther
+    from the camera than the farthest visible surface around its pixel (3x3 pixels: the point
+    and the pixel centre differ, by metres at grazing angles). Placement draws area-weighted surface points in
+    the frustum (scene.scatter.sample_surface) and keeps the visible ones, so on an open scene
+    (the built-in floor) it is exactly the frustum placement, and behind a wall nothing lands.
+  - scale: the built-in scenes define the units (scale 1); a loaded mesh is scaled so that an
+    item covers on average as many pixels as it would on the built-in floor (the mean of
+    cos / distance^2 over where items land), and decal sizes, light heights and radii
+    (intensity ~ scale^2) are multiplied by it.
+  - viewpoint: for a mesh with no authored camera, candidate positions inside its bounds and
+    eight directions each are rendered small; the view seeing the most surface at the largest
+    median distance (covered fraction x median distance) wins.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+# footprint() of the built-in floor scene at its camera: the unit that loaded meshes are scaled to.
+FLOOR_FOOTPRINT = 1.63e-3  # measured: 1.62e-3 at 320x180, 1.68e-3 at 1920x1017, 1.59e-3 at 160x90
+SCALE_SAMPLES = 4096
+# A point is behind the visible surface when it is farther than the farthest surface around its
+# pixel by more than this many pixel footprints.
+PIXEL_TOLERANCE = 2.0
+VIEWPOINT_RESOLUTION = (64, 36)
+
+
+@dataclass
+class View:
+    """The scene's visible surface at the camera's resolution (camera-relative positions)."""
+    position: np.ndarray   # (h, w, 3) float32, camera-relative
+    covered: np.ndarray    # (h, w) bool: a surface (not sky) at the pixel
+
+    @classmethod
+    def render(cls, ctx, scene) -> "View":
+        from techniques.frame import FrameConfig, Renderer
+        from harness.scene import Decals, Lights, with_decals, with_lights
+        bare = with_lights(with_decals(scene, Decals.empty()), Lights.empty())
+        with Renderer(ctx, bare, FrameConfig(decals="none", lights="none", counters=False)) as r:
+            r.render(1)
+            pos = r.gbuffer[3].read()
+        return cls(np.ascontiguousarray(pos[..., :3]), pos[..., 3] > 0.5)
+
+    @property
+    def distances(self) -> np.ndarray:
+        return np.linalg.norm(self.position[self.covered].astype(np.float64), axis=-1)
+
+    @property
+    def median_distance(self) -> float:
+        d = self.distances
+        return float(np.median(d)) if d.size else 0.0
+
+    @property
+    def covered_fraction(self) -> float:
+        return float(self.covered.mean())
+
+
+def visibility_test(view: View, camera):
+    """visible(points (N,3) world) -> (N,) bool, against the view's visible surface."""
+    h, w = view.covered.shape
+    dist = np.where(view.covered, np.linalg.norm(view.position, axis=-1), np.inf).astype(np.float64)
+    # The farthest visible surface in each pixel's 3x3 neighbourhood bounds the distance of any
+    # point inside the pixel, also at grazing angles (a floor near the horizon spans metres of
+    # depth per pixel), while an occluder covers the neighbourhood of what it hides.
+    pad = np.pad(dist, 1, mode="edge")
+    vis_dist = np.max([pad[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)], axis=0)
+    vp = camera.projection() @ camera.view_matrix()
+    pixel_angle = 2.0 * math.tan(math.radians(camera.fov_y_deg) / 2) / h
+
+    def visible(points: np.ndarray) -> np.ndarray:
+        p = np.asarray(points, np.float64)
+        clip = np.c_[p, np.ones(len(p))] @ vp.T
+        wc = clip[:, 3]
+        ok = wc > 0
+        x = np.floor((clip[:, 0] / np.where(ok, wc, 1) * 0.5 + 0.5) * w).astype(np.int64)
+        y = np.floor((clip[:, 1] / np.where(ok, wc, 1) * 0.5 + 0.5) * h).astype(np.int64)
+        ok &= (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        d = np.linalg.norm(p - camera.position, axis=1)
+        surface = np.full(len(p), -np.inf)
+        surface[ok] = vis_dist[y[ok], x[ok]]
+        return ok & (d <= surface * (1.0 + PIXEL_TOLERANCE * pixel_angle) + 1e-6)
+
+    return visible
+
+
+def footprint(scene, visible) -> float:
+    """Mean projected solid angle of a unit-size item where items land: visible, area-weighted
+    surface samples, each contributing cos(angle to the view ray) / distance^2."""
+    from harness.scene.scatter import sample_surface
+    p, n = sample_surface(scene, SCALE_SAMPLES, np.random.default_rng(0), visible=visible)
+    v = scene.camera.position - p
+    d2 = np.einsum("ij,ij->i", v, v)
+    cos = np.abs(np.einsum("ij,ij->i", v, n)) / np.sqrt(d2)
+    return float(np.mean(cos / d2))
+
+
+def scene_scale(scene, visible) -> float:
+    """How much larger than the built-in scenes' units this scene's visible world is: the size
+    at which an item covers on average as many pixels here as a unit item on the built-in floor
+    (projected area ~ size^2 cos / distance^2, averaged where items land)."""
+    f = footprint(scene, visible)
+    return math.sqrt(FLOOR_FOOTPRINT / f) if f > 0 else 1.0
+
+
+def choose_viewpoint(ctx, scene):
+    """A camera for a mesh with none authored: among candidates inside the bounds, the one whose
+    low-resolution view covers the most at the largest median distance. Returns (camera, score)."""
+    cam0 = scene.camera
+    lo, hi = scene.geometry.positions.min(0), scene.geometry.positions.max(0)
+    ext = hi - lo
+    w, h = VIEWPOINT_RESOLUTION
+    candidates = [cam0]
+    for fx in (0.25, 0.5, 0.75):
+        for fz in (0.25, 0.5, 0.75):
+            pos = lo + ext * np.array([fx, 0.35, fz])
+            for k in range(8):
+                a = 2 * math.pi * k / 8
+                tgt = pos + np.array([math.cos(a), -0.15, math.sin(a)]) * max(float(np.linalg.norm(ext)), 1e-6) * 0.1
+                candidates.append(replace(cam0, position=pos, target=tgt))
+    best, best_score = cam0, -1.0
+    for cam in candidates:
+        small = replace(scene, camera=replace(cam, width=w, height=h))
+        v = View.render(ctx, small)
+        score = v.covered_fraction * v.median_distance
+        if score > best_score:
+            best, best_score = cam, score
+    return replace(best, width=cam0.width, height=cam0.height), best_score

@@ -467,7 +467,7 @@ def _run_variant(ctx, var: Variant, base: dict, keep_images: bool, flip: bool) -
                         _render(ctx, var.scene, var.kind, name, mode, params)
                 except Exception as e:
                     row.update(status="error", note=f"{type(e).__name__}: {e}", wrong=True)
-                    print(f"[hardcases] {case.key} / {var.label} / {row['technique']} {mode}: {row['note']}",
+                    print(f"[hardcases] {base['case']} / {var.label} / {row['technique']} {mode}: {row['note']}",
                           file=sys.stderr)
                     rows.append(row)
                     continue

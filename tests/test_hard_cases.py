@@ -1,5 +1,5 @@
-"""Issue 7: the float64 reference, FLIP, and the hard cases (harness.hardcases), every registered
-technique that can run against brute force.
+"""The float64 reference, FLIP, and the hard cases (harness.hardcases), every registered technique
+that can run against brute force; the runner's own behaviour when a technique raises.
 
 Tolerances (display values, harness.metrics): images equal brute force / the float64 reference
 when max_abs <= 2/255 and at most 0.5 % of the pixels are off by more than 1/255: lavapipe's
@@ -95,6 +95,27 @@ def test_flip_error(ctx, ref_scene):
     m1, emap1 = flip_error(plain, img)
     assert m0 == 0.0 and emap0.shape == img.shape[:2]
     assert m1 > 1e-3 and emap1.max() > 0.1
+
+
+# -- the runner ---------------------------------------------------------------------------------------------
+def test_technique_error_is_its_own_row(ctx, capsys):
+    """A technique that raises gets its own error row, naming the error and the case; the other
+    techniques of the variant still run and the variant is not lost to one "(all)" row."""
+    s = with_decals(hc.floor(), hc.make_decals(hc.floor_points(4, 1), (0.5, 0.5, 0.1)))
+    var = hc.Variant("bad parameter", s, modes=("ordered",),
+                     extra_params={"brute-force": [{"no_such_parameter": 1}]})
+    case = hc.Case("technique-error", "A technique that raises", "its own error row", lambda: [var])
+    rs = hc.run_case(ctx, case, flip=False)
+    assert not [r for r in rs if r["technique"] == "(all)"], [(r["technique"], r["note"]) for r in rs]
+    bad = [r for r in rs if r["technique"] == "brute-force[no_such_parameter=1]"]
+    assert len(bad) == 1, rs
+    r = bad[0]
+    assert r["status"] == "error" and r["wrong"]
+    assert (r["case"], r["variant"], r["mode"]) == ("technique-error", "bad parameter", "ordered")
+    assert r["note"].startswith("TechniqueError: ") and "no_such_parameter" in r["note"], r["note"]
+    assert any(r["technique"] == "brute-force" and r["status"] == "ok" for r in rs)
+    err = capsys.readouterr().err
+    assert "technique-error / bad parameter / brute-force[no_such_parameter=1] ordered: TechniqueError" in err, err
 
 
 # -- the cases --------------------------------------------------------------------------------------------

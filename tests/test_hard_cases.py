@@ -20,7 +20,7 @@ from conftest import render
 from harness import hardcases as hc
 from harness.metrics import image_error
 from harness.reference64 import flip_error, read_gbuffer, shade64
-from harness.scene import SceneError, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
+from harness.scene import Lights, SceneError, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from techniques.frame import FrameConfig, Renderer
 
 TOL = hc.MAX_ABS_TOL
@@ -83,7 +83,7 @@ def test_reference64_matches_brute_force(ctx, ref_scene, blend, falloff):
 def test_reference64_detects_a_wrong_blend(ctx, ref_scene):
     """The reference can fail: ordered vs layered-wboit differ by far more than the tolerance."""
     img, _, _ = render(ctx, ref_scene, decals="brute-force", lights="none", blend="layered-wboit")
-    ref, _ = shade64(with_lights(ref_scene, hc.Lights.empty()), read_gbuffer(ctx, ref_scene), "ordered")
+    ref, _ = shade64(with_lights(ref_scene, Lights.empty()), read_gbuffer(ctx, ref_scene), "ordered")
     assert image_error(img, ref)["max_abs"] > 4 * TOL
 
 

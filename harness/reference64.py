@@ -272,12 +272,6 @@ def shade64(scene: Scene, gb: dict, blend: str = "ordered", falloff: str = "wind
     return img.reshape(h, w, 3), cnt.reshape(h, w, 2)
 
 
-def reference_image(ctx, scene: Scene, blend: str = "ordered", falloff: str = "windowed",
-                    tau: float = 5 / 256, gbuffer: dict | None = None):
-    """read_gbuffer + shade64."""
-    return shade64(scene, gbuffer if gbuffer is not None else read_gbuffer(ctx, scene), blend, falloff, tau)
-
-
 # -- FLIP ---------------------------------------------------------------------------------------------
 def flip_available() -> bool:
     try:

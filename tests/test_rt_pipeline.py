@@ -6,7 +6,8 @@ Both flavours run on lavapipe, which shares one traversal between them, so the p
 counter images (candidates, true overlaps, light candidates, lights applied) must be EXACTLY
 equal, and the images equal within float rounding: max_abs <= 1/255 on display values and at
 most 0.1 % of the pixels off by more than 1/255 (summation order may differ between the
-flavours)."""
+flavours). Where a device has ray-tracing pipelines but no ray queries, the tests against brute
+force still run."""
 from __future__ import annotations
 
 import dataclasses
@@ -29,13 +30,29 @@ BAD_FRACTION = 0.001
 RT, RQ = "ray-tracing-pipeline", "ray-query"
 
 
-@pytest.fixture(autouse=True)
-def _needs_both(request):
-    if "ctx" in request.fixturenames:
-        info = request.getfixturevalue("ctx").info
-        for f in ("ray_tracing_pipeline", "ray_query"):
-            if not info.has(f):
-                pytest.skip(f"{info.name}: needs {f} to compare the two flavours")
+# Each test skips by what it itself needs, so a device with ray-tracing pipelines but no ray
+# queries still checks the ray-tracing-pipeline flavour against brute force.
+RT_FEATURES = ("acceleration_structure", "ray_tracing_pipeline")
+BOTH_FEATURES = RT_FEATURES + ("ray_query",)
+
+
+def _skip_unless(ctx, features, purpose):
+    for f in features:
+        reason = ctx.info.why_not(f)
+        if reason:
+            pytest.skip(f"{reason}: needs {f} {purpose}")
+
+
+@pytest.fixture
+def needs_rt(ctx):
+    """The ray-tracing-pipeline flavour alone (checked against brute force)."""
+    _skip_unless(ctx, RT_FEATURES, "to run the ray-tracing-pipeline flavour")
+
+
+@pytest.fixture
+def needs_both(ctx):
+    """Both flavours (one checked against the other)."""
+    _skip_unless(ctx, BOTH_FEATURES, "to compare the two flavours")
 
 
 def run(ctx, scene, **cfg):
@@ -113,6 +130,7 @@ def decal_scenes():
     return {k: make() for k, make in DECAL_SCENES.items()}
 
 
+@pytest.mark.usefixtures("needs_both")
 @pytest.mark.parametrize("layout", ["aabb", "instances"])
 @pytest.mark.parametrize("blend", ["layered-wboit", "ordered"])
 @pytest.mark.parametrize("scene", list(DECAL_SCENES))
@@ -128,6 +146,7 @@ def test_decals_equal_ray_query(ctx, decal_scenes, scene, blend, layout):
     assert_same(rt, rq, f"decals {scene} {blend} {layout}")
 
 
+@pytest.mark.usefixtures("needs_rt")
 def test_decals_true_overlaps_equal_brute_force(ctx, decal_scenes):
     s = decal_scenes["rotated-45"]
     _, rc, rcnt = render(ctx, s, decals="brute-force", lights="none", blend="layered-wboit")
@@ -135,6 +154,7 @@ def test_decals_true_overlaps_equal_brute_force(ctx, decal_scenes):
     np.testing.assert_array_equal(cnt[..., 1], rcnt[..., 1])
 
 
+@pytest.mark.usefixtures("needs_both")
 def test_kbuffer_overflow_statistics_equal_ray_query(ctx):
     s = floor_scene(n=200, size=2.5, layers=3, seed=3)
     p = {"k": 2}
@@ -150,6 +170,7 @@ def light_scene(name="floor", n=12, seed=2):
     return with_lights(s, scatter_lights(s, n, height=0.3, intensity=0.4, seed=seed))
 
 
+@pytest.mark.usefixtures("needs_both")
 @pytest.mark.parametrize("falloff,paper_cube", [("windowed", False), ("paper", False), ("windowed", True)])
 @pytest.mark.parametrize("scene", ["floor", "arena"])
 def test_lights_equal_ray_query(ctx, scene, falloff, paper_cube):
@@ -168,6 +189,7 @@ def both_scene():
     return with_lights(s, scatter_lights(s, 10, height=0.3, intensity=0.4, seed=6))
 
 
+@pytest.mark.usefixtures("needs_both")
 def test_decals_and_lights_two_hit_groups(ctx, both_scene):
     rq = run(ctx, both_scene, decals=RQ, lights=RQ, blend="layered-wboit")
     rt = run(ctx, both_scene, decals=RT, lights=RT, blend="layered-wboit")
@@ -175,6 +197,7 @@ def test_decals_and_lights_two_hit_groups(ctx, both_scene):
     assert_same(rt, rq, "decals + lights")
 
 
+@pytest.mark.usefixtures("needs_both")
 @pytest.mark.parametrize("decals,lights", [(RT, "brute-force"), ("brute-force", RT)])
 def test_mixing_with_brute_force(ctx, both_scene, decals, lights):
     ref = run(ctx, both_scene, decals=decals.replace(RT, RQ), lights=lights.replace(RT, RQ), blend="layered-wboit")
@@ -183,11 +206,13 @@ def test_mixing_with_brute_force(ctx, both_scene, decals, lights):
     assert_same(rt, ref, f"{decals} + {lights}")
 
 
+@pytest.mark.usefixtures("needs_both")
 def test_mixing_with_ray_query_is_refused(ctx, both_scene):
     with pytest.raises(TechniqueError, match="cannot be mixed with a ray-query"):
         run(ctx, both_scene, decals=RT, lights=RQ, blend="layered-wboit")
 
 
+@pytest.mark.usefixtures("needs_rt")
 @pytest.mark.parametrize("blend", ["layered-wboit", "ordered"])
 def test_zero_decals_and_lights(ctx, blend):
     s = builtin_scene("floor", width=W, height=H)

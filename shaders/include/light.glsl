@@ -5,14 +5,21 @@
 #include "frame.glsl"
 #include "brdf.glsl"
 
-// Inside the light's cut-off volume? paper: the cube of half-size r (the paper's AABB test);
+// The paper's AABB test: inside the cube of half-size r around the light? One definition for the
+// paper falloff's cut-off (light_inside) and for the paper-cube option of the ray-query and
+// ray-tracing-pipeline lights, so all of them decide a point on a cube face alike.
+bool light_in_cube(Light L, vec3 p) {
+    return all(lessThanEqual(abs(p - L.pos_radius.xyz), vec3(L.pos_radius.w)));
+}
+
+// Inside the light's cut-off volume? paper: the cube of half-size r (light_in_cube);
 // windowed: the sphere; physical: everywhere.
 bool light_inside(Light L, vec3 p) {
+#if FALLOFF == FALLOFF_PAPER
+    return light_in_cube(L, p);
+#elif FALLOFF == FALLOFF_WINDOWED
     vec3 d = p - L.pos_radius.xyz;
     float r = L.pos_radius.w;
-#if FALLOFF == FALLOFF_PAPER
-    return all(lessThanEqual(abs(d), vec3(r)));
-#elif FALLOFF == FALLOFF_WINDOWED
     return dot(d, d) <= r * r;
 #else
     return true;

@@ -2,7 +2,7 @@
 // live in their own acceleration structure; a zero-length ray query at the shading point
 // enumerates every cube that contains it, and the light's own cut-off test decides:
 // light_inside (cube for FALLOFF_PAPER, sphere for windowed) or, with RQL_PAPER_CUBE, the cube
-// (the paper's behaviour) whatever the falloff.
+// (light_in_cube, the paper's behaviour) whatever the falloff.
 layout(set = 2, binding = 0) uniform accelerationStructureEXT rql_accel;
 layout(std430, set = 2, binding = 1) readonly buffer RqlMap { uint rql_map[]; };
 
@@ -17,7 +17,7 @@ vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix) {
         cnt.z++;
         Light L = lights[i];
 #if RQL_PAPER_CUBE
-        bool inside = all(lessThanEqual(abs(p - L.pos_radius.xyz), vec3(L.pos_radius.w)));
+        bool inside = light_in_cube(L, p);
 #else
         bool inside = light_inside(L, p);
 #endif

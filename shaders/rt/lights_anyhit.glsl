@@ -1,6 +1,6 @@
 // ray-tracing-pipeline lights, any-hit: one invocation per bounding-cube candidate: count, the
-// light's own cut-off test (light_inside, or the cube with RTL_PAPER_CUBE), light_eval into the
-// payload, then ignore the intersection so traversal continues.
+// light's own cut-off test (light_inside, or light_in_cube with RTL_PAPER_CUBE), light_eval into
+// the payload, then ignore the intersection so traversal continues.
 #include "rt/lights_common.glsl"
 layout(location = RTL_PAYLOAD_LOCATION) rayPayloadInEXT RtlPayload rtl_pl;
 
@@ -10,7 +10,7 @@ void main() {
     Light L = lights[i];
     vec3 p = rtl_pl.p;
 #if RTL_PAPER_CUBE
-    bool inside = all(lessThanEqual(abs(p - L.pos_radius.xyz), vec3(L.pos_radius.w)));
+    bool inside = light_in_cube(L, p);
 #else
     bool inside = light_inside(L, p);
 #endif

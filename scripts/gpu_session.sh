@@ -34,9 +34,11 @@ for part in "$@"; do
              --rounds "${PAPER_ROUNDS:-2}" --frames "${PAPER_FRAMES:-10}" \
              --no-progress 2>&1 | tee -a "$res/paper.log" | grep -v "^point " | tail -20 ;;
     layouts) within bash "$root/scripts/run_offline.sh" decalbench sweep gpu-layouts.toml --out "$res/layouts" \
+               --rounds "${SWEEP_ROUNDS:-2}" \
                --no-progress 2>&1 | tee -a "$res/layouts.log" | tail -5 ;;
     scale) for k in decals lights; do
              within bash "$root/scripts/run_offline.sh" decalbench sweep "gpu-scale.toml#$k" --out "$res/scale-$k" \
+               --rounds "${SWEEP_ROUNDS:-2}" \
                --no-progress 2>&1 | tee -a "$res/scale-$k.log" | tail -5
            done ;;
     *) echo "gpu_session: unknown part $part" ;;

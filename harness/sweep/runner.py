@@ -190,6 +190,12 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
 # -- CLI -----------------------------------------------------------------------------------------------
 def cmd_sweep(a) -> int:
     spec = load_spec(a.spec)
+    for k in ("rounds", "frames"):  # a shorter protocol for a lent machine's budget
+        v = getattr(a, k)
+        if v is not None:
+            if v < 1:
+                raise ValueError(f"--{k} {v}: must be >= 1")
+            spec.protocol[k] = v
     out = Path(a.out) if a.out else Path("out") / f"sweep-{spec.name}"
     if a.dry_run:
         for p in spec.points():
@@ -213,5 +219,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="list the points and exit")
     p.add_argument("--max-tasks", type=int, default=None,
                    help="stop after this many (point, round) measurements (resume later)")
+    p.add_argument("--rounds", type=int, default=None, help="override the spec's interleaved rounds")
+    p.add_argument("--frames", type=int, default=None, help="override the spec's measured frames per point and round")
     p.set_defaults(fn=cmd_sweep)
     return p

@@ -15,10 +15,29 @@ SCENE_KNOBS = ("scene", "decals", "decal_size", "rotation_deg", "layers", "light
                "light_height", "tau", "falloff", "resolution", "seed")
 
 
+class _Checked(argparse.Action):
+    """A flag parsed and checked by a harness.config Knob as it is parsed; a bad value raises
+    ConfigError, which main() prints as one line."""
+
+    def __init__(self, *args, knob, **kw):
+        self.knob = knob
+        super().__init__(*args, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, self.knob.from_text(values, option_string))
+
+
+def add_checked(p: argparse.ArgumentParser, flag: str, convert, check, default=None, help: str = ""):
+    """A flag checked by `check` (a harness.config check, e.g. config.at_least(1))."""
+    from harness import config
+    knob = config.Knob(flag.lstrip("-").replace("-", "_"), convert, default, help, check, flag=flag)
+    p.add_argument(flag, action=_Checked, knob=knob, default=default, help=help)
+
+
 def _scene_args(p: argparse.ArgumentParser):
     from harness import config
     config.add_arguments(p, SCENE_KNOBS)
-    p.add_argument("--frames", type=int, default=5, help="measured frames (after one warm-up frame)")
+    add_checked(p, "--frames", config.as_int, config.at_least(1), 5, "measured frames (after one warm-up frame)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
                    help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable; "
@@ -71,7 +90,10 @@ def cmd_doctor(a) -> int:
 
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
-    from harness.run import build_scene, parse_params, render
+    from harness.run import build_scene, check_output_path, parse_params, render
+    for flag, path in (("-o", a.output), ("--heatmap", a.heatmap), ("--error-map", a.error_map)):
+        if path:  # before the work: an unwritable output fails now, not after the rendering
+            check_output_path(path, flag)
     t0 = time.perf_counter()
     scene = build_scene(_spec(a))
     t_scene = time.perf_counter() - t0
@@ -93,6 +115,7 @@ def cmd_render(a) -> int:
         save_png(out, res.image)
         if a.heatmap:
             base = Path(a.heatmap)
+            base.parent.mkdir(parents=True, exist_ok=True)
             ci = res.counter_image
             save_heatmap(base, ci[..., 0], "decal candidates tested per pixel")
             save_heatmap(base.with_name(base.stem + "-false-positives" + base.suffix), ci[..., 0] - ci[..., 1],
@@ -150,7 +173,9 @@ def cmd_techniques(a) -> int:
 
 def cmd_compare(a) -> int:
     import pandas as pd
-    from harness.run import build_scene, compare, parse_params
+    from harness.run import build_scene, check_output_path, compare, parse_params
+    if a.json:
+        check_output_path(a.json, "--json")
     params = parse_params(a.param)
     scene = build_scene(_spec(a))
     for kind in {k for k, _ in params}:
@@ -176,6 +201,7 @@ def cmd_compare(a) -> int:
     print("error columns: rmse/max_abs/psnr against brute force in the same mode; rmse_vs_exact against "
           "brute-force `ordered` (decals) or `physical` falloff (lights)")
     if a.json:
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         Path(a.json).write_text(json.dumps({"header": header, "rows": rows}, indent=1, default=float))
         print(f"wrote {a.json}")
     return 0

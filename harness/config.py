@@ -145,7 +145,7 @@ KNOBS: tuple[Knob, ...] = (
     Knob("decal_technique", as_str, "brute-force", "decal technique", technique_check("decals"), flag="--technique"),
     Knob("light_technique", as_str, "brute-force", "light technique", technique_check("lights")),
     Knob("blend", as_str, _frame_default("blend"), "decal blending: " + " | ".join(BLEND_MODES), one_of(BLEND_MODES)),
-    Knob("seed", as_int, 0, "seed of the placement"),
+    Knob("seed", as_int, 0, "seed of the placement", at_least(0)),  # numpy seeds are non-negative
     Knob("depth_format", as_str, _frame_default("depth_format"), "depth buffer: " + " | ".join(DEPTH_FORMATS),
          one_of(DEPTH_FORMATS)),
     Knob("shading", as_str, _frame_default("shading"), "shading path: " + " | ".join(SHADING_PATHS),

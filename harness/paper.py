@@ -62,9 +62,9 @@ def paper_specs(quick: bool = False, resolution: str | None = None, frames: int 
         if resolution:
             d["fixed"]["resolution"] = resolution
         # A shorter protocol for a lent machine's time budget (same points, fewer samples).
-        if frames:
+        if frames is not None:  # 0 reaches the spec's check and its error
             d["protocol"]["frames"] = frames
-        if rounds:
+        if rounds is not None:
             d["protocol"]["rounds"] = rounds
         specs[exp] = sweep.parse_spec(d, f"{path}[{exp}]")
     return specs, missing
@@ -410,6 +410,8 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
 
 
 def cmd_paper(a) -> int:
+    from harness.run import check_output_path
+    check_output_path(a.out, "--out", folder=True)
     t0 = time.perf_counter()
     only = tuple(a.only) if a.only else EXPERIMENTS
     path = run_paper(a.out, quick=a.quick, resolution=a.resolution, device=a.device,
@@ -426,8 +428,11 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
     p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
-    p.add_argument("--frames", type=int, default=None, help="override the measured frames per point and round")
-    p.add_argument("--rounds", type=int, default=None, help="override the number of interleaved rounds")
+    from harness import config
+    from harness.cli import add_checked
+    add_checked(p, "--frames", config.as_int, config.at_least(1),
+                help="override the measured frames per point and round")
+    add_checked(p, "--rounds", config.as_int, config.at_least(1), help="override the number of interleaved rounds")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", action="store_true",

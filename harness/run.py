@@ -2,7 +2,9 @@
 shared core of `decalbench render` and `decalbench compare` (and of the tests)."""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -10,6 +12,7 @@ from harness import gpu
 from harness.measure import Protocol, References, RenderResult, evaluate, render  # noqa: F401 (re-exported)
 from techniques.constants import PAPER_TAU
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
+from harness.scene.budget import check_scatter_memory
 
 
 @dataclass
@@ -36,6 +39,53 @@ def parse_resolution(text: str) -> tuple[int, int]:
     if w < 1 or h < 1 or w > 16384 or h > 16384:
         raise SceneError(f"--resolution {text!r}: width and height must be in 1..16384")
     return w, h
+
+
+def check_output_path(path, flag: str, folder: bool = False) -> Path:
+    """Before any work: `path` (a file the command writes, or with `folder` a directory it fills)
+    can be written. Tried for real (permissions alone miss read-only and pseudo file systems, and
+    say yes to root): the missing directories are made, a file is created and removed in the one
+    that will hold the output, and what the check made is removed again. ValueError naming the
+    flag and the path, else the Path."""
+    import tempfile
+    p = Path(path)
+    label = f"{flag} {p}"
+    what = "directory" if folder else "file"
+    made: list[Path] = []
+    try:
+        if p.exists() and folder != p.is_dir():
+            raise ValueError(f"{label}: is a {'file' if folder else 'directory'}, not a {what}; "
+                             f"name a {what} to write")
+        holder = p.absolute() if folder else p.absolute().parent
+        missing = []
+        d = holder
+        while not d.exists():
+            missing.append(d)
+            d = d.parent
+        if not d.is_dir():
+            raise ValueError(f"{label}: cannot be created: {d} is a file, not a directory; pick another path")
+        for m in reversed(missing):
+            m.mkdir()
+            made.append(m)
+        if p.is_file():
+            open(p, "ab").close()  # opened for appending, nothing written: the file is unchanged
+        else:
+            try:
+                fd, probe = tempfile.mkstemp(dir=holder, prefix=".write-test-")
+            except OSError as exc:
+                raise ValueError(f"{label}: cannot write in {holder} ({exc.strerror}); pick another path") from None
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        where = f": {exc.filename}" if exc.filename else ""
+        raise ValueError(f"{label}: cannot be written ({exc.strerror}{where}); pick another path") from None
+    finally:
+        for m in reversed(made):
+            try:
+                m.rmdir()
+            except OSError:
+                pass
+    return p
 
 
 def parse_params(items: list[str]) -> dict:
@@ -68,12 +118,29 @@ def parse_params(items: list[str]) -> dict:
     return out
 
 
-def build_scene(spec: SceneSpec) -> Scene:
+def flag_label(name: str, value) -> str:
+    """How the command line names a scene knob's value, e.g. `--decals 10`."""
+    from harness.config import KNOB
+    return f"{KNOB[name].cli_flag} {value}"
+
+
+def key_label(name: str, value) -> str:
+    """How a sweep spec names it, e.g. `decals = 10`."""
+    return f"{name} = {value}"
+
+
+def build_scene(spec: SceneSpec, *, label=flag_label) -> Scene:
+    """The scene of a spec; errors name a value by `label(name, value)` (flags by default)."""
     for name in ("decals", "lights"):
         if getattr(spec, name) < 0:
-            raise SceneError(f"--{name} {getattr(spec, name)}: must be >= 0")
+            raise SceneError(f"{label(name, getattr(spec, name))}: must be >= 0")
     if not (np.isfinite(spec.decal_size) and spec.decal_size > 0):
-        raise SceneError(f"--decal-size {spec.decal_size}: must be a positive number")
+        raise SceneError(f"{label('decal_size', spec.decal_size)}: must be a positive number")
+    if spec.seed < 0:
+        raise SceneError(f"{label('seed', spec.seed)}: must be >= 0")
+    # Before anything is allocated: a count the host cannot hold fails now, with a message.
+    check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
+                         decals=spec.decals, lights=spec.lights)
     scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height)
     if spec.decals:
         scene = with_decals(scene, scatter_decals(scene, spec.decals, size=spec.decal_size,

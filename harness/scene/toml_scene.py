@@ -31,6 +31,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .budget import check_scatter_memory
 from .builtin import BUILTIN_SCENES, builtin_scene
 from .decals import Decals
 from .lights import Lights
@@ -218,6 +219,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                 raise SceneError(f"{path}: decals: needs 'count' (generated) or 'center' (explicit)")
             if count < 0:
                 raise t.err("decals.count", count, "must be >= 0")
+            check_scatter_memory(f"{path}: decals.count = {count}", decals=count)
             try:
                 d = scatter_decals(
                     scene, count,
@@ -252,6 +254,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                 raise SceneError(f"{path}: lights: needs 'count' (generated) or 'position' (explicit)")
             if count < 0:
                 raise t.err("lights.count", count, "must be >= 0")
+            check_scatter_memory(f"{path}: lights.count = {count}", lights=count)
             try:
                 lights = scatter_lights(
                     scene, count,

@@ -13,8 +13,8 @@ from dataclasses import astuple
 from pathlib import Path
 
 from .points import _frame_config, git_commit, scene_spec, why_not
-from .spec import Spec, load_spec
-from .state import State, _json_default, build_results, write_results
+from .spec import Spec, SweepError, load_spec
+from .state import FolderLock, State, _json_default, build_results, write_results
 
 
 # -- running -------------------------------------------------------------------------------------------
@@ -45,10 +45,19 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
               max_tasks: int | None = None, make_plots: bool = True, log=print) -> Path:
     """Run (or resume) a sweep into `out`; returns the path of results.csv.
     `max_tasks` stops after that many (point, round) measurements (a resumable interruption)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out, log=log):
+        return _run_sweep(spec, out, ctx, device, progress, max_tasks, make_plots, log)
+
+
+def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plots, log) -> Path:
     from harness import gpu
     from harness.measure import References
-    out = Path(out)
+    _read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
     state = State(out)
+    if state.dropped:
+        log(f"{out}: resuming: dropped {'; '.join(state.dropped)}")
     points = spec.points()
     own_ctx = ctx is None
     if own_ctx:
@@ -81,7 +90,7 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
             f"{len(tasks)} measurements to do -> {out}")
         scenes: dict = {}
         refs = References(ctx)
-        failed: set[str] = set()
+        failed: dict[str, str] = {}  # point_id -> why, in the order they failed
         bar = None
         if progress and tasks:
             from tqdm import tqdm
@@ -105,8 +114,8 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
                 except KeyboardInterrupt:
                     raise
                 except Exception as exc:  # one bad point must not lose the sweep
-                    failed.add(pid)
                     msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+                    failed[pid] = f"point {pid} ({_label(p)}): {msg}"
                     state.set_info(pid, {"status": f"failed: {msg}"})
                     log(f"point {pid} ({_label(p)}) failed: {msg}")
                 n_done += 1
@@ -124,6 +133,7 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
     finally:
         if own_ctx:
             ctx.release()
+    _raise_if_all_failed(spec, points, runnable, state, failed, out)
     if make_plots:
         try:
             from harness import plots
@@ -135,16 +145,30 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
     return out / "results.csv"
 
 
+def _raise_if_all_failed(spec: Spec, points, runnable, state: State, failed: dict, out: Path):
+    """A sweep that measured nothing because every point that can run here failed is a user error
+    (an unknown scene, a bad parameter...), not a result: one line with the first reason."""
+    bad = [p for p in runnable if state.info.get(p["point_id"], {}).get("status", "").startswith("failed")]
+    if not runnable or len(bad) < len(runnable):
+        return
+    first = next(iter(failed.values()), None) or \
+        f"point {bad[0]['point_id']} ({_label(bad[0])}): {state.info[bad[0]['point_id']]['status']}"
+    unsup = len(points) - len(runnable)
+    raise SweepError(f"sweep {spec.name}: all {len(runnable)} points failed"
+                     + (f" ({unsup} more cannot run here)" if unsup else "")
+                     + f"; first: {first}; a status row per point in {out / 'results.csv'}")
+
+
 def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     from harness.measure import Protocol, timed
-    from harness.run import build_scene
+    from harness.run import build_scene, key_label
     pid = p["point_id"]
     sspec = scene_spec(p)
     key = astuple(sspec)
     if key not in scenes:
         while len(scenes) >= 2:  # scenes of 1M decals are large: keep the current and the last
             scenes.pop(next(iter(scenes)))
-        scenes[key] = build_scene(sspec)
+        scenes[key] = build_scene(sspec, label=key_label)
     scene = scenes[key]
     if state.info.get(pid, {}).get("status") != "ok":
         t0 = time.perf_counter()
@@ -163,14 +187,30 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     state.set_info(pid, warm)
 
 
+def _read_run_json(path: Path) -> dict:
+    """The run.json of an output folder ({} when there is none). Anything but a JSON object is
+    not this tool's file: it is neither read nor overwritten."""
+    if not path.exists():
+        return {}
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        what = f"invalid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
+    except UnicodeDecodeError:
+        what = "not text"
+    except OSError as exc:
+        what = f"unreadable: {exc.strerror}"
+    else:
+        if isinstance(doc, dict):
+            return doc
+        what = f"a JSON {type(doc).__name__}"
+    raise SweepError(f"{path}: not a JSON object ({what}): is this a sweep folder? move the file away "
+                     f"or use another --out")
+
+
 def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None):
     path = out / "run.json"
-    old = {}
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            old = {}
+    old = _read_run_json(path)
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"]}
     if calibration:
@@ -184,11 +224,14 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
         doc["calibration"] = cal
     if old.get("spec") and old["spec"] != doc["spec"]:
         doc["previous_spec"] = old["spec"]
-    path.write_text(json.dumps(doc, indent=1, default=_json_default))
+    tmp = path.with_name(path.name + ".tmp")  # replaced whole: a kill never leaves half a run.json
+    tmp.write_text(json.dumps(doc, indent=1, default=_json_default))
+    os.replace(tmp, path)
 
 
 # -- CLI -----------------------------------------------------------------------------------------------
 def cmd_sweep(a) -> int:
+    from harness.run import check_output_path
     spec = load_spec(a.spec)
     out = Path(a.out) if a.out else Path("out") / f"sweep-{spec.name}"
     if a.dry_run:
@@ -196,6 +239,7 @@ def cmd_sweep(a) -> int:
             print(f"{p['point_id']}  {_label(p)}")
         print(f"{len(spec.points())} points x {spec.protocol['rounds']} rounds")
         return 0
+    check_output_path(out, "--out", folder=True)
     t0 = time.perf_counter()
     path = run_sweep(spec, out, device=a.device, progress=not a.no_progress, max_tasks=a.max_tasks,
                      make_plots=not a.no_plots)

@@ -214,6 +214,9 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
                 if not isinstance(vals, list) or not vals:
                     raise SweepError(f"{source}: [{sect}.{tech}] {k} = {vals!r}: expected a non-empty list of values")
                 tech_axes[sect][tech][k] = [_check_value(source, f"[{sect}.{tech}]", k, v, AXES) for v in vals]
+    if not axes and not fixed:  # a run of one default point is never what such a file meant
+        raise SweepError(f"{source}: no [axes] and no [fixed]: nothing to sweep; add e.g. "
+                         "[axes] decals = [10, 100] (a single point: its values under [fixed])")
     name = data.get("name", Path(source).stem if source != "<spec>" else "sweep")
     if not isinstance(name, str):
         raise SweepError(f"{source}: name = {name!r}: expected a string")
@@ -240,8 +243,15 @@ def load_spec(path: str | os.PathLike) -> Spec:
     if "#" in text and not Path(text).exists():
         text, section = text.rsplit("#", 1)
     p = resolve_spec_path(text)
+    if p.is_dir():
+        raise SweepError(f"{p}: is a directory, not a sweep spec; name a .toml file in it "
+                         f"(or one of harness/specs, e.g. paper-quick)")
     try:
         data = tomllib.loads(p.read_text())
+    except OSError as exc:
+        raise SweepError(f"{p}: cannot read the spec: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise SweepError(f"{p}: not a text file (not UTF-8): a sweep spec is TOML") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"{p}: not valid TOML: {exc}") from None
     sections = [k for k, v in data.items() if isinstance(v, dict) and "axes" in v]

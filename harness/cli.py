@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from harness import gpu
 from harness.scene import SceneError
 
@@ -123,7 +125,8 @@ def cmd_render(a) -> int:
             print(f"heatmaps: {base} and {base.with_name(base.stem + '-false-positives' + base.suffix)}")
         print(f"{ctx.info.name} ({ctx.info.driver_info}); scene {scene.name} {scene.camera.width}x"
               f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
-              f"(built in {t_scene * 1e3:.0f} ms)")
+              f"(built in {t_scene * 1e3:.0f} ms; scale {scene.scale:.3g}; camera at "
+              f"{np.array2string(scene.camera.position, precision=2)})")
         print(f"decals: {a.decal_technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "
               f"shading path {a.shading}{', reflections' if a.reflections else ''}")
         print(f"GPU time per pass, median of {a.frames} frames:")
@@ -131,6 +134,12 @@ def cmd_render(a) -> int:
             print(f"  {k:28s} {v:10.3f} ms")
         for k, v in res.counters.items():
             print(f"  {k:28s} {v:>12d}")
+        from harness.measure import visible_work, visible_work_warnings
+        work = visible_work(scene, res.counters)
+        for k, v in work.items():
+            print(f"  {k:28s} {v:>12.3f}")
+        for w in visible_work_warnings(scene, work):
+            print(f"warning: {w}", file=sys.stderr)
         if a.error_map:
             _write_error_maps(ctx, scene, res, a)
         print(f"wrote {out}")
@@ -192,7 +201,8 @@ def cmd_compare(a) -> int:
     cols = [c for c in ["kind", "technique", "mode", "shading", "status"] if c in df] + \
         [c for c in df.columns if c.startswith("ms:")] + \
         [c for c in ["decal_candidates", "decal_overlaps", "decal_false_positives", "light_candidates",
-                     "light_overlaps", "decals_dropped", "lights_dropped", "rmse", "max_abs", "psnr", "flip",
+                     "light_overlaps", "decal_work_per_item", "light_work_per_item", "decals_dropped",
+                     "lights_dropped", "rmse", "max_abs", "psnr", "flip",
                      "rmse_vs_exact", "reflective_pixels", "rmse_reflective", "max_abs_reflective",
                      "rmse_primary"] if c in df]
     print(header)

@@ -130,6 +130,7 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     reflections the error on reflective and primary pixels; `note` when the reference was skipped."""
     res = result or render(ctx, scene, frames=1, warmup=0, **dict(cfg, counters=True))
     rec: dict = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
+    rec.update(visible_work(scene, rec))
     if not error:
         return rec
     same, exact = reference_configs(cfg, focus)
@@ -153,6 +154,27 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
         rec.update({"reflective_pixels": int(mask.sum()), "rmse_reflective": refl["rmse"],
                     "max_abs_reflective": refl["max_abs"], "rmse_primary": prim["rmse"]})
     return rec
+
+
+# Below this many true overlaps (pixels) per item, a run measures mostly empty work.
+MIN_VISIBLE_WORK = 1.0
+
+
+def visible_work(scene, counters: dict) -> dict:
+    """True overlaps per decal / light: what each item costs in pixels. A technique that finds
+    every overlap reports the scene's visible work, so an empty scene never passes unnoticed."""
+    out = {}
+    for kind, n in (("decal", len(scene.decals)), ("light", len(scene.lights))):
+        if n and f"{kind}_overlaps" in counters:
+            out[f"{kind}_work_per_item"] = round(counters[f"{kind}_overlaps"] / n, 3)
+    return out
+
+
+def visible_work_warnings(scene, rec: dict) -> list[str]:
+    return [f"{scene.name}: {rec[k]:.3g} true overlaps per {k.split('_')[0]} (below {MIN_VISIBLE_WORK:g} pixel "
+            "an item): the timing measures mostly empty work; use larger items, a closer camera or "
+            "another viewpoint" for k in ("decal_work_per_item", "light_work_per_item")
+            if k in rec and rec[k] < MIN_VISIBLE_WORK]
 
 
 def timed(ctx, scene, cfg: dict, protocol: Protocol) -> dict:

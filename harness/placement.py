@@ -26,6 +26,13 @@ import numpy as np
 # footprint() of the built-in floor scene at its camera: the unit that loaded meshes are scaled to.
 FLOOR_FOOTPRINT = 1.63e-3  # measured: 1.62e-3 at 320x180, 1.68e-3 at 1920x1017, 1.59e-3 at 160x90
 SCALE_SAMPLES = 4096
+# The visible work the scale aims at: true overlaps per decal of the default size on the built-in
+# floor at 320x180 (measured: 14.7 with 2000 decals), scaled by resolution for other heights.
+DEFAULT_DECAL_SIZE = 0.5
+FLOOR_WORK_PER_DECAL = 14.7
+FLOOR_WORK_HEIGHT = 180
+CALIBRATION_WIDTH = 320
+CALIBRATION_DECALS = 512
 # A point is behind the visible surface when it is farther than the farthest surface around its
 # pixel by more than this many pixel footprints.
 PIXEL_TOLERANCE = 2.0
@@ -107,6 +114,33 @@ def scene_scale(scene, visible) -> float:
     (projected area ~ size^2 cos / distance^2, averaged where items land)."""
     f = footprint(scene, visible)
     return math.sqrt(FLOOR_FOOTPRINT / f) if f > 0 else 1.0
+
+
+def calibrated_scale(ctx, scene, visible, scale: float) -> float:
+    """The scale corrected by measurement: decals of the default size at `scale` are scattered
+    (a few hundred, at a low resolution) and their true overlaps counted; the scale is then
+    adjusted so that a decal covers as many pixels as on the built-in floor. The footprint
+    estimate alone is off where surfaces are small (a decal then hangs over edges)."""
+    from techniques.frame import FrameConfig, Renderer
+    from harness.scene import Lights, scatter_decals, with_decals, with_lights
+    cam = scene.camera
+    w, h = CALIBRATION_WIDTH, max(1, round(CALIBRATION_WIDTH / cam.aspect))
+    small = with_lights(replace(scene, camera=replace(cam, width=w, height=h)), Lights.empty())
+    view = View.render(ctx, small)
+    vis = visibility_test(view, small.camera)
+    target = FLOOR_WORK_PER_DECAL * (h / FLOOR_WORK_HEIGHT) ** 2
+    for _ in range(2):
+        d = scatter_decals(small, CALIBRATION_DECALS, size=DEFAULT_DECAL_SIZE * scale, seed=0, visible=vis)
+        with Renderer(ctx, with_decals(small, d), FrameConfig(decals="brute-force", lights="none")) as r:
+            r.render(1)
+            work = r.counter_totals()["decal_overlaps"] / CALIBRATION_DECALS
+        if work <= 0:
+            break
+        step = math.sqrt(target / work)
+        scale *= step
+        if abs(step - 1) < 0.1:
+            break
+    return scale
 
 
 def choose_viewpoint(ctx, scene):

@@ -159,7 +159,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
             raise SceneError(f"{scene.name}: the camera sees no surface (an empty view): give the scene a camera")
         visible = visibility_test(view, scene.camera)
         if scene.scale is None:
-            scale = scene_scale(scene, visible)
+            from harness.placement import calibrated_scale
+            scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible))
     scene = dataclasses.replace(scene, scale=scale)
     if spec.decals:
         scene = with_decals(scene, scatter_decals(scene, spec.decals, size=spec.decal_size * scale,

@@ -175,6 +175,10 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
         rec = measure_point_metrics(ctx, scene, p, proto, refs, key) if proto["counters"] or proto["error"] else {}
         if not proto["counters"]:
             rec = {k: v for k, v in rec.items() if not isinstance(v, int) or k == "bad_pixels"}
+        from harness.measure import visible_work_warnings
+        warn = visible_work_warnings(scene, rec)
+        if warn:
+            rec["note"] = "; ".join(([rec["note"]] if rec.get("note") else []) + warn)
         rec["metrics_s"] = round(time.perf_counter() - t0, 3)
         state.set_info(pid, {"status": "ok", **rec})
     t = timed(ctx, scene, _frame_config(p, counters=False), Protocol.from_dict(proto))

@@ -145,6 +145,9 @@ KNOBS: tuple[Knob, ...] = (
     Knob("decal_technique", as_str, "brute-force", "decal technique", technique_check("decals"), flag="--technique"),
     Knob("light_technique", as_str, "brute-force", "light technique", technique_check("lights")),
     Knob("blend", as_str, _frame_default("blend"), "decal blending: " + " | ".join(BLEND_MODES), one_of(BLEND_MODES)),
+    Knob("placement", as_str, "auto", "where items land: area (area-weighted on visible surfaces), pixels "
+         "(uniform over visible pixels), auto (area for built-in scenes, pixels for loaded meshes)",
+         one_of(("auto", "area", "pixels"))),
     Knob("seed", as_int, 0, "seed of the placement", at_least(0)),  # numpy seeds are non-negative
     Knob("depth_format", as_str, _frame_default("depth_format"), "depth buffer: " + " | ".join(DEPTH_FORMATS),
          one_of(DEPTH_FORMATS)),

@@ -12,6 +12,10 @@ camera-relative position of the visible surface (occlusion included: it is the d
     item covers on average as many pixels as it would on the built-in floor (the mean of
     cos / distance^2 over where items land), and decal sizes, light heights and radii
     (intensity ~ scale^2) are multiplied by it.
+  - distribution: `area` (area-weighted surface samples that are visible: far surfaces get many
+    items, some smaller than a pixel; the built-in scenes' default) or `pixels` (uniform over the
+    covered pixels, i.e. by solid angle: every item lands on a surface point it covers; the
+    default for loaded meshes).
   - viewpoint: for a mesh with no authored camera, candidate positions inside its bounds and
     eight directions each are rendered small; the view seeing the most surface at the largest
     median distance (covered fraction x median distance) wins.
@@ -43,6 +47,7 @@ VIEWPOINT_RESOLUTION = (64, 36)
 class View:
     """The scene's visible surface at the camera's resolution (camera-relative positions)."""
     position: np.ndarray   # (h, w, 3) float32, camera-relative
+    normal: np.ndarray     # (h, w, 3) float32, facing the camera
     covered: np.ndarray    # (h, w) bool: a surface (not sky) at the pixel
 
     @classmethod
@@ -52,8 +57,27 @@ class View:
         bare = with_lights(with_decals(scene, Decals.empty()), Lights.empty())
         with Renderer(ctx, bare, FrameConfig(decals="none", lights="none", counters=False)) as r:
             r.render(1)
-            pos = r.gbuffer[3].read()
-        return cls(np.ascontiguousarray(pos[..., :3]), pos[..., 3] > 0.5)
+            pos, nrm = r.gbuffer[3].read(), r.gbuffer[1].read()
+        return cls(np.ascontiguousarray(pos[..., :3]), np.ascontiguousarray(nrm[..., :3]), pos[..., 3] > 0.5)
+
+    def pixel_sampler(self, camera):
+        """sample(n, rng) -> (points, normals): the visible surface points of covered pixels,
+        uniformly over the pixels (by solid angle: every item lands on a pixel it covers), without
+        repeating a pixel while there are pixels left."""
+        idx = np.flatnonzero(self.covered.reshape(-1))
+        pos = self.position.reshape(-1, 3)[idx].astype(np.float64) + camera.position
+        nrm = self.normal.reshape(-1, 3)[idx].astype(np.float64)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+
+        def sample(n, rng):
+            if not len(idx):
+                from harness.scene import SceneError
+                raise SceneError("the camera sees no surface: nothing to place items on")
+            full, rest = divmod(int(n), len(idx))
+            pick = np.concatenate([rng.permutation(len(idx)) for _ in range(full)] +
+                                  [rng.choice(len(idx), rest, replace=False)]).astype(np.int64)
+            return pos[pick], nrm[pick]
+        return sample
 
     @property
     def distances(self) -> np.ndarray:
@@ -116,7 +140,7 @@ def scene_scale(scene, visible) -> float:
     return math.sqrt(FLOOR_FOOTPRINT / f) if f > 0 else 1.0
 
 
-def calibrated_scale(ctx, scene, visible, scale: float) -> float:
+def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> float:
     """The scale corrected by measurement: decals of the default size at `scale` are scattered
     (a few hundred, at a low resolution) and their true overlaps counted; the scale is then
     adjusted so that a decal covers as many pixels as on the built-in floor. The footprint
@@ -128,9 +152,11 @@ def calibrated_scale(ctx, scene, visible, scale: float) -> float:
     small = with_lights(replace(scene, camera=replace(cam, width=w, height=h)), Lights.empty())
     view = View.render(ctx, small)
     vis = visibility_test(view, small.camera)
+    sampler = view.pixel_sampler(small.camera) if mode == "pixels" else None
     target = FLOOR_WORK_PER_DECAL * (h / FLOOR_WORK_HEIGHT) ** 2
     for _ in range(2):
-        d = scatter_decals(small, CALIBRATION_DECALS, size=DEFAULT_DECAL_SIZE * scale, seed=0, visible=vis)
+        d = scatter_decals(small, CALIBRATION_DECALS, size=DEFAULT_DECAL_SIZE * scale, seed=0, visible=vis,
+                           sampler=sampler)
         with Renderer(ctx, with_decals(small, d), FrameConfig(decals="brute-force", lights="none")) as r:
             r.render(1)
             work = r.counter_totals()["decal_overlaps"] / CALIBRATION_DECALS

@@ -30,6 +30,7 @@ class SceneSpec:
     width: int = 320
     height: int = 180
     seed: int = 0
+    placement: str = "auto"  # "area" | "pixels" | "auto" (harness.placement)
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -119,6 +120,9 @@ def parse_params(items: list[str]) -> dict:
     return out
 
 
+PLACEMENTS = ("auto", "area", "pixels")
+
+
 def flag_label(name: str, value) -> str:
     """How the command line names a scene knob's value, e.g. `--decals 10`."""
     from harness.config import KNOB
@@ -148,7 +152,12 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
                          decals=spec.decals, lights=spec.lights)
     scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height)
-    visible, scale = None, scene.scale or 1.0
+    visible, sampler, scale = None, None, scene.scale or 1.0
+    auto_framed = scene.scale is None  # a loaded mesh: no declared scale (and maybe no camera)
+    if spec.placement not in PLACEMENTS:
+        raise SceneError(f"{label('placement', spec.placement)}: must be one of {', '.join(PLACEMENTS)}")
+    if spec.placement == "pixels" and ctx is None:
+        raise SceneError("placement 'pixels' samples the pixels of a rendered view: it needs a device")
     if ctx is not None and (spec.decals or spec.lights or not scene.camera_authored):
         from harness.placement import View, choose_viewpoint, scene_scale, visibility_test
         if not scene.camera_authored:
@@ -158,18 +167,20 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         if not view.covered.any():
             raise SceneError(f"{scene.name}: the camera sees no surface (an empty view): give the scene a camera")
         visible = visibility_test(view, scene.camera)
+        mode = spec.placement if spec.placement != "auto" else ("pixels" if auto_framed else "area")
+        sampler = view.pixel_sampler(scene.camera) if mode == "pixels" else None
         if scene.scale is None:
             from harness.placement import calibrated_scale
-            scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible))
+            scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible), mode)
     scene = dataclasses.replace(scene, scale=scale)
     if spec.decals:
         scene = with_decals(scene, scatter_decals(scene, spec.decals, size=spec.decal_size * scale,
                                                   rotation_deg=spec.rotation_deg, layers=spec.layers, seed=spec.seed,
-                                                  visible=visible))
+                                                  visible=visible, sampler=sampler))
     if spec.lights:
         scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height * scale,
                                                   intensity=spec.light_intensity * scale * scale, seed=spec.seed,
-                                                  visible=visible))
+                                                  visible=visible, sampler=sampler))
     return scene
 
 

@@ -18,7 +18,7 @@ from .vectors import X_AXIS, Y_AXIS, normalize
 
 
 def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only: bool = True,
-                   front_facing: bool = True, visible=None) -> tuple[np.ndarray, np.ndarray]:
+                   front_facing: bool = True, visible=None, sampler=None) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted random surface points and their (unit, float64) face normals.
 
     With visible_only, only points inside the camera frustum are kept (oversample
@@ -34,6 +34,8 @@ def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only:
     g = scene.geometry
     if n == 0:
         return np.zeros((0, 3)), np.zeros((0, 3))
+    if sampler is not None:  # another distribution (harness.placement: visible pixels)
+        return sampler(n, rng)
     a, b, c = g.triangle_vertices()
     cr = np.cross(b - a, c - a)
     area = 0.5 * np.linalg.norm(cr, axis=1)
@@ -104,7 +106,7 @@ def decal_frames(normals: np.ndarray, spin_rad: Any = 0.0, tilt_rad: Any = 0.0) 
 
 def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
                    rotation_deg: float | None = None, thickness: float = 0.25, layers: int = 1,
-                   seed: int = 0, visible_only: bool = True, visible=None) -> Decals:
+                   seed: int = 0, visible_only: bool = True, visible=None, sampler=None) -> Decals:
     """n decals centred on surface points, projecting along the surface normal.
 
     half_extents = (size/2, size/2, thickness*size/2) * s with one scale factor
@@ -120,7 +122,7 @@ def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float =
     if not (1 <= int(layers) <= MAX_LAYERS):
         raise SceneError(f"decals.layers = {format_value(layers)}: must be in [1, {MAX_LAYERS}]")
     rng = np.random.default_rng(seed)
-    p, nr = sample_surface(scene, n, rng, visible_only, visible=visible)
+    p, nr = sample_surface(scene, n, rng, visible_only, visible=visible, sampler=sampler)
     n = len(p)
     spin = rng.uniform(0.0, 2 * math.pi, n)
     tilt = 0.0 if rotation_deg is None else np.radians(np.asarray(rotation_deg, np.float64))
@@ -145,7 +147,7 @@ def _hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float = 0.05,
                    seed: int = 0, visible_only: bool = True, intensity_jitter: float = 0.0,
-                   visible=None) -> Lights:
+                   visible=None, sampler=None) -> Lights:
     """n point lights at surface point + height * normal, saturated random hues.
 
     Seeded with default_rng([seed, 1]) so lights and decals with the same seed
@@ -158,7 +160,7 @@ def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float =
     if not (0 <= intensity_jitter < 1):
         raise SceneError(f"lights.intensity_jitter = {format_value(intensity_jitter)}: must be in [0, 1)")
     rng = np.random.default_rng([int(seed), 1])
-    p, nr = sample_surface(scene, n, rng, visible_only, visible=visible)
+    p, nr = sample_surface(scene, n, rng, visible_only, visible=visible, sampler=sampler)
     n = len(p)
     col = _hsv_to_rgb(rng.random(n), rng.uniform(0.6, 1.0, n), np.ones(n))
     inten = intensity * (1.0 + intensity_jitter * rng.uniform(-1.0, 1.0, n))

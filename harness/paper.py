@@ -22,9 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from harness import sweep
+from harness.scene.loader import resolve_scene_path
 from harness.plots import prepare
 
-EXPERIMENTS = ("decals", "lights")
+EXPERIMENTS = ("decals", "lights", "real")
+# What each experiment measures: the poster's two, and decals on a real level (the shared zdm2
+# map beside the repository, when it is there), checked against the same claims.
+KIND = {"decals": "decals", "lights": "lights", "real": "decals"}
 TOTAL = "frame/total"
 # Baselines the ray-query method is compared with, in order of preference.
 BASELINES = {"decals": ("deferred-decals", "clustered", "brute-force"),
@@ -47,14 +51,23 @@ def _as_series(df, kind, blend_pref=("layered-wboit", "ordered")):
 # -- specs ---------------------------------------------------------------------------------------------
 def paper_specs(quick: bool = False, resolution: str | None = None, frames: int | None = None,
                 rounds: int | None = None) -> tuple[dict[str, sweep.Spec], list[str]]:
-    """The two sweeps; technique names not registered here are dropped (and listed)."""
+    """The experiments' sweeps; technique names not registered here are dropped (and listed), and
+    so is the real-level experiment when its scene is not there. A scene path starting with
+    ../shared is relative to the repository."""
     import techniques
     path = sweep.SPECS_DIR / ("paper-quick.toml" if quick else "paper.toml")
     data = tomllib.loads(path.read_text())
     specs, missing = {}, []
     for exp in EXPERIMENTS:
+        if exp not in data:
+            continue
         d = json.loads(json.dumps(data[exp]))
-        key, kind = ("decal_technique", "decals") if exp == "decals" else ("light_technique", "lights")
+        scene = d["fixed"].get("scene", "floor")
+        if scene.startswith("../shared/") and not resolve_scene_path(scene).exists():
+            missing.append(f"{exp}: {scene} (not found beside the repository)")
+            continue
+        kind = KIND[exp]
+        key = "decal_technique" if kind == "decals" else "light_technique"
         have = techniques.names(kind)
         wanted = d["axes"][key]
         d["axes"][key] = [t for t in wanted if t in have]
@@ -154,7 +167,7 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
     # 2. overhead grows with size
     claim = "its overhead grows with decal/light size"
     parts, verdicts = [], []
-    for kind in EXPERIMENTS:
+    for kind in ("decals", "lights"):
         t = tables.get(kind)
         if t is None:
             parts.append(f"{kind}: not measured")
@@ -192,7 +205,7 @@ def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
     # 3. scales well to many small decals and lights
     claim = "it scales well to many small decals and lights"
     parts, verdicts = [], []
-    for kind in EXPERIMENTS:
+    for kind in ("decals", "lights"):
         t = tables.get(kind)
         if t is None:
             parts.append(f"{kind}: not measured")
@@ -349,21 +362,35 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
     if missing:
         L += [f"Not registered in this build (not measured): {', '.join(missing)}.", ""]
     L += protocol_lines(tables, run_info)
-    for kind, title in (("decals", "(a) Decals with deferred shading"), ("lights", "(b) Many lights")):
-        t = tables.get(kind)
+    titles = {"decals": "(a) Decals with deferred shading", "lights": "(b) Many lights",
+              "real": "(c) Decals on a real level"}
+    for n, (exp, title) in enumerate(titles.items(), 1):
+        t = tables.get(exp)
         L += [f"## {title}", ""]
         if t is None or not len(t):
             L += ["Not measured.", ""]
             continue
-        L += [f"Table {'1' if kind == 'decals' else '2'}: frame time (ms) on {dev} ({drv}).", "",
+        kind = KIND[exp]
+        if exp == "real":
+            scene = Path(str(t["scene"].iloc[0])).name
+            L += [f"Scene {scene}, placed on what the camera sees at its measured scale (harness/placement.py); "
+                  "sizes in the built-in scenes' units.", ""]
+        L += [f"Table {n}: frame time (ms) on {dev} ({drv}).", "",
               time_table(t, kind), "", f"Image error at the largest count on {dev}:", "", error_table(t, kind), ""]
-        for p in plots.get(kind, []):
+        for p in plots.get(exp, []):
             L.append(f"![{p.stem}]({p.relative_to(out).as_posix()})")
         L.append("")
     L += ["## Claims check", "", "| # | claim | verdict | deciding numbers |", "|---|---|---|---|"]
     for i, c in enumerate(claims, 1):
         L.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
     L.append("")
+    if tables.get("real") is not None and len(tables["real"]):
+        real = check_claims({"decals": tables["real"]}, registered)
+        L += ["Claims on the real level (decals):", "", "| # | claim | verdict | deciding numbers |",
+              "|---|---|---|---|"]
+        for i, c in enumerate(real[:2], 1):
+            L.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
+        L.append("")
     path = out / "table.md"
     path.write_text("\n".join(L))
     (out / "claims.json").write_text(json.dumps(claims, indent=1))
@@ -380,7 +407,7 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     specs, missing = paper_specs(quick, resolution, frames, rounds)
-    registered = {k: techniques.names(k) for k in EXPERIMENTS}
+    registered = {k: techniques.names(k) for k in ("decals", "lights")}
     tables, plots, run_info = {}, {}, {}
     if report_only:  # tables and plots from the folders as they are (e.g. a run copied back)
         for exp in only:
@@ -396,6 +423,9 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
         return write_report(out, tables, run_info, missing, plots, quick, registered)
     with gpu.Context(device=device) as ctx:
         for exp in only:
+            if exp not in specs:
+                log(f"{exp}: not measured ({'; '.join(m for m in missing if m.startswith(exp + ':'))})")
+                continue
             spec = specs[exp]
             path = sweep.run_sweep(spec, out / exp, ctx=ctx, progress=progress, make_plots=False, log=log)
             tables[exp] = pd.read_csv(path, dtype={"point_id": str})

@@ -10,13 +10,27 @@ from .model import Scene
 from .toml_scene import load_toml_scene
 from .validation import SceneError
 
+# The repository root: shared scene data lives beside it (../shared/scenes/...).
+REPOSITORY = Path(__file__).resolve().parents[2]
+
+
+def resolve_scene_path(spec: str) -> Path:
+    """A scene file's path; `../shared/...` names the shared data beside the repository
+    wherever the command runs from."""
+    p = Path(spec)
+    if not p.exists() and spec.startswith("../shared/"):
+        q = (REPOSITORY / spec).resolve()
+        if q.exists():
+            return q
+    return p
+
 
 def load_scene(spec: str, seed: int = 0, width: int = 320, height: int = 180) -> Scene:
     """A builtin name, a mesh file (.glb/.gltf/.obj) or a .toml scene file."""
     spec_s = str(spec)
     if spec_s in BUILTIN_SCENES:
         return builtin_scene(spec_s, seed=seed, width=width, height=height)
-    p = Path(spec_s)
+    p = resolve_scene_path(spec_s)
     suf = p.suffix.lower()
     if suf == ".toml":
         return load_toml_scene(p, seed=seed, width=width, height=height)

@@ -1,0 +1,173 @@
+"""implicit-grid: hierarchical bitmask implicit grids (Ikkala et al., "Hierarchical Bitmask
+Implicit Grids", GRAPP 2024), for decals and for lights.
+
+Per world axis a 1D grid of cells spans the union of the items' padded AABBs (camera-relative:
+decal oriented boxes, light cut-off cubes). Each cell holds a bitmask with one bit per item whose
+interval on that axis overlaps the cell; the items of a point are the AND of its three cells'
+masks. A coarse bitmask per cell (one bit per 32-item word: is the word non-zero) lets the walk
+skip empty words, and each cell's [first, last] non-zero word bounds it. The cells are cubes:
+`resolution` of them on the longest axis, fewer on the others. (With `resolution` cells on every
+axis, the floor scene's 3-unit-high y axis got 0.006-unit cells under 1.4-unit lights: each light
+set 287 bits instead of 55, the build of 100k lights took 2.5x as long, and candidates per true
+overlap only went from 1.11 to 1.10.) Memory is 3 x resolution x (words + coarse words) uints:
+no capacity, nothing dropped; what does not fit the device's storage buffer range is refused with
+the parameter to lower.
+
+Order (param `order`): with "blend" (the default) bit i is packed item i, and the packed decals
+already are in (layer, weight, index) blend order (techniques.frame), so walking the set bits from
+low to high visits decals in blend order and lights in brute force's summation order: `ordered`
+blending is exact, without a per-pixel sort, and the image is bit-identical to brute force's.
+Blend order is random in space, though, so a cell's bits spread over all words and a lookup ANDs
+about n/32 words. With "morton" the bits follow the Z-order of the item centres (sorted once on the
+host with numpy; a buffer maps bit -> packed index): neighbours share words and far fewer words
+survive the coarse AND. The walk is then in Morton order, so decals allow it only with
+layered-wboit (`ordered` is refused), and light sums differ from brute force's by float rounding.
+
+Build (one pass, "build": frame/decals/build, frame/lights/build), every frame on the GPU
+(shaders/implicit_grid_build.comp): fill the state with ~0 and the masks with 0; the bounds
+reduction; one invocation turning it into the grid's origin and cells per unit; the binning with
+atomicOr. Nothing is computed on the host per frame.
+
+The grid lives in world space and holds every item, so it finds items at any point: reflection
+hits get their decals and lights (capabilities["reflections"]).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from harness import gpu
+from harness.gpu.accel import morton_order
+
+from . import register
+from .base import Param, Technique
+from .bitmask import check_buffer, item_groups, read_count64, refuse_unordered, words_for
+
+ITEM_KINDS = {"decals": 0, "lights": 1}
+STATE_HEADER = 24  # uints before the per-row word ranges (shaders/implicit_grid_common.glsl)
+STAGES = ("bounds", "finalize", "bin")
+ORDERS = ("blend", "morton")
+
+
+class ImplicitGrid:
+    """The three 1D bitmask grids of one item kind, their buffers and the build pass."""
+
+    def __init__(self, technique: Technique, kind: str, resolution: int, order: str):
+        frame, ctx = technique.frame, technique.ctx
+        self.frame, self.ctx, self.kind = frame, ctx, kind
+        owner = f"{kind}/implicit-grid"
+        self.n = len(frame.packed_decals) if kind == "decals" else len(frame.packed_lights)
+        self.res = resolution
+        self.words, self.coarse_words = words_for(self.n)
+        rows = 3 * resolution
+        self.mask_uints = rows * (self.words + self.coarse_words)
+        self.state_uints = STATE_HEADER + 2 * rows
+        hint = "lower resolution (cells on the longest axis)" + (" or use fewer items" if self.n > 32 else "")
+        check_buffer(ctx, owner, f"the bitmasks of {rows} cells x {self.words} + {self.coarse_words} words",
+                     4 * self.mask_uints, hint)
+        check_buffer(ctx, owner, f"the word ranges of {rows} cells", 4 * self.state_uints, hint)
+        self.groups = item_groups(ctx, owner, self.n)
+        self.dims = frame.own(ctx.uniform_buffer(np.array([resolution, self.words, self.coarse_words, self.n],
+                                                          np.uint32)))
+        self.state = frame.own(ctx.buffer(4 * self.state_uints, host_visible=False))
+        self.masks = frame.own(ctx.buffer(4 * self.mask_uints, host_visible=False))
+        self.counts = frame.own(ctx.buffer(8))  # binned (item, axis, cell) entries, 64-bit
+        self.mapped = order == "morton" and self.n > 0
+        if self.mapped:  # bit b = packed item bit_item[b]: neighbours in space share words
+            centres = frame.packed_decals[:, 0:3] if kind == "decals" else frame.packed_lights[:, 0:3]
+            self.bit_item = morton_order(centres.astype(np.float64)).astype(np.uint32)
+            self.map = frame.own(ctx.array_buffer(self.bit_item))
+        else:
+            self.bit_item = np.arange(self.n, dtype=np.uint32)
+            self.map = frame.own(ctx.buffer(16))
+        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer")] +
+                                              [(b, "storage_buffer") for b in (1, 2, 3, 4)]))
+        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.dims, 1: self.state, 2: self.masks,
+                                                           3: self.counts, 4: self.map}))
+        layouts = [frame.frame_layout, self.layout]
+        self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
+            "implicit_grid_build.comp", {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s,
+                                         "ITEM_MAPPED": int(self.mapped)}), layouts))
+            for s in range(len(STAGES))]
+
+    def bindings(self):
+        return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),
+                (2, "storage_buffer", self.masks), (3, "storage_buffer", self.counts),
+                (4, "storage_buffer", self.map)]
+
+    def record_build(self, cmd):
+        if self.n == 0:
+            return  # the gathers return before reading anything
+        # The clears belong to the build: their cost grows with items x resolution.
+        cmd.fill(self.state, 0xFFFFFFFF)
+        cmd.fill(self.masks, 0)
+        cmd.fill(self.counts, 0)
+        groups = [self.groups, 1, self.groups]
+        for pipeline, x in zip(self.pipelines, groups):
+            cmd.barrier()
+            cmd.bind(pipeline, [self.frame.frame_group, self.group])
+            cmd.dispatch(x)
+
+    def passes(self):
+        return [("build", self.record_build)]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The grid's (low, high) corners of the last frame, camera-relative float32."""
+        s = self.state.read(np.uint32, STATE_HEADER)
+        return s[8:11].view(np.float32).copy(), s[16:19].view(np.float32).copy()
+
+    def row_masks(self) -> np.ndarray:
+        """(3, resolution, words) uint32 fine masks of the last frame; bit b is item bit_item[b]."""
+        m = self.masks.read(np.uint32, 3 * self.res * self.words)
+        return m.reshape(3, self.res, self.words)
+
+    def stats(self) -> dict[str, float]:
+        return {"resolution": self.res, "cells": 3 * self.res, "words": self.words,
+                "coarse_words": self.coarse_words, "mask_bytes": 4 * self.mask_uints,
+                "mask_bytes_limit": int(self.ctx.info.limits["max_storage_buffer_range"]),
+                "binned_entries": read_count64(self.counts) if self.n else 0}
+
+
+class _ImplicitGrid(Technique):
+    name = "implicit-grid"
+    shading_paths = ("deferred", "forward", "visibility-buffer")
+    capabilities = {"reflections": True}  # world-space cells hold every item: any point can look up
+    params = {"resolution": Param(512, "cells on the grid's longest axis (cubic cells; the paper's default 512)",
+                                  low=1, high=1 << 16),
+              "order": Param("blend", "bit order: blend (packed index: exact ordered blending, brute force's "
+                                      "summation order) or morton (Z-order of the item centres: fewer words "
+                                      "per lookup; decals only with layered-wboit)", choices=ORDERS)}
+
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        refuse_unordered(self, "morton")
+        self.grid = ImplicitGrid(self, self.kind, self.p["resolution"], self.p["order"])
+
+    def bindings(self):
+        return self.grid.bindings()
+
+    def defines(self):
+        return {"IGD_MAPPED" if self.kind == "decals" else "IGL_MAPPED": int(self.grid.mapped)}
+
+    def passes_before_shading(self):
+        return self.grid.passes()
+
+    def stats(self):
+        return self.grid.stats()
+
+
+@register
+class ImplicitGridDecals(_ImplicitGrid):
+    kind = "decals"
+    description = ("per-axis 1D bitmask grids over the decals' world AABBs, ANDed at each point, coarse word "
+                   "masks skip empty words (Ikkala et al. 2024); walked in blend order, ordered blending exact")
+    gather_shader = "decals/implicit_grid.glsl"
+    blend_modes = ("ordered", "layered-wboit")
+
+
+@register
+class ImplicitGridLights(_ImplicitGrid):
+    kind = "lights"
+    description = ("per-axis 1D bitmask grids over the lights' cut-off cubes, ANDed at each point "
+                   "(Ikkala et al. 2024); walked in index order")
+    gather_shader = "lights/implicit_grid.glsl"
+    falloffs = ("paper", "windowed")  # physical has no cut-off: every light reaches every cell

@@ -1,0 +1,185 @@
+"""z-binning: screen tiles x depth bins of item bitmasks (Drobot, "Improved culling for tiled and
+clustered rendering", SIGGRAPH 2017), for decals and for lights.
+
+Screen tiles of `tile` pixels each hold a bitmask of the items whose projected screen rectangle
+touches the tile; `bins` z-bins of equal view depth between the nearest and farthest visible item
+each hold the items whose view-depth range overlaps the bin. A pixel's candidates are its tile's
+mask AND its bin's mask, walked inside both rows' [first, last] non-zero word ranges, with a
+coarse mask of non-zero words (as in the implicit grid) to skip empty ones. 2D + 1D instead of
+a 3D froxel grid: memory is (tiles + bins) x (words + coarse words) uints, with no capacity and
+nothing dropped; what does not fit the device's storage buffer range is refused with the
+parameter to change.
+
+Order, and why the bins hold masks: Drobot sorts the items by view depth, so that the items of a
+bin are one contiguous index range and a bin needs only its [min, max]; the walk then visits
+items in depth order. `ordered` blending needs (layer, weight, index) order instead. So by default
+(param order = "blend") the bits are packed indices, which the packed decals have in blend order
+(techniques.frame), for tiles and bins alike, and each bin keeps a bitmask of its own beside
+Drobot's [min, max] range (here over blend-order indices: the word range that bounds the walk).
+Walking the set bits from low to high visits decals in blend order and lights in brute force's
+summation order: `ordered` is exact without a per-pixel sort (bit-identical to brute force), and
+the bins cull at least as tightly as depth-sorted ranges would (a range also holds every index
+between min and max). The price is bins x words uints instead of 2 per bin, reported in stats().
+With order = "depth" the bits are Drobot's: items sorted by the view depth of their centres
+(once, on the host, with numpy; a buffer maps bit -> packed index), so a bin's bits are a few
+contiguous words and its word range is narrow; the walk is then in depth order, so decals allow it
+only with layered-wboit (`ordered` is refused) and light sums differ from brute force's by float
+rounding. The bin masks stay (they cost little and make the walk exact per bin, where a range
+alone would also hold the items in between that miss the bin).
+
+Build (one pass, "build": frame/decals/build, frame/lights/build), every frame on the GPU
+(shaders/zbinning_build.comp): fill the state with ~0 and the masks with 0; the depth range of
+the visible items; one invocation turning it into the bins' start and bins per unit; the binning
+with atomicOr (each item projects its 8 corners, like clustered's binning).
+
+Screen space: the tiles exist only for the camera's pixels, so reflection hits get no decals or
+lights from it (capabilities["reflections"] False), like clustered.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from harness import gpu
+
+from . import register
+from .base import Param, Technique
+from .bitmask import check_buffer, item_groups, read_count64, refuse_unordered, words_for
+
+ITEM_KINDS = {"decals": 0, "lights": 1}
+STATE_HEADER = 8  # uints before the per-row word ranges (shaders/zbinning_common.glsl)
+STAGES = ("bounds", "finalize", "bin")
+ORDERS = ("blend", "depth")
+
+
+class ZBins:
+    """The tile and z-bin bitmasks of one item kind, their buffers and the build pass."""
+
+    def __init__(self, technique: Technique, kind: str, tile: int, bins: int, order: str):
+        frame, ctx = technique.frame, technique.ctx
+        self.frame, self.ctx, self.kind = frame, ctx, kind
+        owner = f"{kind}/z-binning"
+        cam = frame.scene.camera
+        self.n = len(frame.packed_decals) if kind == "decals" else len(frame.packed_lights)
+        self.tile, self.bins = tile, bins
+        self.tiles_x = (frame.width + tile - 1) // tile
+        self.tiles_y = (frame.height + tile - 1) // tile
+        self.num_tiles = self.tiles_x * self.tiles_y
+        self.words, self.coarse_words = words_for(self.n)
+        rows = self.num_tiles + bins
+        self.mask_uints = rows * (self.words + self.coarse_words)
+        self.state_uints = STATE_HEADER + 2 * rows
+        hint = "raise tile or lower bins" + (" or use fewer items" if self.n > 32 else "")
+        check_buffer(ctx, owner, f"the bitmasks of {self.num_tiles} tiles + {bins} bins x {self.words} + "
+                     f"{self.coarse_words} words", 4 * self.mask_uints, hint)
+        check_buffer(ctx, owner, f"the word ranges of {rows} rows", 4 * self.state_uints, hint)
+        self.groups = item_groups(ctx, owner, self.n)
+        u = np.zeros(16, np.float32)
+        u[0:4].view(np.uint32)[:] = (self.tiles_x, self.tiles_y, tile, bins)
+        u[4:8].view(np.uint32)[:] = (self.words, self.coarse_words, self.n, self.num_tiles)
+        u[8:11] = cam.view_rotation()[2]
+        u[11], u[12] = cam.near, cam.far
+        self.dims = frame.own(ctx.uniform_buffer(u))
+        self.state = frame.own(ctx.buffer(4 * self.state_uints, host_visible=False))
+        self.masks = frame.own(ctx.buffer(4 * self.mask_uints, host_visible=False))
+        self.counts = frame.own(ctx.buffer(16))  # binned (item, tile) and (item, bin) entries, 64-bit each
+        self.mapped = order == "depth" and self.n > 0
+        if self.mapped:  # bit b = packed item bit_item[b], by ascending view depth of the centre (Drobot)
+            centres = frame.packed_decals[:, 0:3] if kind == "decals" else frame.packed_lights[:, 0:3]
+            depth = centres.astype(np.float64) @ cam.view_rotation()[2]
+            self.bit_item = np.argsort(depth, kind="stable").astype(np.uint32)
+            self.map = frame.own(ctx.array_buffer(self.bit_item))
+        else:
+            self.bit_item = np.arange(self.n, dtype=np.uint32)
+            self.map = frame.own(ctx.buffer(16))
+        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer")] +
+                                              [(b, "storage_buffer") for b in (1, 2, 3, 4)]))
+        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.dims, 1: self.state, 2: self.masks,
+                                                           3: self.counts, 4: self.map}))
+        layouts = [frame.frame_layout, self.layout]
+        self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
+            "zbinning_build.comp", {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s,
+                                    "ITEM_MAPPED": int(self.mapped)}), layouts))
+            for s in range(len(STAGES))]
+
+    def bindings(self):
+        return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),
+                (2, "storage_buffer", self.masks), (3, "storage_buffer", self.counts),
+                (4, "storage_buffer", self.map)]
+
+    def record_build(self, cmd):
+        if self.n == 0:
+            return  # the gathers return before reading anything
+        # The clears belong to the build: their cost grows with items x rows.
+        cmd.fill(self.state, 0xFFFFFFFF)
+        cmd.fill(self.masks, 0)
+        cmd.fill(self.counts, 0)
+        for pipeline, x in zip(self.pipelines, [self.groups, 1, self.groups]):
+            cmd.barrier()
+            cmd.bind(pipeline, [self.frame.frame_group, self.group])
+            cmd.dispatch(x)
+
+    def passes(self):
+        return [("build", self.record_build)]
+
+    def depth_range(self) -> tuple[float, float]:
+        """(first bin's start, last bin's end) view depth of the last frame; start > end: nothing visible."""
+        s = self.state.read(np.uint32, STATE_HEADER)[4:6].view(np.float32)
+        return float(s[0]), float(s[1])
+
+    def row_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(tiles_y, tiles_x, words) tile masks and (bins, words) bin masks, uint32, of the last frame."""
+        m = self.masks.read(np.uint32, (self.num_tiles + self.bins) * self.words).reshape(-1, self.words)
+        return m[:self.num_tiles].reshape(self.tiles_y, self.tiles_x, self.words), m[self.num_tiles:]
+
+    def stats(self) -> dict[str, float]:
+        return {"tiles": self.num_tiles, "bins": self.bins, "words": self.words,
+                "coarse_words": self.coarse_words, "mask_bytes": 4 * self.mask_uints,
+                "mask_bytes_limit": int(self.ctx.info.limits["max_storage_buffer_range"]),
+                "tile_entries": read_count64(self.counts, 0) if self.n else 0,
+                "bin_entries": read_count64(self.counts, 1) if self.n else 0}
+
+
+class _ZBinning(Technique):
+    name = "z-binning"
+    shading_paths = ("deferred", "forward", "visibility-buffer")
+    capabilities = {"reflections": False}  # screen tiles: a reflection hit has no pixel to look up
+    params = {"tile": Param(16, "screen tile edge (pixels)", low=1, high=4096),
+              "bins": Param(256, "z-bins of equal view depth between the nearest and farthest visible item",
+                            low=1, high=1 << 16),
+              "order": Param("blend", "bit order: blend (packed index: exact ordered blending, brute force's "
+                                      "summation order) or depth (Drobot's sort by view depth: a bin's items "
+                                      "are few contiguous words; decals only with layered-wboit)", choices=ORDERS)}
+
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        refuse_unordered(self, "depth")
+        self.zbins = ZBins(self, self.kind, self.p["tile"], self.p["bins"], self.p["order"])
+
+    def bindings(self):
+        return self.zbins.bindings()
+
+    def defines(self):
+        return {"ZBD_MAPPED" if self.kind == "decals" else "ZBL_MAPPED": int(self.zbins.mapped)}
+
+    def passes_before_shading(self):
+        return self.zbins.passes()
+
+    def stats(self):
+        return self.zbins.stats()
+
+
+@register
+class ZBinningDecals(_ZBinning):
+    kind = "decals"
+    description = ("screen-tile bitmasks AND view-depth bin bitmasks of the decals (Drobot 2017), binned each "
+                   "frame; walked in blend order, ordered blending exact")
+    gather_shader = "decals/zbinning.glsl"
+    blend_modes = ("ordered", "layered-wboit")
+
+
+@register
+class ZBinningLights(_ZBinning):
+    kind = "lights"
+    description = "screen-tile bitmasks AND view-depth bin bitmasks of the light cut-off cubes (Drobot 2017)"
+    gather_shader = "lights/zbinning.glsl"
+    falloffs = ("paper", "windowed")  # physical has no cut-off: every light reaches every pixel

@@ -6,10 +6,13 @@ values, harness.metrics.image_error); true-overlap counters (decals cnt.y, light
 brute force's EXACTLY, per pixel, and candidates >= true overlaps on every pixel. Both walk their
 bitmasks in ascending packed index = (layer, weight, index) order, the order brute force blends
 and sums in, so `ordered` must be bit-identical to brute force: checked on an order-sensitive pile
-of hundreds of translucent decals in three layers.
+of hundreds of translucent decals in three layers. The spatial bit orders (implicit-grid morton,
+z-binning depth) find the same candidates on every pixel and equal brute force within the same
+tolerance (their sums run in another order); `ordered` decals are refused with them.
 Reflections (implicit-grid only: it lives in world space), as in test_shading_paths.py:
-brute-force vs implicit-grid over the reflective pixels max_abs <= 2/255 (at most 2 pixels off by
-more than 1/255); z-binning must miss the mirrored paint (max_abs > 0.1 there) like clustered.
+brute-force vs implicit-grid max_abs <= 2/255 and at most 4 pixels off by more than 1/255, the
+bounds of the ray-query reflection tests (measured: identical on the deferred path, max_abs 1.1e-4
+on forward and visibility buffer); z-binning must miss the mirrored paint (max_abs > 0.1 there) like clustered.
 """
 from __future__ import annotations
 

@@ -16,8 +16,8 @@ camera-relative position of the visible surface (occlusion included: it is the d
     items, some smaller than a pixel; the built-in scenes' default) or `pixels` (uniform over the
     covered pixels, i.e. by solid angle: every item lands on a surface point it covers; the
     default for loaded meshes).
-  - viewpoint: for a mesh with no authored camera, candidate positions inside its bounds and
-    eight directions each are rendered small; the view seeing the most surface at the largest
+  - viewpoint: for a mesh with no authored camera, candidate positions inside its bounds (off
+    the plane of a flat mesh), eight directions and the centre each, are rendered small; the view seeing the most surface at the largest
     median distance (covered fraction x median distance) wins.
 """
 from __future__ import annotations
@@ -177,12 +177,17 @@ def choose_viewpoint(ctx, scene):
     ext = hi - lo
     w, h = VIEWPOINT_RESOLUTION
     candidates = [cam0]
+    diag = max(float(np.linalg.norm(ext)), 1e-6)
+    centre = (lo + hi) / 2
+    # eye height: a third of the level's height, but off the plane of a flat mesh
+    height = lo[1] + max(0.35 * ext[1], 0.15 * diag)
     for fx in (0.25, 0.5, 0.75):
         for fz in (0.25, 0.5, 0.75):
-            pos = lo + ext * np.array([fx, 0.35, fz])
+            pos = np.array([lo[0] + ext[0] * fx, height, lo[2] + ext[2] * fz])
+            candidates.append(replace(cam0, position=pos, target=centre + np.array([0.0, -1e-3 * diag, 0.0])))
             for k in range(8):
                 a = 2 * math.pi * k / 8
-                tgt = pos + np.array([math.cos(a), -0.15, math.sin(a)]) * max(float(np.linalg.norm(ext)), 1e-6) * 0.1
+                tgt = pos + np.array([math.cos(a), -0.15, math.sin(a)]) * diag * 0.1
                 candidates.append(replace(cam0, position=pos, target=tgt))
     best, best_score = cam0, -1.0
     for cam in candidates:

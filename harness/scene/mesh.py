@@ -134,4 +134,8 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Sc
     )
     lo, hi = geom.bounds()
     sc = _scene_common(path.stem, geom, camera_for_bounds(lo, hi, width, height))
-    return dataclasses.replace(sc, materials=mats, camera_authored=False, scale=None)
+    sc = dataclasses.replace(sc, materials=mats, camera_authored=False, scale=None)
+    if path.suffix.lower() in (".glb", ".gltf"):  # the level's own point lights, if it has any
+        from .gltf_lights import punctual_lights
+        sc = dataclasses.replace(sc, lights=punctual_lights(path))
+    return sc

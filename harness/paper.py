@@ -333,11 +333,14 @@ def protocol_lines(tables: dict, run_info: dict) -> list[str]:
             continue
         rounds, bad = int(pts["warmup_rounds"].sum()), int(pts["warmup_unconverged"].sum())
         setup = pts.get("build_s", 0) + pts.get("metrics_s", 0)
-        L.append(f"- {kind}: warm-up until 4 frames agreed within the protocol's tolerance: "
-                 f"{rounds - bad} of {rounds} (point, round) measurements converged (at most "
-                 f"{int(pts['warmup_frames_max'].max())} warm-up frames); host set-up per point: median "
-                 f"{float(np.median(setup)):.2f} s, max {float(np.max(setup)):.2f} s (renderer build + "
-                 "untimed counter/error render).")
+        tol = run_info.get("protocols", {}).get(kind, {}).get("warmup_tol", 0)
+        if tol:
+            warm = (f"warm-up until 4 frames agreed within {100 * tol:g} %: {rounds - bad} of {rounds} (point, "
+                    f"round) measurements converged (at most {int(pts['warmup_frames_max'].max())} warm-up frames)")
+        else:
+            warm = f"a fixed warm-up of {int(pts['warmup_frames_max'].max())} frame(s) per (point, round)"
+        L.append(f"- {kind}: {warm}; host set-up per point: median {float(np.median(setup)):.2f} s, max "
+                 f"{float(np.max(setup)):.2f} s (renderer build + untimed counter/error render).")
     cal = run_info.get("calibration")
     if cal:
         from harness.calibrate import format_calibration
@@ -408,7 +411,7 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
     out.mkdir(parents=True, exist_ok=True)
     specs, missing = paper_specs(quick, resolution, frames, rounds)
     registered = {k: techniques.names(k) for k in ("decals", "lights")}
-    tables, plots, run_info = {}, {}, {}
+    tables, plots, run_info, protocols = {}, {}, {}, {}
     if report_only:  # tables and plots from the folders as they are (e.g. a run copied back)
         for exp in only:
             path = out / exp / "results.csv"
@@ -416,7 +419,9 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
                 continue
             tables[exp] = pd.read_csv(path, dtype={"point_id": str})
             plots[exp] = plotmod.make_plots(out / exp)
-            run_info = json.loads((out / exp / "run.json").read_text())
+            info = json.loads((out / exp / "run.json").read_text())
+            protocols[exp] = info.get("spec", {}).get("protocol", {})
+            run_info = {**info, "protocols": protocols}
         if not tables:
             raise sweep.SweepError(f"{out}: no results.csv under {', '.join(only)}: nothing to report")
         run_info["resolutions"] = sorted({r for t in tables.values() for r in t["resolution"].unique()})
@@ -433,7 +438,9 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
                 plots[exp] = plotmod.make_plots(out / exp)
             except Exception as exc:
                 log(f"plots for {exp} failed: {type(exc).__name__}: {exc}")
-            run_info = json.loads((out / exp / "run.json").read_text())
+            info = json.loads((out / exp / "run.json").read_text())
+            protocols[exp] = info.get("spec", {}).get("protocol", {})
+            run_info = {**info, "protocols": protocols}
     resolutions = sorted({r for t in tables.values() for r in t["resolution"].unique()})
     run_info["resolutions"] = resolutions
     return write_report(out, tables, run_info, missing, plots, quick, registered)

@@ -17,8 +17,8 @@ camera-relative position of the visible surface (occlusion included: it is the d
     covered pixels, i.e. by solid angle: every item lands on a surface point it covers; the
     default for loaded meshes).
   - viewpoint: for a mesh with no authored camera, candidate positions inside its bounds (off
-    the plane of a flat mesh), eight directions and the centre each, are rendered small; the view seeing the most surface at the largest
-    median distance (covered fraction x median distance) wins.
+    the plane of a flat mesh), eight directions and the centre each, are rendered small; the view seeing the most surface over
+    the widest range of depths (covered fraction x (p90 - p10 distance)) wins.
 """
 from __future__ import annotations
 
@@ -171,7 +171,8 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
 
 def choose_viewpoint(ctx, scene):
     """A camera for a mesh with none authored: among candidates inside the bounds, the one whose
-    low-resolution view covers the most at the largest median distance. Returns (camera, score)."""
+    low-resolution view covers the most with the widest range of depths (p10 to p90: a view down
+    the level rather than at a wall). Returns (camera, score)."""
     cam0 = scene.camera
     lo, hi = scene.geometry.positions.min(0), scene.geometry.positions.max(0)
     ext = hi - lo
@@ -193,7 +194,9 @@ def choose_viewpoint(ctx, scene):
     for cam in candidates:
         small = replace(scene, camera=replace(cam, width=w, height=h))
         v = View.render(ctx, small)
-        score = v.covered_fraction * v.median_distance
+        d = v.distances
+        depth_range = float(np.subtract(*np.percentile(d, [90, 10]))) if d.size else 0.0
+        score = v.covered_fraction * depth_range
         if score > best_score:
             best, best_score = cam, score
     return replace(best, width=cam0.width, height=cam0.height), best_score

@@ -1,6 +1,6 @@
 # The two commands of the README. Both install what is missing first (idempotent).
 PY := .venv/bin/python
-.PHONY: setup bench test regress clean-cache
+.PHONY: setup bench test test-slurm regress clean-cache
 
 setup:
 	@bash scripts/setup.sh
@@ -14,6 +14,12 @@ bench: setup
 
 test: setup
 	$(PY) -m pytest -q
+
+# decalbench slurm against a real Slurm: a one-node cluster on this host (root; installs
+# slurm-wlm and munge where missing), then the tests that submit to it.
+test-slurm: setup
+	bash scripts/slurm_local.sh
+	DECALBENCH_SLURM=1 $(PY) -m pytest -q tests/test_slurm.py
 
 # The performance regression gate: this checkout A/B against the baseline commit (docs/regress.md).
 regress: setup

@@ -243,8 +243,11 @@ def main(argv=None) -> int:
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
-    from harness import paper, plots, regress, sweep
+    from harness import paper, plots, regress, slurm, sweep
+    from harness.sweep import merge
     sweep.add_cli(sub)
+    merge.add_cli(sub)
+    slurm.add_cli(sub)
     plots.add_cli(sub)
     paper.add_cli(sub)
     regress.add_cli(sub)

@@ -159,6 +159,8 @@ def plot_vs(df, x: str, pass_: str = "frame/total", path=None):
     plt = _plt()
     d = ok_rows(df, pass_)
     others = workload_keys(df, exclude=(x,))
+    if _varies(d, "device"):  # a curve never joins two devices' points
+        others.append("device")
     fig, ax = plt.subplots(figsize=(7.5, 4.8), dpi=110)
     configs = sorted(d["config"].unique())
     colors = {c: f"C{i % 10}" for i, c in enumerate(configs)}
@@ -228,6 +230,7 @@ def _at(df, point: dict):
 def plot_breakdown(df, at: dict | None = None, path=None):
     """Stacked per-pass GPU time (median) per configuration at one workload."""
     plt = _plt()
+    _one_device(df, "the breakdown")
     point = chosen_point(df, at)
     d = _at(ok_rows(df), point)
     d = d[d["pass"] != "frame/total"]
@@ -274,6 +277,7 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
     """Median time against image error, one marker per configuration at one workload; the
     Pareto front (nothing both faster and more accurate) drawn as a step line."""
     plt = _plt()
+    _one_device(df, "speed vs error")
     ecol = error_column(df)
     # The light radius follows tau (r = sqrt(I/tau)): with tau a configuration, so is the radius.
     point = chosen_point(df, at, exclude=("light_radius",) if _varies(ok_rows(df), "tau") else ())
@@ -307,8 +311,21 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
     return fig
 
 
+def _one_device(df, what: str):
+    d = ok_rows(df)
+    if _varies(d, "device"):
+        devs = ", ".join(map(str, d["device"].unique()))
+        raise ValueError(f"{what}: rows of {d['device'].nunique()} devices ({devs}): plot one device's rows "
+                         "(make_plots draws one set of figures per device)")
+
+
+def _slug(text: str) -> str:
+    return "-".join("".join(c if c.isalnum() else " " for c in str(text).lower()).split())[:40] or "device"
+
+
 def make_plots(source, out=None, pass_: str = "frame/total", at: dict | None = None) -> list[Path]:
-    """Every plot that the table supports; PNGs next to results.csv (or in `out`)."""
+    """Every plot that the table supports; PNGs next to results.csv (or in `out`). A table of
+    several devices (merged shards) gets one set of figures per device, named NAME-DEVICE.png."""
     import pandas as pd
     if isinstance(source, pd.DataFrame):
         df = prepare(source)
@@ -319,24 +336,40 @@ def make_plots(source, out=None, pass_: str = "frame/total", at: dict | None = N
         out = Path(out) if out else (src if src.is_dir() else src.parent)
     out.mkdir(parents=True, exist_ok=True)
     d = ok_rows(df)
-    made = []
     if not len(d):
-        return made
+        return []
     if pass_ not in set(d["pass"]):
         raise ValueError(f"pass {pass_!r} is not in the table; passes: {', '.join(sorted(set(d['pass'])))}")
+    if not _varies(d, "device"):
+        return _plots_of(df, out, pass_, at)
+    made, slugs = [], set()
+    for dev in d["device"].unique():
+        sub = prepare(df[df["device"] == dev])
+        slug = _slug(dev)
+        while slug in slugs:  # names alike in their first 40 characters
+            slug += "-2"
+        slugs.add(slug)
+        if pass_ in set(ok_rows(sub)["pass"]):
+            made += _plots_of(sub, out, pass_, at, suffix="-" + slug)
+    return made
+
+
+def _plots_of(df, out: Path, pass_: str, at, suffix: str = "") -> list[Path]:
+    d = ok_rows(df)
+    made = []
     stem = "time" if pass_ == "frame/total" else pass_.removeprefix("frame/").replace("/", "-")
     for x in X_AXES:
         if _varies(d, x):
-            p = out / f"{stem}-vs-{x.replace('_', '-')}.png"
+            p = out / f"{stem}-vs-{x.replace('_', '-')}{suffix}.png"
             plot_vs(df, x, pass_, p)
             made.append(p)
     if d["config"].nunique() >= 1 and d["pass"].nunique() > 1:
-        p = out / "breakdown.png"
+        p = out / f"breakdown{suffix}.png"
         plot_breakdown(df, at, p)
         made.append(p)
     ecol = error_column(d)
     if ecol and d["config"].nunique() > 1:
-        p = out / "speed-vs-error.png"
+        p = out / f"speed-vs-error{suffix}.png"
         plot_speed_vs_error(df, at, pass_, p)
         made.append(p)
     return made

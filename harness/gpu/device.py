@@ -171,13 +171,20 @@ def create_instance(validation: bool):
 
 
 def select_device(instance, wanted: str | None):
-    """(physical device, DeviceInfo) of the device whose name contains `wanted`, or of the most
-    GPU-like one (discrete before integrated before virtual before CPU)."""
+    """(physical device, DeviceInfo) of the device whose name contains `wanted` (or `@N`: the Nth
+    in enumeration order, as list_devices() lists them), or of the most GPU-like one (discrete
+    before integrated before virtual before CPU)."""
     phys = call("vkEnumeratePhysicalDevices", vk.vkEnumeratePhysicalDevices, instance)
     if not phys:
         raise GpuError("no Vulkan device found: run `make test` (installs Mesa's lavapipe) or install a GPU driver")
     infos = [(p, probe(p)) for p in phys]
-    if wanted:
+    if wanted and wanted.startswith("@") and wanted[1:].isdigit():  # by index: identical GPUs share a name
+        i = int(wanted[1:])
+        if i >= len(infos):
+            names = ", ".join(f"@{j} {inf.name!r}" for j, (_, inf) in enumerate(infos))
+            raise GpuError(f"--device {wanted}: no device {i}; available: {names}")
+        infos = [infos[i]]
+    elif wanted:
         match = [(p, i) for p, i in infos if wanted.lower() in i.name.lower()]
         if not match:
             names = ", ".join(repr(i.name) for _, i in infos)

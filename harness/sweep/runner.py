@@ -7,11 +7,13 @@ import datetime as _dt
 import json
 import math
 import os
+import socket
 import sys
 import time
 from dataclasses import astuple
 from pathlib import Path
 
+from . import shards as _shards
 from .points import _frame_config, git_commit, scene_spec, why_not
 from .spec import Spec, SweepError, load_spec
 from .state import FolderLock, State, _json_default, build_results, write_results
@@ -42,30 +44,34 @@ def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs, scene_key) 
 
 
 def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None = None, progress: bool = True,
-              max_tasks: int | None = None, make_plots: bool = True, log=print) -> Path:
+              max_tasks: int | None = None, make_plots: bool = True, log=print, shard=None) -> Path:
     """Run (or resume) a sweep into `out`; returns the path of results.csv.
-    `max_tasks` stops after that many (point, round) measurements (a resumable interruption)."""
+    `max_tasks` stops after that many (point, round) measurements (a resumable interruption).
+    `shard` (K, N): only the points of that shard (harness/sweep/shards.py)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out, log=log):
-        return _run_sweep(spec, out, ctx, device, progress, max_tasks, make_plots, log)
+        return _run_sweep(spec, out, ctx, device, progress, max_tasks, make_plots, log, shard)
 
 
-def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plots, log) -> Path:
+def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plots, log, shard=None) -> Path:
     from harness import gpu
     from harness.measure import References
-    _read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
+    prev = _read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
+    _shards.check_folder_shard(out, prev, shard)
     state = State(out)
     if state.dropped:
         log(f"{out}: resuming: dropped {'; '.join(state.dropped)}")
     points = spec.points()
+    shard_info = {"spec_hash": _shards.spec_hash(spec, points), **({"shard": list(shard)} if shard else {})}
+    points = _shards.select(points, shard)
     own_ctx = ctx is None
     if own_ctx:
         ctx = gpu.Context(device=device)
     try:
         info = ctx.info
         meta = {"device": info.name, "driver": f"{info.driver_name} {info.driver_info}".strip(),
-                "api_version": info.api_version, "commit": git_commit()}
+                "api_version": info.api_version, "commit": git_commit(), "host": socket.gethostname()}
         proto = spec.protocol
         calibration = None
         if proto["calibrate"] and points:
@@ -73,7 +79,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
             from harness.run import parse_resolution
             calibration = calibrate(ctx, *parse_resolution(points[0]["resolution"]))
             log(format_calibration(calibration))
-        _write_run_json(out, spec, points, meta, calibration)
+        _write_run_json(out, spec, points, meta, calibration, shard_info)
         for p in points:  # status of points that cannot run here (recomputed: the device may differ)
             reason = why_not(p, info, proto)
             old = state.info.get(p["point_id"], {}).get("status")
@@ -86,7 +92,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
                  if (p["point_id"], r) not in state.done]
         write_results(build_results(points, state, meta), out)
         n_unsup = len(points) - len(runnable)
-        log(f"sweep {spec.name}: {len(points)} points ({n_unsup} cannot run here), {proto['rounds']} rounds; "
+        name = spec.name + (f" shard {_shards.shard_text(shard)}" if shard else "")
+        log(f"sweep {name}: {len(points)} points ({n_unsup} cannot run here), {proto['rounds']} rounds; "
             f"{len(tasks)} measurements to do -> {out}")
         scenes: dict = {}
         refs = References(ctx)
@@ -212,17 +219,20 @@ def _read_run_json(path: Path) -> dict:
                      f"or use another --out")
 
 
-def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None):
+def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None,
+                    extra: dict | None = None):
     path = out / "run.json"
     old = _read_run_json(path)
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"]}
+    run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"],
+           "host": meta.get("host", "")}
     if calibration:
         run["calibration"] = calibration
     runs = old.get("runs", []) + [run]
     doc = {"device": meta["device"], "driver": meta["driver"], "vulkan": meta["api_version"],
            "resolutions": sorted({p["resolution"] for p in points}), "commit": meta["commit"],
-           "date": old.get("date", now), "runs": runs, "points": len(points), "spec": spec.to_dict()}
+           "host": meta.get("host", ""), "date": old.get("date", now), "runs": runs, "points": len(points),
+           **(extra or {}), "spec": spec.to_dict()}
     cal = calibration or old.get("calibration")
     if cal:
         doc["calibration"] = cal
@@ -244,15 +254,21 @@ def cmd_sweep(a) -> int:
                 raise ValueError(f"--{k} {v}: must be >= 1")
             spec.protocol[k] = v
     out = Path(a.out) if a.out else Path("out") / f"sweep-{spec.name}"
+    shard = _shards.parse_shard(a.shard) if a.shard else None
     if a.dry_run:
-        for p in spec.points():
+        points = _shards.select(spec.points(), shard)
+        for p in points:
             print(f"{p['point_id']}  {_label(p)}")
-        print(f"{len(spec.points())} points x {spec.protocol['rounds']} rounds")
+        print(f"{len(points)} points" + (f" (shard {a.shard} of {len(spec.points())})" if shard else "")
+              + f" x {spec.protocol['rounds']} rounds")
         return 0
     check_output_path(out, "--out", folder=True)
     t0 = time.perf_counter()
-    path = run_sweep(spec, out, device=a.device, progress=not a.no_progress, max_tasks=a.max_tasks,
-                     make_plots=not a.no_plots)
+    if a.devices:
+        path = _shards.sweep_on_devices(a, spec, out, make_plots=not a.no_plots)
+    else:
+        path = run_sweep(spec, out, device=a.device, progress=not a.no_progress, max_tasks=a.max_tasks,
+                         make_plots=not a.no_plots, shard=shard)
     print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
@@ -261,7 +277,12 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("sweep", help="measure the cartesian product of a TOML spec's axes (resumable)")
     p.add_argument("spec", help="sweep spec (.toml), or the name of one in harness/specs (e.g. paper-quick)")
     p.add_argument("--out", default=None, help="output folder (default out/sweep-NAME); rerun to resume")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use (@N: the Nth device)")
+    p.add_argument("--shard", default=None, metavar="K/N",
+                   help="only shard K of N (by a hash of each point id); each shard into its own --out")
+    p.add_argument("--devices", default=None, metavar="all|LIST",
+                   help="one worker per Vulkan device (all, or a comma list of indices and name substrings), "
+                        "each a shard; merged into --out")
     p.add_argument("--no-plots", action="store_true", help="do not draw the plots at the end")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dry-run", action="store_true", help="list the points and exit")

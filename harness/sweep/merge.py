@@ -1,0 +1,239 @@
+"""`decalbench merge OUT DIR...`: sweep folders of one spec (shards, possibly measured on other
+devices and hosts, or folders merged before) into one sweep folder that `decalbench plot` and
+`decalbench paper --report-only` read like any other.
+
+Every row keeps the device, driver and host that measured it: the merged points.jsonl carries
+them per point, so a merged folder can itself be merged again."""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .shards import in_shard, shard_text, spec_hash
+from .spec import Spec, SweepError, parse_spec
+from .state import (SAMPLE_HEADER, FolderLock, State, _json_default, _rewrite_lines, build_results,
+                    write_results)
+
+# The columns of a results row that say where it was measured (what runner.py puts in every row).
+META_COLUMNS = ("device", "driver", "api_version", "commit", "host")
+
+
+@dataclass
+class Part:
+    path: Path
+    run: dict
+    spec: Spec
+    points: list[dict]
+    hash: str
+    entries: list[dict] = field(default_factory=list)   # one per shard it holds
+    covered: set[str] = field(default_factory=set)      # point ids it is responsible for
+
+
+def folder_meta(run: dict) -> dict:
+    """A shard folder's row metadata, from its run.json."""
+    return {"device": run.get("device", ""), "driver": run.get("driver", ""), "api_version": run.get("vulkan", ""),
+            "commit": run.get("commit", ""), "host": run.get("host", "")}
+
+
+def read_part(path: Path, out: Path) -> Part:
+    from .runner import _read_run_json
+    if not path.is_dir():
+        raise SweepError(f"{path}: not a folder (merge takes sweep output folders)")
+    if not (path / "run.json").exists():
+        raise SweepError(f"{path}: no run.json: not a sweep folder")
+    run = _read_run_json(path / "run.json")
+    if not isinstance(run.get("spec"), dict):
+        raise SweepError(f"{path / 'run.json'}: no spec: not a sweep folder")
+    data = {k: v for k, v in run["spec"].items() if k != "source"}
+    try:
+        spec = parse_spec(data, str(path / "run.json"))
+    except SweepError as exc:
+        raise SweepError(f"{path}: its spec does not load here: {exc}") from None
+    points = spec.points()
+    part = Part(path, run, spec, points, spec_hash(spec, points))
+    if run.get("merged"):
+        for e in run.get("shards", []):
+            e = dict(e)
+            e["folder"] = _rel(path / e["folder"], out) if not Path(e["folder"]).is_absolute() else e["folder"]
+            part.entries.append(e)
+    else:
+        shard = tuple(run["shard"]) if run.get("shard") else None
+        part.entries.append({"folder": _rel(path, out), "shard": list(shard) if shard else None, **folder_meta(run),
+                             **({"calibration": run["calibration"]} if run.get("calibration") else {})})
+    shards = [tuple(e["shard"]) if e.get("shard") else None for e in part.entries]
+    part.covered = {p["point_id"] for p in points if any(in_shard(p["point_id"], s) for s in shards)}
+    return part
+
+
+def _rel(p: Path, base: Path) -> str:
+    try:
+        return Path(os.path.relpath(p.resolve(), base.resolve())).as_posix()
+    except ValueError:  # another drive
+        return str(p.resolve())
+
+
+def _spec_difference(a: Part, b: Part) -> str:
+    ia, ib = {p["point_id"] for p in a.points}, {p["point_id"] for p in b.points}
+    if ia != ib:
+        return f"different points ({len(ia)} vs {len(ib)}, {len(ia & ib)} in common)"
+    keys = [k for k in a.spec.protocol if a.spec.protocol[k] != b.spec.protocol.get(k)]
+    if keys:
+        return "different protocol (" + ", ".join(f"{k} {a.spec.protocol[k]} vs {b.spec.protocol.get(k)}"
+                                                  for k in keys) + ")"
+    return f"different names ({a.spec.name!r} vs {b.spec.name!r})"
+
+
+def check_parts(parts: list[Part]):
+    """One spec, each shard once, each point in one folder only; one line naming the folders."""
+    first = parts[0]
+    for p in parts[1:]:
+        if p.hash != first.hash:
+            raise SweepError(f"{first.path} and {p.path}: not shards of one sweep (spec {first.hash} vs {p.hash}: "
+                             f"{_spec_difference(first, p)})")
+    seen_shard: dict[tuple, Path] = {}
+    owner: dict[str, Path] = {}
+    for p in parts:
+        for e in p.entries:
+            s = tuple(e["shard"]) if e.get("shard") else None
+            if s is not None and s in seen_shard and seen_shard[s] != p.path:
+                raise SweepError(f"{seen_shard[s]} and {p.path}: both hold shard {shard_text(s)}: "
+                                 "merge each shard once")
+            if s is not None:
+                seen_shard.setdefault(s, p.path)
+        both = sorted(pid for pid in p.covered if pid in owner)
+        if both:
+            raise SweepError(f"{owner[both[0]]} and {p.path}: {len(both)} point(s) in both (e.g. {both[0]}): "
+                             "merge each point once")
+        owner.update(dict.fromkeys(p.covered, p.path))
+
+
+def check_merge_target(out: Path):
+    """OUT is new, empty or a merged folder: never a folder of measurements that a merge would
+    overwrite."""
+    from .runner import _read_run_json
+    run = _read_run_json(out / "run.json")
+    if (run and not run.get("merged")) or (not run and (out / "samples.csv").exists()):
+        raise SweepError(f"{out}: holds a sweep's own measurements: merge into a new folder (or a merged one)")
+
+
+def merge(out, dirs, shard=None, lock: bool = True, log=print) -> Path:
+    """Merge sweep folders `dirs` into `out`; returns out/results.csv. `shard` is what the
+    whole stands for (recorded). lock=False: the caller holds out's lock."""
+    out = Path(out)
+    dirs = [Path(d) for d in dirs]
+    if not dirs:
+        raise SweepError("merge: no folders to merge")
+    seen: dict[Path, Path] = {}
+    for d in dirs:
+        r = d.resolve()
+        if r == out.resolve():
+            raise SweepError(f"{d}: is OUT itself: merge into another folder")
+        if r in seen:
+            raise SweepError(f"{seen[r]} and {d}: the same folder twice")
+        seen[r] = d
+    out.mkdir(parents=True, exist_ok=True)
+    if lock:
+        with FolderLock(out, log=log):
+            return _merge(out, dirs, shard, log)
+    return _merge(out, dirs, shard, log)
+
+
+def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
+    check_merge_target(out)
+    parts = [read_part(d, out) for d in dirs]
+    check_parts(parts)
+    samples, done, info = [], [], {}
+    for part in parts:
+        with FolderLock(part.path, log=log):  # not a folder a sweep still writes
+            st = State(part.path)
+        if st.dropped:
+            log(f"{part.path}: dropped {'; '.join(st.dropped)}")
+        meta = {} if part.run.get("merged") else folder_meta(part.run)
+        samples += [s for s in st.samples if s[0] in part.covered]
+        done += sorted((pid, r) for pid, r in st.done if pid in part.covered)
+        for pid in sorted(part.covered):
+            info[pid] = {**meta, **st.info.get(pid, {}), "point_id": pid}
+    spec, points = parts[0].spec, parts[0].points
+    missing = [p for p in points if p["point_id"] not in info]
+    _write_samples(out, samples)
+    counts: dict[tuple, int] = {}
+    for s in samples:
+        counts[(s[0], s[1])] = counts.get((s[0], s[1]), 0) + 1
+    _rewrite_lines(out / "done.jsonl", [{"point_id": pid, "round": r, "samples": counts[(pid, r)]}
+                                        for pid, r in done])
+    _rewrite_lines(out / "points.jsonl", [info[p["point_id"]] for p in points if p["point_id"] in info])
+    _write_merged_run_json(out, parts, points, shard)
+    state = State(out)
+    df = build_results(points, state, {})
+    tail = [c for c in META_COLUMNS if c in df.columns]
+    write_results(df[[c for c in df.columns if c not in tail] + tail], out)
+    n_ok = len({pid for pid, _ in done})
+    log(f"merged {len(parts)} folder(s) of sweep {spec.name} ({parts[0].hash}): {n_ok} of {len(points)} points "
+        f"measured" + (f", {len(missing)} in no folder given (pending rows)" if missing else "") + f" -> {out}")
+    return out / "results.csv"
+
+
+def _write_samples(out: Path, samples: list[tuple]):
+    tmp = out / "samples.csv.tmp"
+    with open(tmp, "w") as f:
+        f.write(SAMPLE_HEADER)
+        f.writelines(f"{pid},{int(r)},{int(fr)},{ps},{ms!r}\n" for pid, r, fr, ps, ms in samples)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, out / "samples.csv")
+
+
+def _joined(values) -> str:
+    return ", ".join(dict.fromkeys(v for v in values if v))
+
+
+def _write_merged_run_json(out: Path, parts: list[Part], points: list[dict], shard):
+    entries = [e for p in parts for e in p.entries]
+    devices = list(dict.fromkeys(e.get("device", "") for e in entries if e.get("device")))
+    doc = {"merged": True, "device": _joined(e.get("device") for e in entries),
+           "driver": _joined(e.get("driver") for e in entries),
+           "vulkan": _joined(e.get("api_version") for e in entries),
+           "commit": _joined(e.get("commit") for e in entries), "host": _joined(e.get("host") for e in entries),
+           "devices": devices, "hosts": list(dict.fromkeys(e.get("host", "") for e in entries if e.get("host"))),
+           "resolutions": sorted({p["resolution"] for p in points}),
+           "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), "points": len(points),
+           "spec_hash": parts[0].hash, "spec": parts[0].run["spec"], "shards": entries}
+    if shard:
+        doc["shard"] = list(shard)
+    cal = [e["calibration"] for e in entries if e.get("calibration")]
+    if len(devices) == 1 and cal:  # one device: its calibration stands for the run (per shard in `shards`)
+        doc["calibration"] = cal[0]
+    tmp = out / "run.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=1, default=_json_default))
+    os.replace(tmp, out / "run.json")
+
+
+# -- CLI -----------------------------------------------------------------------------------------------
+def cmd_merge(a) -> int:
+    from harness.run import check_output_path
+    out = Path(a.out)
+    check_output_path(out, "OUT", folder=True)
+    path = merge(out, a.dirs)
+    if not a.no_plots:
+        try:
+            from harness import plots
+            made = plots.make_plots(out)
+            if made:
+                print(f"plots: {', '.join(p.name for p in made)}")
+        except Exception as exc:  # plots are a convenience; the tables are the result
+            print(f"plots failed: {type(exc).__name__}: {exc}")
+    print(f"wrote {path}")
+    return 0
+
+
+def add_cli(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("merge", help="merge sweep folders of one spec (shards) into one folder")
+    p.add_argument("out", metavar="OUT", help="the merged folder (new, or one merged before: rewritten)")
+    p.add_argument("dirs", metavar="DIR", nargs="+", help="sweep output folders of the same spec")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the plots")
+    p.set_defaults(fn=cmd_merge)
+    return p

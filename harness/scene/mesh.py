@@ -87,6 +87,23 @@ def _mesh_vertex_normals(geom) -> np.ndarray:
     return _area_weighted_normals(V, np.asarray(geom.faces, np.int64))
 
 
+def _check_raw(path: Path, ts) -> None:
+    """Non-finite vertices and out-of-range face indices, named by mesh and index."""
+    import trimesh
+    for name, geom in ts.geometry.items():
+        if not isinstance(geom, trimesh.Trimesh):
+            continue
+        v, f = np.asarray(geom.vertices), np.asarray(geom.faces)
+        bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+        if bad.size:
+            raise SceneError(f"{path}: mesh {name!r}: vertex {int(bad[0])} = {v[bad[0]].tolist()} is not finite "
+                             f"({bad.size} such vertices)")
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            i = int(np.flatnonzero((f < 0) | (f >= len(v))).min() // 3)
+            raise SceneError(f"{path}: mesh {name!r}: face {i} = {f[i].tolist()} refers to a vertex past its "
+                             f"{len(v)} vertices")
+
+
 def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Scene:
     """.glb / .gltf / .obj through trimesh: all meshes with world transforms applied."""
     import trimesh  # local import: loading is optional for builtin scenes
@@ -95,7 +112,14 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Sc
     if not path.is_file():
         raise SceneError(f"{path}: mesh file not found")
     try:
+        # First as written: trimesh's processing drops non-finite vertices and the faces using
+        # them without a word, so the file is checked before it is processed.
+        _check_raw(path, trimesh.load(str(path), force="scene", process=False))
         ts = trimesh.load(str(path), force="scene")
+    except SceneError:
+        raise
+    except IndexError as e:  # a face index past the vertices (trimesh's OBJ reader)
+        raise SceneError(f"{path}: a face refers to a vertex the file does not have ({e})") from None
     except Exception as e:  # trimesh raises many kinds
         raise SceneError(f"{path}: cannot load mesh: {type(e).__name__}: {e}") from None
     parts: list[Geometry] = []

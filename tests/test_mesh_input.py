@@ -1,0 +1,36 @@
+"""Bad mesh files are one clear error naming the file and what is wrong, never a silently
+smaller mesh or a traceback later: non-finite vertices, faces past the vertices (OBJ and glTF)."""
+import json
+
+import pytest
+
+from harness.scene import SceneError, load_scene
+
+from test_gltf_lights import _gltf
+
+
+def test_a_non_finite_vertex_is_named(tmp_path):
+    p = tmp_path / "nan.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv nan 0 1\nv 0 0 1\nf 1 2 3\nf 1 3 4\n")
+    with pytest.raises(SceneError, match=r"nan.obj.*vertex 2 = \[nan, 0.0, 1.0\] is not finite"):
+        load_scene(str(p))
+
+
+def test_an_obj_face_past_the_vertices_is_an_error(tmp_path):
+    p = tmp_path / "idx.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 0 1\nf 1 2 3\nf 1 3 9\n")
+    with pytest.raises(SceneError, match=r"idx.obj: a face refers to a vertex"):
+        load_scene(str(p))
+
+
+def test_a_gltf_face_past_the_vertices_is_an_error(tmp_path):
+    p = _gltf(tmp_path / "idx.gltf", [], [])
+    doc = json.loads(p.read_text())
+    # indices as uint16 after the 48 position bytes: make the last index 9 (there are 4 vertices)
+    import base64
+    blob = bytearray(base64.b64decode(doc["buffers"][0]["uri"].split(",", 1)[1]))
+    blob[48 + 10:48 + 12] = (9).to_bytes(2, "little")
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(bytes(blob)).decode()
+    p.write_text(json.dumps(doc))
+    with pytest.raises(SceneError, match=r"idx.gltf.*(refers to a vertex|cannot load)"):
+        load_scene(str(p))

@@ -51,3 +51,47 @@ def refuse_unordered(technique, other: str):
     if technique.kind == "decals" and technique.p["order"] != "blend" and technique.frame.cfg.blend == "ordered":
         raise TechniqueError(f"decals/{technique.name}: order {other!r} walks decals in {other} order; blend mode "
                              "'ordered' needs order 'blend' (or use blend mode 'layered-wboit')")
+
+
+ITEM_KINDS = {"decals": 0, "lights": 1}
+BUILD_STAGES = ("bounds", "finalize", "bin")
+
+
+class BitmaskStructure:
+    """What the bitmask techniques share once their buffers (dims, state, masks, counts) are
+    made: the bit order map, the descriptor set, the three build pipelines and the build pass."""
+
+    def finish(self, frame, ctx, kind: str, bit_item: np.ndarray | None, build_shader: str):
+        """bit_item: bit b holds packed item bit_item[b] (None: bit b = item b, blend order)."""
+        self.mapped = bit_item is not None and self.n > 0
+        if self.mapped:
+            self.bit_item = bit_item.astype(np.uint32)
+            self.map = frame.own(ctx.array_buffer(self.bit_item))
+        else:
+            self.bit_item = np.arange(self.n, dtype=np.uint32)
+            self.map = frame.own(ctx.buffer(16))
+        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer")] +
+                                              [(b, "storage_buffer") for b in (1, 2, 3, 4)]))
+        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.dims, 1: self.state, 2: self.masks,
+                                                           3: self.counts, 4: self.map}))
+        layouts = [frame.frame_layout, self.layout]
+        self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
+            build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s, "ITEM_MAPPED": int(self.mapped)}), layouts))
+            for s in range(len(BUILD_STAGES))]
+
+    def bindings(self):
+        return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),
+                (2, "storage_buffer", self.masks), (3, "storage_buffer", self.counts),
+                (4, "storage_buffer", self.map)]
+
+    def record_build(self, cmd):
+        if self.n == 0:
+            return  # the gathers return before reading anything
+        # The clears belong to the build: their cost grows with the items and the grid.
+        cmd.fill(self.state, 0xFFFFFFFF)
+        cmd.fill(self.masks, 0)
+        cmd.fill(self.counts, 0)
+        for pipeline, x in zip(self.pipelines, [self.groups, 1, self.groups]):
+            cmd.barrier()
+            cmd.bind(pipeline, [self.frame.frame_group, self.group])
+            cmd.dispatch(x)

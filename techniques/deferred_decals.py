@@ -33,7 +33,7 @@ from __future__ import annotations
 from harness import gpu
 
 from . import register
-from .base import Param, Technique, TechniqueError
+from .base import Param, Technique
 
 
 @register

@@ -39,19 +39,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import gpu
 
 from . import register
 from .base import Param, Technique
-from .bitmask import check_buffer, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import BitmaskStructure, check_buffer, item_groups, read_count64, refuse_unordered, words_for
 
-ITEM_KINDS = {"decals": 0, "lights": 1}
 STATE_HEADER = 8  # uints before the per-row word ranges (shaders/zbinning_common.glsl)
-STAGES = ("bounds", "finalize", "bin")
 ORDERS = ("blend", "depth")
 
 
-class ZBins:
+class ZBins(BitmaskStructure):
     """The tile and z-bin bitmasks of one item kind, their buffers and the build pass."""
 
     def __init__(self, technique: Technique, kind: str, tile: int, bins: int, order: str):
@@ -82,41 +79,11 @@ class ZBins:
         self.state = frame.own(ctx.buffer(4 * self.state_uints, host_visible=False))
         self.masks = frame.own(ctx.buffer(4 * self.mask_uints, host_visible=False))
         self.counts = frame.own(ctx.buffer(16))  # binned (item, tile) and (item, bin) entries, 64-bit each
-        self.mapped = order == "depth" and self.n > 0
-        if self.mapped:  # bit b = packed item bit_item[b], by ascending view depth of the centre (Drobot)
+        bit_item = None
+        if order == "depth" and self.n > 0:  # by ascending view depth of the centre (Drobot)
             centres = frame.packed_decals[:, 0:3] if kind == "decals" else frame.packed_lights[:, 0:3]
-            depth = centres.astype(np.float64) @ cam.view_rotation()[2]
-            self.bit_item = np.argsort(depth, kind="stable").astype(np.uint32)
-            self.map = frame.own(ctx.array_buffer(self.bit_item))
-        else:
-            self.bit_item = np.arange(self.n, dtype=np.uint32)
-            self.map = frame.own(ctx.buffer(16))
-        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer")] +
-                                              [(b, "storage_buffer") for b in (1, 2, 3, 4)]))
-        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.dims, 1: self.state, 2: self.masks,
-                                                           3: self.counts, 4: self.map}))
-        layouts = [frame.frame_layout, self.layout]
-        self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
-            "zbinning_build.comp", {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s,
-                                    "ITEM_MAPPED": int(self.mapped)}), layouts))
-            for s in range(len(STAGES))]
-
-    def bindings(self):
-        return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),
-                (2, "storage_buffer", self.masks), (3, "storage_buffer", self.counts),
-                (4, "storage_buffer", self.map)]
-
-    def record_build(self, cmd):
-        if self.n == 0:
-            return  # the gathers return before reading anything
-        # The clears belong to the build: their cost grows with items x rows.
-        cmd.fill(self.state, 0xFFFFFFFF)
-        cmd.fill(self.masks, 0)
-        cmd.fill(self.counts, 0)
-        for pipeline, x in zip(self.pipelines, [self.groups, 1, self.groups]):
-            cmd.barrier()
-            cmd.bind(pipeline, [self.frame.frame_group, self.group])
-            cmd.dispatch(x)
+            bit_item = np.argsort(centres.astype(np.float64) @ cam.view_rotation()[2], kind="stable")
+        self.finish(frame, ctx, kind, bit_item, "zbinning_build.comp")
 
     def passes(self):
         return [("build", self.record_build)]

@@ -14,7 +14,7 @@ from harness.scene import SceneError
 
 
 SCENE_KNOBS = ("scene", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
-               "light_height", "tau", "falloff", "resolution", "placement", "seed")
+               "light_height", "tau", "falloff", "resolution", "placement", "camera", "seed")
 
 
 class _Checked(argparse.Action):
@@ -55,7 +55,8 @@ def _spec(a):
     w, h = parse_resolution(a.resolution)
     return SceneSpec(scene=a.scene, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation_deg,
                      layers=a.layers, lights=a.lights, light_height=a.light_height,
-                     light_intensity=a.light_intensity, width=w, height=h, seed=a.seed, placement=a.placement)
+                     light_intensity=a.light_intensity, width=w, height=h, seed=a.seed, placement=a.placement,
+                     camera=a.camera)
 
 
 def cmd_doctor(a) -> int:

@@ -148,6 +148,8 @@ KNOBS: tuple[Knob, ...] = (
     Knob("placement", as_str, "auto", "where items land: area (area-weighted on visible surfaces), pixels "
          "(uniform over visible pixels), auto (area for built-in scenes, pixels for loaded meshes)",
          one_of(("auto", "area", "pixels"))),
+    Knob("camera", as_str, "", "viewpoint: a name of the scene's [cameras.NAME], or px,py,pz:tx,ty,tz[:fov_deg] "
+         "(empty: the scene's own camera)"),
     Knob("seed", as_int, 0, "seed of the placement", at_least(0)),  # numpy seeds are non-negative
     Knob("depth_format", as_str, _frame_default("depth_format"), "depth buffer: " + " | ".join(DEPTH_FORMATS),
          one_of(DEPTH_FORMATS)),

@@ -31,6 +31,7 @@ class SceneSpec:
     height: int = 180
     seed: int = 0
     placement: str = "auto"  # "area" | "pixels" | "auto" (harness.placement)
+    camera: str = ""         # "" (the scene's), a name of its [cameras.NAME], or "px,py,pz:tx,ty,tz[:fov]"
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -123,6 +124,29 @@ def parse_params(items: list[str]) -> dict:
 PLACEMENTS = ("auto", "area", "pixels")
 
 
+def _camera(scene: Scene, text: str, label):
+    """--camera: a name of the scene's [cameras.NAME], or position:target[:fov] as numbers."""
+    if text in scene.cameras:
+        return scene.cameras[text]
+    parts = text.split(":")
+    try:
+        vecs = [np.array([float(x) for x in p.split(",")]) for p in parts[:2]]
+        fov = float(parts[2]) if len(parts) > 2 else scene.camera.fov_y_deg
+        if len(parts) not in (2, 3) or any(v.shape != (3,) for v in vecs):
+            raise ValueError
+    except ValueError:
+        names = ", ".join(scene.cameras) or "none"
+        raise SceneError(f"{label('camera', repr(text))}: neither a camera of {scene.name} (named: {names}) nor "
+                         "px,py,pz:tx,ty,tz[:fov_deg]") from None
+    cam = dataclasses.replace(scene.camera, position=vecs[0], target=vecs[1], fov_y_deg=fov)
+    cam.__post_init__()
+    try:
+        cam.validate()
+    except SceneError as exc:
+        raise SceneError(f"{label('camera', repr(text))}: {exc}") from None
+    return cam
+
+
 def flag_label(name: str, value) -> str:
     """How the command line names a scene knob's value, e.g. `--decals 10`."""
     from harness.config import KNOB
@@ -152,6 +176,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
                          decals=spec.decals, lights=spec.lights)
     scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height)
+    if spec.camera:
+        scene = dataclasses.replace(scene, camera=_camera(scene, spec.camera, label), camera_authored=True)
     visible, sampler, scale = None, None, scene.scale or 1.0
     auto_framed = scene.scale is None  # a loaded mesh: no declared scale (and maybe no camera)
     if spec.placement not in PLACEMENTS:

@@ -103,3 +103,23 @@ def test_a_declared_scale_scales_the_items(ctx, tmp_path):
     assert sc.scale == 2.0
     assert np.allclose(sc.decals.half_extents[:, 0], 0.25 * 2.0)
     assert np.allclose(sc.lights.intensity, 0.05 * 4.0)
+
+
+def test_named_cameras_and_camera_from_numbers(ctx, tmp_path):
+    toml = tmp_path / "cams.toml"
+    toml.write_text('base = "floor"\n[cameras.low]\nposition = [0.0, 0.5, 10.0]\ntarget = [0.0, 0.0, 0.0]\n'
+                    '[cameras.top]\nposition = [0.0, 30.0, 0.1]\ntarget = [0.0, 0.0, 0.0]\nfov_y_deg = 50.0\n')
+    low = build_scene(_spec(toml, decals=20, camera="low"), ctx)
+    assert np.allclose(low.camera.position, [0.0, 0.5, 10.0])
+    top = build_scene(_spec(toml, decals=20, camera="top"), ctx)
+    assert np.allclose(top.camera.position, [0.0, 30.0, 0.1]) and top.camera.fov_y_deg == 50.0
+    given = build_scene(_spec("floor", decals=20, camera="0,3,12:0,0,0:70"), ctx)
+    assert np.allclose(given.camera.target, 0.0) and given.camera.fov_y_deg == 70.0
+    # decals land where that camera sees them, not where the scene's own camera would
+    assert not np.array_equal(low.decals.center, top.decals.center)
+    with pytest.raises(SceneError, match=r"camera 'side'.*named: low, top"):
+        build_scene(_spec(toml, decals=20, camera="side"), ctx)
+    with pytest.raises(SceneError, match=r"cameras.bad"):
+        bad = tmp_path / "bad.toml"
+        bad.write_text('base = "floor"\n[cameras.bad]\nfov_y_deg = 40.0\nnear = -1.0\n')
+        build_scene(_spec(bad, decals=5), ctx)

@@ -38,6 +38,8 @@ class Scene:
     # The scene's size in the built-in scenes' units (decal sizes, light heights and radii are
     # multiplied by it); None: measured from the view (loaded meshes without a declared scale).
     scale: float | None = 1.0
+    # Named viewpoints (TOML [cameras.NAME]), chosen by name with --camera.
+    cameras: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.sun_direction = coerce("sun_direction", self.sun_direction, np.float64)

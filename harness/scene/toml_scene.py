@@ -9,7 +9,8 @@ the file stem), ``sun_direction`` (3 numbers, normalised here), ``sun_color`` (3
 ``ambient`` and ``angle_fade`` (true / false).
 
 ``[camera]``: ``position``, ``target``, ``up`` (3 numbers each), ``fov_y_deg``, ``near``,
-``far``; keys left out keep the base scene's camera.
+``far``; keys left out keep the base scene's camera. ``[cameras.NAME]``: named viewpoints with
+the same keys, chosen with ``--camera NAME`` (or a sweep's ``camera`` axis).
 
 ``[decals]`` is either generated, ``count`` with the scatter_decals parameters ``size``,
 ``size_jitter``, ``rotation_deg``, ``thickness``, ``layers``, ``seed``, ``visible_only``; or
@@ -43,7 +44,7 @@ from .scatter import decal_frames, scatter_decals, scatter_lights
 from .validation import SceneError, first_bad, format_value
 from .vectors import Y_AXIS
 
-_TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "decals", "lights",
+_TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "cameras", "decals", "lights",
              "sun_direction", "sun_color", "ambient", "angle_fade", "scale"}
 _CAMERA_KEYS = {"position", "target", "up", "fov_y_deg", "near", "far"}
 _DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", "layers", "seed",
@@ -172,25 +173,40 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     name = t.string(doc, "name", path.stem)
     scene = dataclasses.replace(scene, name=name)
 
-    # camera
-    ct = t.table(doc, "camera")
-    t.check_keys(ct, _CAMERA_KEYS, "camera")
-    cam = scene.camera
-    kw: dict[str, Any] = {}
-    for k in ("position", "target", "up"):
-        a = t.array(ct, k, "camera", [(3,)])
-        if a is not None:
-            kw[k] = a
-    for k in ("fov_y_deg", "near", "far"):
-        v = t.num(ct, k, "camera")
-        if v is not None:
-            kw[k] = float(v)
-    if kw:
-        cam = dataclasses.replace(cam, **kw)
-        cam.__post_init__()
-        extra_cam = {"camera_authored": True}
-    else:
-        extra_cam = {}
+    # camera, and named viewpoints ([cameras.NAME], chosen with --camera NAME)
+    def camera_from(ct: dict, where: str):
+        t.check_keys(ct, _CAMERA_KEYS, where)
+        kw: dict[str, Any] = {}
+        for k in ("position", "target", "up"):
+            a = t.array(ct, k, where, [(3,)])
+            if a is not None:
+                kw[k] = a
+        for k in ("fov_y_deg", "near", "far"):
+            v = t.num(ct, k, where)
+            if v is not None:
+                kw[k] = float(v)
+        if not kw:
+            return None
+        c = dataclasses.replace(scene.camera, **kw)
+        c.__post_init__()
+        try:
+            c.validate()
+        except SceneError as exc:
+            raise SceneError(f"{path}: [{where}]: {exc}") from None
+        return c
+    cam = camera_from(t.table(doc, "camera"), "camera")
+    extra_cam = {"camera_authored": True} if cam is not None else {}
+    cam = cam or scene.camera
+    named = {}
+    for cname, ct in t.table(doc, "cameras").items():
+        if not isinstance(ct, dict):
+            raise t.err(f"cameras.{cname}", ct, "must be a table (position, target, up, fov_y_deg, near, far)")
+        c = camera_from(ct, f"cameras.{cname}")
+        if c is None:
+            raise t.err(f"cameras.{cname}", ct, "needs at least a position or a target")
+        named[cname] = c
+    if named:
+        extra_cam["cameras"] = named
     scale = t.num(doc, "scale", "")
     if scale is not None:
         if not (scale > 0 and np.isfinite(scale)):

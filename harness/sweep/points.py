@@ -13,7 +13,8 @@ def scene_spec(p: dict):
     return SceneSpec(scene=p["scene"], decals=p["decals"], decal_size=p["decal_size"],
                      rotation_deg=p["rotation_deg"], layers=p["layers"], lights=p["lights"],
                      light_height=p["light_height"], light_intensity=p["light_intensity"],
-                     width=w, height=h, seed=p["seed"], placement=p.get("placement", "auto"))
+                     width=w, height=h, seed=p["seed"], placement=p.get("placement", "auto"),
+                     camera=p.get("camera", ""))
 
 
 def brute_force_work(p: dict, decal_technique: str, light_technique: str) -> float:

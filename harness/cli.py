@@ -91,12 +91,28 @@ def cmd_doctor(a) -> int:
     return 0
 
 
+def _check_image_suffix(path, flag: str) -> None:
+    """The image writers (Pillow for -o, matplotlib for the maps) know the file's extension."""
+    from PIL import Image
+    suffix = Path(path).suffix.lower()
+    known = {e for e, fmt in Image.registered_extensions().items() if fmt in Image.SAVE}
+    if flag != "-o":
+        import matplotlib
+        matplotlib.use("Agg")
+        from matplotlib.backend_bases import FigureCanvasBase
+        known = {"." + e for e in FigureCanvasBase.get_supported_filetypes()}
+    if suffix not in known:
+        raise ValueError(f"{flag} {path}: unknown image file extension {suffix or '(none)'!r}; "
+                         f"use e.g. .png ({', '.join(sorted(known)[:8])}, ...)")
+
+
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
     from harness.run import build_scene, check_output_path, parse_params, render
     for flag, path in (("-o", a.output), ("--heatmap", a.heatmap), ("--error-map", a.error_map)):
         if path:  # before the work: an unwritable output fails now, not after the rendering
             check_output_path(path, flag)
+            _check_image_suffix(path, flag)
     with gpu.Context(device=a.device) as ctx:
         t0 = time.perf_counter()
         scene = build_scene(_spec(a), ctx)

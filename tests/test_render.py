@@ -151,3 +151,10 @@ def test_cli_render_error_maps(tmp_path, capsys):
                 "--error-map", str(emap)]) == 0
     assert emap.exists() and (tmp_path / "err-flip.png").exists()
     assert "FLIP" in capsys.readouterr().out
+
+
+def test_an_unknown_image_extension_fails_before_rendering(tmp_path, capsys):
+    assert cli(["render", "--decals", "5", "--resolution", "32x18", "-o", str(tmp_path / "afile")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown image file extension" in err and "\n" not in err
+    assert not (tmp_path / "afile").exists()

@@ -79,7 +79,7 @@ def paper_specs(quick: bool = False, resolution: str | None = None, frames: int 
             d["protocol"]["frames"] = frames
         if rounds is not None:
             d["protocol"]["rounds"] = rounds
-        specs[exp] = sweep.parse_spec(d, f"{path}[{exp}]")
+        specs[exp] = sweep.parse_spec(d, f"harness/specs/{path.name}[{exp}]")  # no machine path in run.json
     return specs, missing
 
 

@@ -255,13 +255,17 @@ def load_spec(path: str | os.PathLike) -> Spec:
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"{p}: not valid TOML: {exc}") from None
     sections = [k for k, v in data.items() if isinstance(v, dict) and "axes" in v]
+    # The source as the user would name it: a spec shipped with the suite by its repository path,
+    # so run.json holds no machine's path.
+    shipped = SPECS_DIR in p.resolve().parents
+    src = f"harness/specs/{p.name}" if shipped else str(p)
     if section is not None:
         if section not in sections:
             raise SweepError(f"{p}: no sweep section {section!r}; sections: {', '.join(sections) or 'none'}")
-        return parse_spec(data[section], f"{p}#{section}")
+        return parse_spec(data[section], f"{src}#{section}")
     if sections and not ({"axes", "fixed", "protocol"} & set(data)):
         raise SweepError(f"{p} holds several sweeps ({', '.join(sections)}): name one as "
                          f"{p.stem}#{sections[0]} (or run `decalbench paper` for the paper specs)")
-    return parse_spec(data, str(p))
+    return parse_spec(data, src)
 
 

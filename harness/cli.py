@@ -108,7 +108,8 @@ def _check_image_suffix(path, flag: str) -> None:
 
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
-    from harness.run import build_scene, check_output_path, parse_params, render
+    from harness.measure import render
+    from harness.run import build_scene, check_output_path, parse_params
     for flag, path in (("-o", a.output), ("--heatmap", a.heatmap), ("--error-map", a.error_map)):
         if path:  # before the work: an unwritable output fails now, not after the rendering
             check_output_path(path, flag)
@@ -167,7 +168,7 @@ def _write_error_maps(ctx, scene, res, a):
     """The error against brute force in the same mode: |difference| and FLIP maps as PNGs."""
     import numpy as np
     from harness.metrics import flip_error, image_error, save_heatmap, tonemap
-    from harness.run import render
+    from harness.measure import render
     ref = render(ctx, scene, frames=1, decals="brute-force", lights="brute-force", blend=a.blend,
                  falloff=a.falloff, tau=a.tau, shading="deferred", reflections=a.reflections,
                  reflection_roughness=a.reflection_roughness, reflection_bounces=a.reflection_bounces)

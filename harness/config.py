@@ -72,11 +72,13 @@ def one_of(choices):
 
 
 def resolution_check(v):
+    from harness.run import parse_resolution  # the one parser (render and sweeps alike)
+    from harness.scene import SceneError
     try:
-        w, h = (int(x) for x in v.lower().split("x"))
-    except ValueError:
+        parse_resolution(v)
+    except SceneError:
         return "expected WIDTHxHEIGHT, e.g. 320x180 (each 1..16384)"
-    return None if 1 <= w <= 16384 and 1 <= h <= 16384 else "expected WIDTHxHEIGHT, e.g. 320x180 (each 1..16384)"
+    return None
 
 
 def technique_check(kind):

@@ -123,14 +123,15 @@ def _is_reference(cfg: dict, ref: dict) -> bool:
 
 def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = True,
              max_reference_work: float = float("inf"), flip: bool = False,
-             result: RenderResult | None = None, focus: str | None = None) -> dict:
+             result: RenderResult | None = None, focus: str | None = None, counters: bool = True) -> dict:
     """Untimed: the configuration's work counters and its image error against the references.
     `result`: an untimed render with counters that was already made (else one is made here).
-    Returns counters, rmse/max_abs/psnr/bad_pixels (same mode), *_vs_exact, and with
+    Returns counters (unless `counters` is False), visible work per item, rmse/max_abs/psnr/bad_pixels (same mode), *_vs_exact, and with
     reflections the error on reflective and primary pixels; `note` when the reference was skipped."""
     res = result or render(ctx, scene, frames=1, warmup=0, **dict(cfg, counters=True))
-    rec: dict = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
-    rec.update(visible_work(scene, rec))
+    counted = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
+    rec: dict = dict(counted) if counters else {}
+    rec.update(visible_work(scene, counted))
     if not error:
         return rec
     same, exact = reference_configs(cfg, focus)

@@ -102,17 +102,12 @@ def visibility_test(view: View, camera):
     # depth per pixel), while an occluder covers the neighbourhood of what it hides.
     pad = np.pad(dist, 1, mode="edge")
     vis_dist = np.max([pad[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)], axis=0)
-    vp = camera.projection() @ camera.view_matrix()
     pixel_angle = 2.0 * math.tan(math.radians(camera.fov_y_deg) / 2) / h
+    cam = camera.with_resolution(w, h)
 
     def visible(points: np.ndarray) -> np.ndarray:
         p = np.asarray(points, np.float64)
-        clip = np.c_[p, np.ones(len(p))] @ vp.T
-        wc = clip[:, 3]
-        ok = wc > 0
-        x = np.floor((clip[:, 0] / np.where(ok, wc, 1) * 0.5 + 0.5) * w).astype(np.int64)
-        y = np.floor((clip[:, 1] / np.where(ok, wc, 1) * 0.5 + 0.5) * h).astype(np.int64)
-        ok &= (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        x, y, ok = cam.to_pixels(p)
         d = np.linalg.norm(p - camera.position, axis=1)
         surface = np.full(len(p), -np.inf)
         surface[ok] = vis_dist[y[ok], x[ok]]
@@ -149,7 +144,7 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
     from harness.scene import Lights, scatter_decals, with_decals, with_lights
     cam = scene.camera
     w, h = CALIBRATION_WIDTH, max(1, round(CALIBRATION_WIDTH / cam.aspect))
-    small = with_lights(replace(scene, camera=replace(cam, width=w, height=h)), Lights.empty())
+    small = with_lights(replace(scene, camera=cam.with_resolution(w, h)), Lights.empty())
     view = View.render(ctx, small)
     vis = visibility_test(view, small.camera)
     sampler = view.pixel_sampler(small.camera) if mode == "pixels" else None
@@ -192,11 +187,11 @@ def choose_viewpoint(ctx, scene):
                 candidates.append(replace(cam0, position=pos, target=tgt))
     best, best_score = cam0, -1.0
     for cam in candidates:
-        small = replace(scene, camera=replace(cam, width=w, height=h))
+        small = replace(scene, camera=cam.with_resolution(w, h))
         v = View.render(ctx, small)
         d = v.distances
         depth_range = float(np.subtract(*np.percentile(d, [90, 10]))) if d.size else 0.0
         score = v.covered_fraction * depth_range
         if score > best_score:
             best, best_score = cam, score
-    return replace(best, width=cam0.width, height=cam0.height), best_score
+    return best.with_resolution(cam0.width, cam0.height), best_score

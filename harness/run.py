@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from harness import gpu
-from harness.measure import Protocol, References, RenderResult, evaluate, render  # noqa: F401 (re-exported)
+from harness.measure import Protocol, References, evaluate, render
 from techniques.constants import PAPER_TAU
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory

@@ -8,7 +8,8 @@ import sys
 
 import techniques
 from harness import gpu
-from harness.run import SceneSpec, build_scene, render
+from harness.measure import render
+from harness.run import SceneSpec, build_scene
 from techniques.base import BLEND_MODES, FALLOFFS, TechniqueError
 
 

@@ -31,10 +31,7 @@ def _overlapping_fraction(ctx, scene) -> float:
     (checked on the CPU against the G-buffer, independently of the placement's own test)."""
     view = View.render(ctx, scene)
     cam, d = scene.camera, scene.decals
-    vp = cam.projection() @ cam.view_matrix()
-    clip = np.c_[d.center, np.ones(len(d))] @ vp.T
-    x = np.floor((clip[:, 0] / clip[:, 3] * 0.5 + 0.5) * W).astype(int)
-    y = np.floor((clip[:, 1] / clip[:, 3] * 0.5 + 0.5) * H).astype(int)
+    x, y, _ = cam.to_pixels(d.center)
     hit = np.zeros(len(d), bool)
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):

@@ -14,25 +14,13 @@ import pytest
 
 from harness import sweep
 from harness.sweep.shards import package_env
+from test_shards import TIMING, TINY_TOML
 
 pytestmark = pytest.mark.skipif(os.environ.get("DECALBENCH_SLURM") != "1",
                                 reason="a real Slurm: DECALBENCH_SLURM=1 (make test-slurm)")
 
-SPEC = """name = "slurm-tiny"
-[protocol]
-warmup = 1
-frames = 2
-rounds = 2
-[fixed]
-resolution = "32x18"
-lights = 0
-light_technique = "none"
-[axes]
-decals = [3, 12]
-decal_technique = ["brute-force", "none", "deferred-decals"]
-"""
-TIMING = {"median", "p5", "p95", "mean", "std", "build_s", "metrics_s", "warmup_frames_max", "warmup_rounds",
-          "warmup_unconverged"}
+# The same tiny sweep as the shard tests, and the same columns that differ between two runs.
+SPEC = TINY_TOML
 WAIT_S = 300
 
 

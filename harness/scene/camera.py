@@ -90,6 +90,19 @@ class Camera:
             y = f * v[:, 1] / z
         return (z > self.near) & (z < self.far) & (np.abs(x) <= 1.0) & (np.abs(y) <= 1.0)
 
+    def to_pixels(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, ok): the pixel column and row of each point at the camera's resolution, and
+        whether it is in front of the camera and inside the image."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        clip = np.c_[p, np.ones(len(p))] @ (self.projection() @ self.view_matrix()).T
+        w = clip[:, 3]
+        ok = w > 0
+        safe = np.where(ok, w, 1.0)
+        x = np.floor((clip[:, 0] / safe * 0.5 + 0.5) * self.width).astype(np.int64)
+        y = np.floor((clip[:, 1] / safe * 0.5 + 0.5) * self.height).astype(np.int64)
+        ok &= (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
+        return x, y, ok
+
     def with_resolution(self, w: int, h: int) -> "Camera":
         return dataclasses.replace(self, width=int(w), height=int(h))
 

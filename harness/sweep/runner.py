@@ -40,7 +40,7 @@ def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs, scene_key) 
     """Untimed: work counters and image error against the brute-force references."""
     from harness.measure import evaluate
     return evaluate(ctx, scene, _frame_config(p, counters=True), refs, scene_key, error=protocol["error"],
-                    max_reference_work=protocol["max_reference_work"])
+                    max_reference_work=protocol["max_reference_work"], counters=protocol["counters"])
 
 
 def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None = None, progress: bool = True,
@@ -180,8 +180,6 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     if state.info.get(pid, {}).get("status") != "ok":
         t0 = time.perf_counter()
         rec = measure_point_metrics(ctx, scene, p, proto, refs, key) if proto["counters"] or proto["error"] else {}
-        if not proto["counters"]:
-            rec = {k: v for k, v in rec.items() if not isinstance(v, int) or k == "bad_pixels"}
         from harness.measure import visible_work_warnings
         warn = visible_work_warnings(scene, rec)
         if warn:

@@ -11,8 +11,8 @@ venv and the shared SPIR-V cache). Rounds are interleaved point by point in alte
       technique overflow counters) must be identical to the baseline's, measured in this run;
   (b) time: per point the paired ratio candidate / baseline of the per-round median frame
       times (frame/total); its median over rounds and a bootstrap confidence interval. A point
-      fails only when the whole interval lies above TIME_TOLERANCE (and the slowdown is more
-      than TIME_SLACK_MS); docs/regress.md has the measured noise behind these numbers;
+      fails only when the whole interval lies above TIME_TOLERANCE (and the slowdown at the
+      interval's low end is more than TIME_SLACK_MS); docs/regress.md has the measured noise;
   (c) image error against each tree's brute-force reference (rmse, max_abs, rmse_vs_exact)
       may not grow.
 Nothing here is keyed by device: both sides run on whatever machine CI gets.
@@ -209,7 +209,10 @@ def compare(run: dict, tol: float = TIME_TOLERANCE, deterministic: bool = True) 
         loose = not deterministic and _overflowed(bp["counters"])
         pr = paired_ratio(run["baseline"]["rounds"][key], run["candidate"]["rounds"][key])
         verdict, fail = "ok", False
-        if pr["lo"] > tol and pr["cand_ms"] - pr["base_ms"] > TIME_SLACK_MS:
+        # The slack in the same paired terms as the interval: the smallest slowdown the interval
+        # admits, in ms of the baseline's frame (the two sides' own medians can come from rounds
+        # under different load and even disagree in sign with the paired ratio).
+        if pr["lo"] > tol and pr["base_ms"] * (pr["lo"] - 1.0) > TIME_SLACK_MS:
             verdict, fail = f"SLOWER (interval above x{tol:g})", True
         elif pr["hi"] < 1 / tol:
             verdict = f"faster (interval below x{1 / tol:.3g})"

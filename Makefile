@@ -1,5 +1,7 @@
 # The two commands of the README. Both install what is missing first (idempotent).
 PY := .venv/bin/python
+# The Slurm cluster of test-slurm needs root: sudo where the caller is not.
+SUDO := $(shell [ "$$(id -u)" -eq 0 ] || echo sudo)
 .PHONY: setup bench test test-slurm regress clean-cache
 
 setup:
@@ -18,8 +20,8 @@ test: setup
 # decalbench slurm against a real Slurm: a one-node cluster on this host (root; installs
 # slurm-wlm and munge where missing), then the tests that submit to it.
 test-slurm: setup
-	bash scripts/slurm_local.sh
-	DECALBENCH_SLURM=1 $(PY) -m pytest -q tests/test_slurm.py
+	$(SUDO) bash scripts/slurm_local.sh
+	DECALBENCH_SLURM=1 $(PY) -m pytest -q tests/test_slurm.py; rc=$$?; $(SUDO) bash scripts/slurm_local.sh stop; exit $$rc
 
 # The performance regression gate: this checkout A/B against the baseline commit (docs/regress.md).
 regress: setup

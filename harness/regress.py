@@ -9,10 +9,11 @@ venv and the shared SPIR-V cache). Rounds are interleaved point by point in alte
 
   (a) counters (candidates, true overlaps, false positives, fragment and compute invocations,
       technique overflow counters) must be identical to the baseline's, measured in this run;
-  (b) time: per point the paired ratio candidate / baseline of the per-round median frame
-      times (frame/total); its median over rounds and a bootstrap confidence interval. A point
-      fails only when the whole interval lies above TIME_TOLERANCE (and the slowdown at the
-      interval's low end is more than TIME_SLACK_MS); docs/regress.md has the measured noise;
+  (b) time: per point the ratio candidate / baseline of the fastest frame (frame/total) over
+      all rounds, with a bootstrap confidence interval over the rounds. A point fails only when
+      the whole interval lies above TIME_TOLERANCE (and the slowdown at the interval's low end
+      is more than TIME_SLACK_MS); an interval that still holds the tolerance gets more rounds
+      first; docs/regress.md has the measured noise;
   (c) image error against each tree's brute-force reference (rmse, max_abs, rmse_vs_exact)
       may not grow.
 Nothing here is keyed by device: both sides run on whatever machine CI gets.
@@ -42,12 +43,17 @@ BASELINE_FILE = ROOT / "results" / "baselines" / "regress.json"
 TREES = ROOT / "out" / "regress" / "trees"
 
 # A point fails when the lower end of its ratio's confidence interval exceeds this
-# (docs/regress.md: unchanged-tree intervals stayed within x0.93-x1.07; a x1.3 slowdown is caught).
+# (docs/regress.md: unchanged points' ratios stay within about x0.9-x1.1, a x1.3 slowdown is caught
+# under two CPU hogs on two cores).
 TIME_TOLERANCE = 1.10
 CONFIDENCE = 0.95
 BOOTSTRAP = 2000
-# ... and the median slowdown is more than this (ms): per-frame jitter on sub-millisecond frames.
+# ... and the slowdown at the interval's low end is more than this (ms): jitter on sub-millisecond frames.
 TIME_SLACK_MS = 0.05
+# An interval that still holds the tolerance has decided nothing (a noisy machine widens it): such
+# points get more rounds, the matrix's rounds at a time, until it no longer does or they have this
+# many times the matrix's rounds.
+MAX_ROUNDS_FACTOR = 8
 # Image error may grow by this much (absolute, on tone-mapped values) plus ERROR_REL x baseline.
 ERROR_EPS = 1e-6
 ERROR_REL = 1e-3
@@ -171,20 +177,42 @@ def time_rounds(sides: dict[str, Side], out: dict, keys: list[str], m: dict, rou
                 out[name]["rounds"].setdefault(key, []).append(r["frame_ms"])
 
 
+def settle(sides: dict[str, Side], run: dict, keys: list[str], m: dict, tol: float, log=print):
+    """More rounds for the points whose interval still holds the tolerance (added to theirs), until
+    none does or each has MAX_ROUNDS_FACTOR x m["rounds"]: the sequential part of the gate, which
+    lets a slowdown fail on a noisy machine where a fixed count of rounds would leave it open."""
+    limit = MAX_ROUNDS_FACTOR * m["rounds"]
+    while True:
+        open_ = [k for k in keys if len(run["candidate"]["rounds"][k]) < limit
+                 and undecided(time_ratio(run["baseline"]["rounds"][k], run["candidate"]["rounds"][k]), tol)]
+        if not open_:
+            return
+        log(f"  {len(open_)} interval(s) still hold x{tol:g}: {m['rounds']} more rounds for them")
+        time_rounds(sides, run, open_, m, m["rounds"])
+
+
 # -- statistics -------------------------------------------------------------------------------------------
-def paired_ratio(base_rounds: list[list[float]], cand_rounds: list[list[float]], seed: int = 0) -> dict:
-    """Median over rounds of candidate/baseline per-round medians, with a bootstrap interval."""
-    b = np.array([np.median(r) for r in base_rounds])
-    c = np.array([np.median(r) for r in cand_rounds])
-    ratios = c / np.maximum(b, 1e-9)
+def time_ratio(base_rounds: list[list[float]], cand_rounds: list[list[float]], seed: int = 0) -> dict:
+    """Candidate / baseline of the fastest frame over all rounds, with a bootstrap interval
+    (the rounds resampled, the same rounds for both sides). Other load only ever adds time to a
+    frame, so the minimum is the estimate it disturbs least (Chen & Revels, "Robust benchmarking
+    in noisy environments", 2016); docs/regress.md has the measured comparison with medians."""
+    b = np.array([min(r) for r in base_rounds])
+    c = np.array([min(r) for r in cand_rounds])
     rng = np.random.default_rng(seed)
-    boot = np.median(ratios[rng.integers(0, len(ratios), (BOOTSTRAP, len(ratios)))], axis=1)
+    idx = rng.integers(0, len(b), (BOOTSTRAP, len(b)))
+    boot = c[idx].min(axis=1) / np.maximum(b[idx].min(axis=1), 1e-9)
     lo, hi = np.quantile(boot, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
-    return {"ratio": float(np.median(ratios)), "lo": float(lo), "hi": float(hi),
-            "base_ms": float(np.median(b)), "cand_ms": float(np.median(c))}
+    ratio = float(c.min() / max(b.min(), 1e-9))
+    return {"ratio": ratio, "lo": float(min(lo, ratio)), "hi": float(max(hi, ratio)),
+            "base_ms": float(b.min()), "cand_ms": float(c.min())}
 
 
-# -- comparing ------------------------------------------------------------------------------------------------
+def undecided(pr: dict, tol: float) -> bool:
+    """The interval holds the tolerance, and its high end is a slowdown larger than the slack."""
+    return pr["lo"] <= tol < pr["hi"] and pr["base_ms"] * (pr["hi"] - 1.0) > TIME_SLACK_MS
+
+
 def _overflowed(counters: dict) -> bool:
     return any(k.endswith("_dropped") and v > 0 for k, v in counters.items())
 
@@ -207,15 +235,16 @@ def compare(run: dict, tol: float = TIME_TOLERANCE, deterministic: bool = True) 
             continue
         bp, cp = base[key], cand[key]
         loose = not deterministic and _overflowed(bp["counters"])
-        pr = paired_ratio(run["baseline"]["rounds"][key], run["candidate"]["rounds"][key])
+        pr = time_ratio(run["baseline"]["rounds"][key], run["candidate"]["rounds"][key])
         verdict, fail = "ok", False
-        # The slack in the same paired terms as the interval: the smallest slowdown the interval
-        # admits, in ms of the baseline's frame (the two sides' own medians can come from rounds
-        # under different load and even disagree in sign with the paired ratio).
+        # The slack in the interval's own terms: the smallest slowdown it admits, in ms of the
+        # baseline's fastest frame.
         if pr["lo"] > tol and pr["base_ms"] * (pr["lo"] - 1.0) > TIME_SLACK_MS:
             verdict, fail = f"SLOWER (interval above x{tol:g})", True
         elif pr["hi"] < 1 / tol:
             verdict = f"faster (interval below x{1 / tol:.3g})"
+        elif undecided(pr, tol):
+            verdict = f"ok (undecided after {len(run['candidate']['rounds'][key])} rounds)"
         if key in run.get("confirmed", ()):
             verdict += " [confirmed]" if fail else " [not confirmed on re-measure]"
         row(f"{key} :: time", "time", pr["base_ms"], pr["cand_ms"],
@@ -329,7 +358,7 @@ def benchmark_json(run: dict, matrix: str, m: dict, baseline_commit: str | None)
         extra = {"counters": cand["setup"]["points"][key]["counters"],
                  "errors": cand["setup"]["points"][key]["errors"], "baseline_commit": baseline_commit}
         if "baseline" in run and key in run["baseline"]["rounds"]:
-            extra.update(paired_ratio(run["baseline"]["rounds"][key], rounds))
+            extra.update(time_ratio(run["baseline"]["rounds"][key], rounds))
         name = f"regress[{key}]"
         benches.append({"group": f"regress-{matrix}", "name": name, "fullname": f"harness/regress.py::{name}",
                         "params": None, "param": key, "options": options, "extra_info": extra, "stats": stats})
@@ -358,6 +387,7 @@ def _run(base_commit: str, cand_tree: Path, m: dict, params: dict, device, tol: 
         sides["baseline"] = Side("baseline", tree_of(base_commit))
         sides["candidate"] = Side("candidate", cand_tree)
         run = measure(sides, m, params, device, log)
+        settle(sides, run, list(run["candidate"]["rounds"]), m, tol, log)
         slow = [r["metric"].split(" :: ")[0] for r in compare(run, tol) if r["fail"] and r["kind"] == "time"]
         if slow:
             log(f"  {len(slow)} time(s) over tolerance: measuring them again with {2 * m['rounds']} rounds")
@@ -365,6 +395,7 @@ def _run(base_commit: str, cand_tree: Path, m: dict, params: dict, device, tol: 
                 for key in slow:
                     side["rounds"].pop(key)
             time_rounds(sides, run, slow, m, 2 * m["rounds"])
+            settle(sides, run, slow, m, tol, log)
             run["confirmed"] = slow
         return run
     finally:

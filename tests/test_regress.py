@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from harness import regress
@@ -144,9 +145,56 @@ def test_unreachable_baseline_falls_back_to_the_self_check(repo):
     assert "not in this clone" in out and f"{RQ} :: decal_overlaps vs brute force" in out
 
 
-def test_paired_ratio_interval():
+def test_time_ratio_interval():
     base = [[10.0, 10.1, 9.9]] * 10
-    same = regress.paired_ratio(base, base)
+    same = regress.time_ratio(base, base)
     assert same["ratio"] == 1.0 and same["lo"] == same["hi"] == 1.0
-    slower = regress.paired_ratio(base, [[13.0 + 0.1 * (i % 3)] * 3 for i in range(10)])
-    assert 1.29 < slower["lo"] <= slower["ratio"] <= slower["hi"] < 1.33
+    slower = regress.time_ratio(base, [[13.0 + 0.1 * (i % 3)] * 3 for i in range(10)])
+    assert slower["ratio"] == pytest.approx(13.0 / 9.9)
+    assert 1.30 < slower["lo"] <= slower["ratio"] <= slower["hi"] < 1.34
+
+
+def test_time_ratio_ignores_load_on_some_rounds():
+    # other load on a third of one side's rounds (frames x2-3) leaves the fastest frames alone
+    base = [[10.0, 10.1, 9.9]] * 12
+    loaded = [[25.0, 30.0, 21.0] if i % 3 == 0 else r for i, r in enumerate(base)]
+    r = regress.time_ratio(base, loaded)
+    assert r["ratio"] == 1.0 and r["hi"] < regress.TIME_TOLERANCE
+
+
+class _FakeSide:
+    """A worker whose frames come from a function of (key, how many times it was asked)."""
+    def __init__(self, frames):
+        self.frames, self.asked = frames, {}
+
+    def ask(self, cmd, key, warmup, frames):
+        n = self.asked[key] = self.asked.get(key, 0) + 1
+        return {"frame_ms": self.frames(key, n)}
+
+
+def test_settle_adds_rounds_only_where_the_interval_holds_the_tolerance():
+    rng = np.random.default_rng(1)
+    m = {"rounds": 10, "frames": 3, "warmup": 1}
+    # "open": a x1.3 slowdown under heavy noise (an undisturbed frame only now and then);
+    # "clear": unchanged, on a quiet machine
+    def frames(slow):
+        def f(key, n):
+            if key == "clear":
+                return list(10.0 * (1 + rng.uniform(0, 0.02, 3)))
+            quiet = rng.random(3) < 0.1
+            return list(10.0 * (1.3 if slow else 1.0)
+                        * (1 + np.where(quiet, rng.uniform(0, 0.03, 3), rng.uniform(0.2, 1.2, 3))))
+        return f
+    sides = {"baseline": _FakeSide(frames(False)), "candidate": _FakeSide(frames(True))}
+    run = {name: {"rounds": {}} for name in sides}
+    regress.time_rounds(sides, run, ["open", "clear"], m, m["rounds"])
+    first = regress.time_ratio(run["baseline"]["rounds"]["open"], run["candidate"]["rounds"]["open"])
+    assert regress.undecided(first, regress.TIME_TOLERANCE)
+    clear = regress.time_ratio(run["baseline"]["rounds"]["clear"], run["candidate"]["rounds"]["clear"])
+    assert not regress.undecided(clear, regress.TIME_TOLERANCE)
+    regress.settle(sides, run, ["open", "clear"], m, regress.TIME_TOLERANCE, log=lambda *a: None)
+    assert len(run["candidate"]["rounds"]["clear"]) == 10
+    n_open = len(run["candidate"]["rounds"]["open"])
+    assert 10 < n_open <= regress.MAX_ROUNDS_FACTOR * 10
+    r = regress.time_ratio(run["baseline"]["rounds"]["open"], run["candidate"]["rounds"]["open"])
+    assert r["lo"] > regress.TIME_TOLERANCE or n_open == regress.MAX_ROUNDS_FACTOR * 10

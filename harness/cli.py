@@ -14,7 +14,8 @@ from harness.scene import SceneError
 
 
 SCENE_KNOBS = ("scene", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
-               "light_height", "tau", "falloff", "resolution", "placement", "camera", "seed")
+               "light_height", "tau", "falloff", "resolution", "placement", "camera", "seed",
+               "moving", "spawn_per_frame", "travel")
 
 
 class _Checked(argparse.Action):
@@ -56,7 +57,7 @@ def _spec(a):
     return SceneSpec(scene=a.scene, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation_deg,
                      layers=a.layers, lights=a.lights, light_height=a.light_height,
                      light_intensity=a.light_intensity, width=w, height=h, seed=a.seed, placement=a.placement,
-                     camera=a.camera)
+                     camera=a.camera, moving=a.moving, spawn_per_frame=a.spawn_per_frame, travel=a.travel)
 
 
 def cmd_doctor(a) -> int:
@@ -145,6 +146,8 @@ def cmd_render(a) -> int:
               f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
               f"(built in {t_scene * 1e3:.0f} ms; scale {scene.scale:.3g}; camera at "
               f"{np.array2string(scene.camera.position, precision=2)})")
+        if scene.motion is not None:
+            print(f"{scene.motion.describe()}; the image is frame {res.frame}")
         print(f"decals: {a.decal_technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "
               f"shading path {a.shading}{', reflections' if a.reflections else ''}")
         print(f"GPU time per pass, median of {a.frames} frames:")

@@ -153,6 +153,10 @@ KNOBS: tuple[Knob, ...] = (
     Knob("camera", as_str, "", "viewpoint: a name of the scene's [cameras.NAME], or px,py,pz:tx,ty,tz[:fov_deg] "
          "(empty: the scene's own camera)"),
     Knob("seed", as_int, 0, "seed of the placement", at_least(0)),  # numpy seeds are non-negative
+    Knob("moving", as_float, 0.0, "fraction of the decals and lights that move every frame (a moving scene)",
+         in_range(0.0, 1.0)),
+    Knob("spawn_per_frame", as_int, 0, "decals re-placed every frame, oldest first (a moving scene)", at_least(0)),
+    Knob("travel", as_float, 1.0, "radius of a moving item's circle, in the item's half sizes", at_least(0)),
     Knob("depth_format", as_str, _frame_default("depth_format"), "depth buffer: " + " | ".join(DEPTH_FORMATS),
          one_of(DEPTH_FORMATS)),
     Knob("shading", as_str, _frame_default("shading"), "shading path: " + " | ".join(SHADING_PATHS),
@@ -160,7 +164,7 @@ KNOBS: tuple[Knob, ...] = (
 )
 KNOB = {k.name: k for k in KNOBS}
 WORKLOAD = ("scene", "resolution", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
-            "light_height", "seed")
+            "light_height", "seed", "moving", "spawn_per_frame", "travel")
 # What names a configuration (technique + mode) rather than a workload.
 CONFIG_KEYS = ("decal_technique", "blend", "light_technique", "falloff")
 

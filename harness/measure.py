@@ -31,6 +31,7 @@ class RenderResult:
     counter_image: np.ndarray | None = None
     config: dict = field(default_factory=dict)
     reflective_mask: np.ndarray | None = None  # pixels that traced a reflection ray
+    frame: int = 1                   # the frame index of `image` (moving scenes: which frame it shows)
 
 
 @dataclass(frozen=True)
@@ -66,17 +67,21 @@ def time_frames(renderer, protocol: Protocol) -> tuple[list[dict], int, bool]:
     return first + (r.render(n - 1) if n > 1 else []), n_warm, converged
 
 
-def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | None = None, **cfg) -> RenderResult:
-    """Render `scene` with FrameConfig(**cfg): median pass times, counters, the last image."""
+def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | None = None, first_frame: int = 1,
+           **cfg) -> RenderResult:
+    """Render `scene` with FrameConfig(**cfg) from frame `first_frame` on (warm-up included):
+    median pass times, counters, the last image."""
     from techniques.frame import FrameConfig, Renderer
     config = FrameConfig(**cfg)
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
     with Renderer(ctx, scene, config) as r:
+        r.seek(first_frame)
         samples, _, _ = time_frames(r, protocol)
         times = {k: float(np.median([s[k] for s in samples])) for k in samples[0]}
         return RenderResult(r.image(), times, samples, r.counter_totals(),
                             r.counter_image() if config.counters else None, config=cfg,
-                            reflective_mask=r.reflective_mask() if config.reflections else None)
+                            reflective_mask=r.reflective_mask() if config.reflections else None,
+                            frame=r.frame_index)
 
 
 def reference_configs(cfg: dict, focus: str | None = None) -> tuple[dict, dict]:
@@ -127,8 +132,13 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     """Untimed: the configuration's work counters and its image error against the references.
     `result`: an untimed render with counters that was already made (else one is made here).
     Returns counters (unless `counters` is False), visible work per item, rmse/max_abs/psnr/bad_pixels (same mode), *_vs_exact, and with
-    reflections the error on reflective and primary pixels; `note` when the reference was skipped."""
-    res = result or render(ctx, scene, frames=1, warmup=0, **dict(cfg, counters=True))
+    reflections the error on reflective and primary pixels; `note` when the reference was skipped.
+    A moving scene is evaluated on a moving frame (motion.EVAL_FRAME unless `result` shows
+    another), against references rendered from that frame as a static scene."""
+    from harness.scene.motion import EVAL_FRAME, scene_at
+    moving = scene.motion is not None
+    res = result or render(ctx, scene, frames=1, warmup=0, first_frame=EVAL_FRAME if moving else 1,
+                           **dict(cfg, counters=True))
     counted = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
     rec: dict = dict(counted) if counters else {}
     rec.update(visible_work(scene, counted))
@@ -141,10 +151,15 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     if work > max_reference_work:
         rec["note"] = (f"reference skipped: {work:.3g} pixel x items > max_reference_work {max_reference_work:.3g}")
         return rec
-    ref = res if _is_reference(cfg, same) else refs.get(scene, scene_key, same)
+    if moving:  # the frame as a static scene: also checks the moving frame's own updates
+        ref_scene, ref_key = scene_at(scene, res.frame), (scene_key, res.frame)
+        rec["frame"] = res.frame
+    else:
+        ref_scene, ref_key = scene, scene_key
+    ref = res if not moving and _is_reference(cfg, same) else refs.get(ref_scene, ref_key, same)
     e = image_error(res.image, ref.image)
     rec.update({k: e[k] for k in ERROR_KEYS})
-    ex = res if _is_reference(cfg, exact) else refs.get(scene, scene_key, exact)
+    ex = res if not moving and _is_reference(cfg, exact) else refs.get(ref_scene, ref_key, exact)
     e = image_error(res.image, ex.image)
     rec.update({"rmse_vs_exact": e["rmse"], "max_abs_vs_exact": e["max_abs"], "psnr_vs_exact": e["psnr"]})
     if flip:

@@ -14,6 +14,7 @@ from harness.measure import Protocol, References, evaluate, render
 from techniques.constants import PAPER_TAU
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
+from harness.scene.motion import check_motion, with_motion
 
 
 @dataclass
@@ -32,6 +33,9 @@ class SceneSpec:
     seed: int = 0
     placement: str = "auto"  # "area" | "pixels" | "auto" (harness.placement)
     camera: str = ""         # "" (the scene's), a name of its [cameras.NAME], or "px,py,pz:tx,ty,tz[:fov]"
+    moving: float = 0.0      # fraction of the decals and lights that move each frame (harness.scene.motion)
+    spawn_per_frame: int = 0  # decals re-placed each frame
+    travel: float = 1.0      # radius of a moving item's circle, in its half sizes
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -199,14 +203,21 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
             from harness.placement import calibrated_scale
             scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible), mode)
     scene = dataclasses.replace(scene, scale=scale)
+    check_motion(spec.moving, spec.spawn_per_frame, spec.travel, label)
+
+    def decals(seed):
+        return scatter_decals(scene, spec.decals, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
+                              layers=spec.layers, seed=seed, visible=visible, sampler=sampler)
     if spec.decals:
-        scene = with_decals(scene, scatter_decals(scene, spec.decals, size=spec.decal_size * scale,
-                                                  rotation_deg=spec.rotation_deg, layers=spec.layers, seed=spec.seed,
-                                                  visible=visible, sampler=sampler))
+        scene = with_decals(scene, decals(spec.seed))
     if spec.lights:
         scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height * scale,
                                                   intensity=spec.light_intensity * scale * scale, seed=spec.seed,
                                                   visible=visible, sampler=sampler))
+    if spec.moving or spec.spawn_per_frame:
+        # re-placed decals take the placements of a second scatter, as visible as the first
+        pool = decals(spec.seed + 1) if spec.spawn_per_frame and spec.decals else None
+        scene = with_motion(scene, spec.moving, spec.spawn_per_frame, spec.travel, spec.seed, pool)
     return scene
 
 

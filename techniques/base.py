@@ -155,5 +155,26 @@ class Technique:
         """Counters of the technique's own (e.g. list overflows), read after a frame."""
         return {}
 
+    # -- moving scenes (techniques.dynamic) ------------------------------------------------------
+    # Which recorded form of the frame is being recorded: the renderer sets it before each
+    # recording, for every variant the technique lists (e.g. ray-query: rebuild or refit).
+    variant: int = 0
+
+    def variants(self) -> tuple[int, ...]:
+        """The variants this technique's frames use; the renderer records a frame for each."""
+        return (0,)
+
+    def frame_variant(self, frame: int) -> int:
+        """The variant frame `frame` (1, 2, ... after the set-up's frame 0) runs."""
+        return 0
+
+    def dynamic_arrays(self, scene, packed_decals: np.ndarray, packed_lights: np.ndarray) -> list:
+        """(buffer, array) pairs for one frame of a moving scene (`scene`: that frame, static),
+        which the frame's upload pass copies from the upload ring into the buffers: what the
+        technique derives on the host from the items, e.g. AABBs (same buffers and sizes every
+        frame). The packed decal and light buffers themselves are uploaded for every technique;
+        a technique that builds everything on the GPU from them needs nothing here."""
+        return []
+
     def release(self):
         pass

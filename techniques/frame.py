@@ -35,6 +35,7 @@ reflective pixels, `reflective_mask()`).
 """
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass
 
@@ -159,6 +160,11 @@ class Renderer:
                         f"ray-generation shader ({why}): use its 'ray-tracing-pipeline' flavour")
                 self.techniques[kind] = cls(self._inputs(kind, classes), params)
             self._build_pipelines()
+            self.updates = None
+            if scene.motion is not None:
+                from .dynamic import FrameUpdates
+                self.updates = FrameUpdates(self)
+            self.frame_index = 0  # the last frame rendered; 0: the set-up's (the scene as placed)
             self._record()
         except BaseException:
             self.release()
@@ -368,13 +374,31 @@ class Renderer:
 
     # -- the frame -----------------------------------------------------------------------------
     def _record(self):
-        cmd = self.cmd = self.own(self.ctx.commands())
+        """One command buffer per upload-ring slot (moving scenes) and per combination of the
+        techniques' variants (e.g. ray-query's refit and rebuild frames)."""
+        kinds = list(self.techniques)
+        from .dynamic import SLOTS
+        slots = range(SLOTS) if self.updates else [None]
+        self.cmds = {}
+        for combo in itertools.product(*(self.techniques[k].variants() for k in kinds)):
+            for k, v in zip(kinds, combo):
+                self.techniques[k].variant = v
+            for slot in slots:
+                cmd = self._record_frame(slot)
+                self.cmds[(slot, combo)] = (cmd, list(self.timestamps.labels))
+
+    def _record_frame(self, slot: int | None):
+        cmd = self.own(self.ctx.commands())
         ts = self.timestamps
         cmd.begin()
         cmd.reset_queries(ts)
         if self.statistics is not None:
             cmd.begin_statistics(self.statistics)
         cmd.timestamp(ts, "frame/begin")
+        if slot is not None:
+            self.updates.record_upload(cmd, slot)
+            cmd.barrier()
+            cmd.timestamp(ts, "frame/upload")
         if self.cfg.counters:
             cmd.fill(self.counters, 0)
         for t in self.techniques.values():
@@ -420,13 +444,41 @@ class Renderer:
         if self.statistics is not None:
             cmd.end_statistics(self.statistics)
         cmd.end()
+        return cmd
+
+    def seek(self, frame: int):
+        """The next frame rendered is `frame` (>= 1). A moving scene's frames are a closed form of
+        their index, and a refit's result depends only on the last build and the current boxes,
+        so a frame rendered after a seek is the frame rendered after all those before it."""
+        if frame < 1:
+            raise TechniqueError(f"seek({frame}): frames after set-up are numbered from 1")
+        self.frame_index = frame - 1
+
+    def _submit_next(self) -> float:
+        """The next frame: its host work (a moving scene's update), then submit and wait.
+        Returns the host's update time in ms."""
+        f = self.frame_index + 1
+        t0 = time.perf_counter()
+        slot = self.updates.prepare(f) if self.updates else None
+        cmd, self._labels = self.cmds[(slot, tuple(t.frame_variant(f) for t in self.techniques.values()))]
+        host_ms = (time.perf_counter() - t0) * 1e3
+        self.ctx.submit(cmd, wait=True)
+        self.frame_index = f
+        return host_ms
+
+    def _pass_times(self) -> dict[str, float]:
+        return pass_times(self.timestamps.read(self._labels))
 
     def render(self, frames: int = 1) -> list[dict[str, float]]:
-        """Submit the recorded frame `frames` times; returns per-frame pass times in ms."""
+        """Render the next `frames` frames; returns per-frame pass times in ms (moving scenes:
+        with host/update, the host's time to make the frame's data)."""
         out = []
         for _ in range(frames):
-            self.ctx.submit(self.cmd, wait=True)
-            out.append(pass_times(self.timestamps.read()))
+            host_ms = self._submit_next()
+            times = self._pass_times()
+            if self.updates:
+                times["host/update"] = host_ms
+            out.append(times)
         return out
 
     def render_host_overhead(self, frames: int = 100) -> dict[str, float]:
@@ -437,9 +489,9 @@ class Renderer:
             t0 = time.perf_counter()
             if t_prev is not None:
                 host_gaps.append((t0 - t_prev) * 1e3)
-            self.ctx.submit(self.cmd, wait=True)
+            self._submit_next()
             t1 = time.perf_counter()
-            gpu_ms.append(pass_times(self.timestamps.read())["frame/total"])
+            gpu_ms.append(self._pass_times()["frame/total"])
             t_prev = t1
         return {"frame_ms": float(np.median(gpu_ms)), "host_gap_ms": float(np.median(host_gaps)) if host_gaps else 0.0}
 

@@ -11,11 +11,12 @@ from harness.scene import Scene
 from .constants import D2_CLAMP
 
 
-def pack_decals(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+def pack_decals(scene: Scene, order: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Decals in blend order as the shader's Decal struct (80 bytes), camera-relative.
-    Returns (packed, order) with order[i] = original index of packed decal i."""
+    Returns (packed, order) with order[i] = original index of packed decal i. `order`: a blend
+    order already known (the frames of a moving scene keep frame 0's: layers and weights stay)."""
     d = scene.decals
-    order = d.sort_order().astype(np.int64)
+    order = d.sort_order().astype(np.int64) if order is None else order
     n = len(order)
     out = np.zeros((n, 20), dtype=np.float32)
     out[:, 0:3] = d.center[order] - scene.camera.position  # float64 subtraction, then cast

@@ -16,6 +16,15 @@ The structures are rebuilt every frame in the "build" pass (frame/decals/build,
 frame/lights/build), so their cost is measured. With zero decals or lights nothing is built per
 frame: an empty TLAS keeps the descriptor valid and the shader returns before traversing.
 
+Moving scenes (harness.scene.motion): each frame the host computes the frame's AABBs (layout
+"aabb") or instance transforms ("instances") into the upload ring (dynamic_arrays), and param
+`update` says how the structure follows: "rebuild" (a full build every frame, pass "build") or
+"refit" (an update of the last build, VK_BUILD_ACCELERATION_STRUCTURE_MODE_UPDATE_KHR on a
+structure built with ALLOW_UPDATE, pass "refit"; the one-instance TLAS over the BLAS is rebuilt
+with it), with a full rebuild every `rebuild_every` frames (0: never). Primitives keep frame 0's
+Morton order: a refit needs the same primitives in the same places, and a rebuild with it finds
+the same boxes (lavapipe's builder keeps input order, so its tree follows frame 0's order).
+
 `ordered` blending is supported through a per-pixel k-buffer (param `k`) of the k topmost true
 hits, sorted by packed index (= (layer, weight, index) order); pixels with more hits drop the
 lowest ones and are counted (stats: kbuffer_overflow_pixels, kbuffer_dropped).
@@ -46,6 +55,14 @@ def _padded(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.concatenate([lo32, hi32], axis=1).astype(np.float32)
 
 
+UPDATES = ("rebuild", "refit")
+UPDATE_PARAMS = {
+    "update": Param("rebuild", "how the structures follow a moving scene each frame: rebuild (a full build) or "
+                               "refit (an update of the last build: same tree, boxes moved)", choices=UPDATES),
+    "rebuild_every": Param(0, "with update refit: a full rebuild every K frames (0: never)", low=0, high=1 << 20)}
+VARIANT_BUILD, VARIANT_REFIT = 0, 1
+
+
 class _RayQueryBase(Technique):
     requires = ("acceleration_structure", "ray_query")
     shading_paths = ("deferred", "forward", "visibility-buffer")
@@ -55,18 +72,51 @@ class _RayQueryBase(Technique):
     def _own(self, res):
         return self.frame.own(res)
 
+    @property
+    def refits(self) -> bool:
+        return self.p["update"] == "refit"
+
+    def variants(self):
+        if not self.refits or self.n == 0:
+            return (VARIANT_BUILD,)
+        return (VARIANT_BUILD, VARIANT_REFIT) if self.p["rebuild_every"] else (VARIANT_REFIT,)
+
+    def frame_variant(self, frame):
+        if not self.refits or self.n == 0:
+            return VARIANT_BUILD
+        k = self.p["rebuild_every"]
+        return VARIANT_BUILD if k and frame % k == 0 else VARIANT_REFIT
+
+    def _update_pass(self, build, refit):
+        """The frame's structure pass: ("build", rebuild) or ("refit", refit) by the recorded variant."""
+        return [("refit", refit)] if self.variant == VARIANT_REFIT else [("build", build)]
+
     def _empty_tlas(self):
         """A valid, built, empty TLAS for the descriptor when there is nothing to find."""
         tlas = self._own(instance_tlas(self.ctx, instance_records(np.zeros((0, 3, 4), np.float32), _NullBlas)))
         return tlas.build_now()
 
     def _aabb_structures(self, aabbs: np.ndarray):
-        """Morton-sort the AABBs; returns (blas, tlas, map) with map[primitive] = packed index."""
+        """Morton-sort the AABBs; returns (blas, tlas, map) with map[primitive] = packed index.
+        With update refit the BLAS allows updates and is built now (a refit updates a build)."""
         centres = 0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64))
         perm = morton_order(centres)
-        blas = self._own(aabb_blas(self.ctx, aabbs[perm]))
+        self.perm = perm
+        blas = self._own(aabb_blas(self.ctx, aabbs[perm], allow_update=self.refits))
         tlas = self._own(instance_tlas(self.ctx, instance_records(IDENTITY_3x4, blas, [0])))
+        if self.refits:
+            blas.build_now()
         return blas, tlas, perm.astype(np.uint32)
+
+    def _record_build_both(self, cmd):
+        self.blas.record_build(cmd)
+        cmd.barrier()
+        self.tlas.record_build(cmd)
+
+    def _record_refit_both(self, cmd):
+        self.blas.record_refit(cmd)
+        cmd.barrier()
+        self.tlas.record_build(cmd)  # one instance: its bounds follow the refit BLAS
 
 
 class _NullBlas:
@@ -86,7 +136,8 @@ class RayQueryDecals(_RayQueryBase):
               "k": Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)",
                          low=1, high=64),
               "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight; never "
-                                       "below 1, so boxes stay conservative), for what-if checks", low=1, high=1e3)}
+                                       "below 1, so boxes stay conservative), for what-if checks", low=1, high=1e3),
+              **UPDATE_PARAMS}
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
@@ -96,23 +147,13 @@ class RayQueryDecals(_RayQueryBase):
         self.n = n
         self.stats_buf = self._own(ctx.buffer(16))
         self.blas = self.tlas = None
-        self._passes = []
         if n == 0:
             self.tlas = self._empty_tlas()
             self.map = self._own(ctx.buffer(16))
             return
         if self.p["layout"] == "aabb":
-            order = frame.decal_order
-            lo, hi = frame.scene.decals.aabbs()
-            scale = self.p["aabb_scale"]
-            if scale != 1.0:
-                mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
-                lo, hi = mid - half, mid + half
-            cam = frame.scene.camera.position
-            aabbs = _padded(lo[order] - cam, hi[order] - cam)
-            self.blas, self.tlas, prim_map = self._aabb_structures(aabbs)
+            self.blas, self.tlas, prim_map = self._aabb_structures(self._aabbs(frame.scene))
             self.map = self._own(ctx.array_buffer(prim_map))
-            self._passes = [("build", self._record_build_both)]
         else:
             limit = min(MAX_CUSTOM_INDEX + 1, int(ctx.info.limits.get("max_instance_count") or MAX_CUSTOM_INDEX + 1))
             if n > limit:
@@ -121,24 +162,47 @@ class RayQueryDecals(_RayQueryBase):
                                      "use layout 'aabb'")
             e = 1.0 + REL_PAD
             self.blas = self._own(aabb_blas(ctx, np.array([[-e, -e, -e, e, e, e]], np.float32))).build_now()
-            centre = d[:, 0:3].astype(np.float64)
-            axes = np.stack([d[:, 4:7], d[:, 8:11], d[:, 12:15]], axis=2).astype(np.float64)  # columns
-            half = np.stack([d[:, 7], d[:, 11], d[:, 15]], axis=1).astype(np.float64)
-            m = np.zeros((n, 3, 4))
-            m[:, :, :3] = axes * half[:, None, :]
-            m[:, :, 3] = centre
-            perm = morton_order(centre)
-            self.tlas = self._own(instance_tlas(ctx, instance_records(m[perm], self.blas, custom_index=perm)))
+            self.perm = morton_order(d[:, 0:3].astype(np.float64))
+            self.records = instance_records(self._transforms(d), self.blas, custom_index=self.perm)
+            self.tlas = self._own(instance_tlas(ctx, self.records, allow_update=self.refits))
+            if self.refits:
+                self.tlas.build_now()
             self.map = self._own(ctx.buffer(16))
-            self._passes = [("build", self._record_build_tlas)]
 
-    def _record_build_both(self, cmd):
-        self.blas.record_build(cmd)
-        cmd.barrier()
-        self.tlas.record_build(cmd)
+    def _aabbs(self, scene) -> np.ndarray:
+        """Layout aabb: the padded, camera-relative AABBs in packed (blend) order."""
+        order = self.frame.decal_order
+        lo, hi = scene.decals.aabbs()
+        scale = self.p["aabb_scale"]
+        if scale != 1.0:
+            mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
+            lo, hi = mid - half, mid + half
+        cam = scene.camera.position
+        return _padded(lo[order] - cam, hi[order] - cam)
+
+    def _transforms(self, d: np.ndarray) -> np.ndarray:
+        """Layout instances: (n, 3, 4) unit box -> decal box transforms in Morton order (self.perm)
+        from packed decals: axes * half extents, camera-relative centre."""
+        d = d[self.perm]
+        m = np.zeros((len(d), 3, 4))
+        m[:, :, :3] = np.stack([d[:, 4:7], d[:, 8:11], d[:, 12:15]], axis=2) * \
+            np.stack([d[:, 7], d[:, 11], d[:, 15]], axis=1)[:, None, :]
+        m[:, :, 3] = d[:, 0:3]
+        return m
+
+    def dynamic_arrays(self, scene, packed_decals, packed_lights):
+        if self.n == 0:
+            return []
+        if self.p["layout"] == "aabb":
+            return [(self.blas.input, self._aabbs(scene)[self.perm])]
+        self.records["m"] = self._transforms(packed_decals).astype(np.float32).reshape(-1, 12)
+        return [(self.tlas.input, self.records)]
 
     def _record_build_tlas(self, cmd):
         self.tlas.record_build(cmd)
+
+    def _record_refit_tlas(self, cmd):
+        self.tlas.record_refit(cmd)
 
     def bindings(self):
         return [(0, "accel", self.tlas), (1, "storage_buffer", self.map), (2, "storage_buffer", self.stats_buf)]
@@ -150,7 +214,11 @@ class RayQueryDecals(_RayQueryBase):
         cmd.fill(self.stats_buf, 0)
 
     def passes_before_shading(self):
-        return list(self._passes)
+        if self.n == 0:
+            return []
+        if self.p["layout"] == "aabb":
+            return self._update_pass(self._record_build_both, self._record_refit_both)
+        return self._update_pass(self._record_build_tlas, self._record_refit_tlas)
 
     def stats(self):
         if self.frame.cfg.blend != "ordered":
@@ -167,7 +235,8 @@ class RayQueryLights(_RayQueryBase):
     falloffs = ("paper", "windowed")
     gather_shader = "lights/ray_query.glsl"
     params = {"paper_cube": Param(False, "test the paper's light cube (half size r) instead of the exact "
-                                         "cut-off sphere: the poster's rule, more candidates")}
+                                         "cut-off sphere: the poster's rule, more candidates"),
+              **UPDATE_PARAMS}
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
@@ -175,21 +244,21 @@ class RayQueryLights(_RayQueryBase):
         li = frame.packed_lights
         self.n = len(li)
         self.blas = self.tlas = None
-        self._passes = []
         if self.n == 0:
             self.tlas = self._empty_tlas()
             self.map = self._own(ctx.buffer(16))
             return
-        c = li[:, 0:3].astype(np.float64)
-        rad = li[:, 3:4].astype(np.float64)
-        self.blas, self.tlas, prim_map = self._aabb_structures(_padded(c - rad, c + rad))
+        self.blas, self.tlas, prim_map = self._aabb_structures(self._aabbs(li))
         self.map = self._own(ctx.array_buffer(prim_map))
-        self._passes = [("build", self._record_build)]
 
-    def _record_build(self, cmd):
-        self.blas.record_build(cmd)
-        cmd.barrier()
-        self.tlas.record_build(cmd)
+    @staticmethod
+    def _aabbs(packed_lights: np.ndarray) -> np.ndarray:
+        c = packed_lights[:, 0:3].astype(np.float64)
+        rad = packed_lights[:, 3:4].astype(np.float64)
+        return _padded(c - rad, c + rad)
+
+    def dynamic_arrays(self, scene, packed_decals, packed_lights):
+        return [(self.blas.input, self._aabbs(packed_lights)[self.perm])] if self.n else []
 
     def bindings(self):
         return [(0, "accel", self.tlas), (1, "storage_buffer", self.map)]
@@ -198,4 +267,4 @@ class RayQueryLights(_RayQueryBase):
         return {"RQL_PAPER_CUBE": int(bool(self.p["paper_cube"]))}
 
     def passes_before_shading(self):
-        return list(self._passes)
+        return self._update_pass(self._record_build_both, self._record_refit_both) if self.n else []

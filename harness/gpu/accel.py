@@ -60,11 +60,12 @@ class AccelerationStructure(Resource):
     """
 
     def __init__(self, ctx: Context, level: str, geometry_type: int, data: np.ndarray, count: int,
-                 stride: int, geometry_flags: int, build: str, what: str):
+                 stride: int, geometry_flags: int, build: str, what: str, allow_update: bool = False):
         ctx.require("acceleration_structure")
         if build not in _BUILD_PREFERENCE:
             raise GpuError(f"build preference {build!r}: must be one of {', '.join(_BUILD_PREFERENCE)}")
         self.ctx, self.level, self.count = ctx, level, int(count)
+        self.allow_update = bool(allow_update)
         self._buffers = []
         self.handle = None
         lim = ctx.info.limits
@@ -120,7 +121,8 @@ class AccelerationStructure(Resource):
         info = self._info = ffi.new("VkAccelerationStructureBuildGeometryInfoKHR*")
         info.sType = lib.VK_STRUCTURE_TYPE_ACCELERATION_STRUCTURE_BUILD_GEOMETRY_INFO_KHR
         info.type = as_type
-        info.flags = _BUILD_PREFERENCE[build]
+        info.flags = _BUILD_PREFERENCE[build] | (
+            lib.VK_BUILD_ACCELERATION_STRUCTURE_ALLOW_UPDATE_BIT_KHR if self.allow_update else 0)
         info.mode = lib.VK_BUILD_ACCELERATION_STRUCTURE_MODE_BUILD_KHR
         info.geometryCount = 1
         info.pGeometries = geom
@@ -131,7 +133,8 @@ class AccelerationStructure(Resource):
         ctx.proc("vkGetAccelerationStructureBuildSizesKHR")(
             ctx.device, lib.VK_ACCELERATION_STRUCTURE_BUILD_TYPE_DEVICE_KHR, info, counts, sizes)
         self.size_bytes = int(sizes.accelerationStructureSize)
-        self.scratch_bytes = int(sizes.buildScratchSize)
+        # one scratch buffer serves both: a refit (update) needs at most updateScratchSize
+        self.scratch_bytes = int(max(sizes.buildScratchSize, sizes.updateScratchSize if self.allow_update else 0))
 
         self.storage = self._buffer(max(self.size_bytes, 256), BUFFER_USAGE_AS_STORAGE, False)
         create = ffi.new("VkAccelerationStructureCreateInfoKHR*")
@@ -162,6 +165,12 @@ class AccelerationStructure(Resource):
         rng.firstVertex = 0
         rng.transformOffset = 0
         self._ranges = ffi.new("VkAccelerationStructureBuildRangeInfoKHR*[1]", [rng])
+        self._update_info = None
+        if self.allow_update:  # the same build, in update mode, from itself into itself
+            up = self._update_info = ffi.new("VkAccelerationStructureBuildGeometryInfoKHR*")
+            ffi.memmove(up, info, ffi.sizeof("VkAccelerationStructureBuildGeometryInfoKHR"))
+            up.mode = lib.VK_BUILD_ACCELERATION_STRUCTURE_MODE_UPDATE_KHR
+            up.srcAccelerationStructure = self.handle
 
     # -- building ----------------------------------------------------------------------------------
     def record_build(self, cmd):
@@ -169,6 +178,14 @@ class AccelerationStructure(Resource):
         and the commands that read the structure (Commands.barrier() is a full barrier)."""
         cmd.keep.append(self)
         self.ctx.proc("vkCmdBuildAccelerationStructuresKHR")(cmd.handle, 1, self._info, self._ranges)
+
+    def record_refit(self, cmd):
+        """Record an update of the last build from the current input (same count; a refit: the
+        tree's topology stays, its boxes follow the input). Needs allow_update and one build first."""
+        if self._update_info is None:
+            raise GpuError("record_refit: the structure was not created with allow_update=True")
+        cmd.keep.append(self)
+        self.ctx.proc("vkCmdBuildAccelerationStructuresKHR")(cmd.handle, 1, self._update_info, self._ranges)
 
     def build_now(self):
         """Build once, now (submits and waits)."""
@@ -194,7 +211,7 @@ class AccelerationStructure(Resource):
 
 
 def aabb_blas(ctx: Context, aabbs: np.ndarray, opaque: bool = False, no_duplicate_any_hit: bool = True,
-              build: str = "fast_trace") -> AccelerationStructure:
+              build: str = "fast_trace", allow_update: bool = False) -> AccelerationStructure:
     """A bottom-level structure of one geometry of N AABBs ((N, 6) float32: min xyz, max xyz), in
     the given order (primitive index = row). Not built yet: call build_now() or record_build(cmd).
     Rows must be finite with min <= max (a NaN row breaks lavapipe's whole structure)."""
@@ -206,17 +223,18 @@ def aabb_blas(ctx: Context, aabbs: np.ndarray, opaque: bool = False, no_duplicat
     flags = (lib.VK_GEOMETRY_OPAQUE_BIT_KHR if opaque else 0) | \
         (lib.VK_GEOMETRY_NO_DUPLICATE_ANY_HIT_INVOCATION_BIT_KHR if no_duplicate_any_hit else 0)
     return AccelerationStructure(ctx, "bottom", lib.VK_GEOMETRY_TYPE_AABBS_KHR, a, len(a), 24, flags, build,
-                                 f"a BLAS of {len(a)} AABBs")
+                                 f"a BLAS of {len(a)} AABBs", allow_update)
 
 
-def instance_tlas(ctx: Context, instances: np.ndarray, build: str = "fast_trace") -> AccelerationStructure:
+def instance_tlas(ctx: Context, instances: np.ndarray, build: str = "fast_trace",
+                  allow_update: bool = False) -> AccelerationStructure:
     """A top-level structure over instance records (INSTANCE_DTYPE, see `instance_records`); zero
     instances give a valid, empty structure (a descriptor that is never traversed)."""
     inst = np.ascontiguousarray(instances)
     if inst.dtype != INSTANCE_DTYPE:
         raise GpuError(f"instance_tlas: instances must have dtype INSTANCE_DTYPE, not {inst.dtype}")
     return AccelerationStructure(ctx, "top", lib.VK_GEOMETRY_TYPE_INSTANCES_KHR, inst, len(inst), 0, 0, build,
-                                 f"a TLAS of {len(inst)} instances")
+                                 f"a TLAS of {len(inst)} instances", allow_update)
 
 
 def instance_records(transforms: np.ndarray, blas: AccelerationStructure, custom_index=None, mask: int = 0xFF,

@@ -31,8 +31,11 @@ class TimestampPool(Resource):
             queryType=lib.VK_QUERY_TYPE_TIMESTAMP, queryCount=capacity), None)
         ctx._track(self)
 
-    def read(self) -> dict[str, float]:
-        n = len(self.labels) * (2 if self.flush_after else 1)
+    def read(self, labels: list[str] | None = None) -> dict[str, float]:
+        """`labels`: those of the command buffer that was submitted, where several command
+        buffers write this pool (default: those of the last one recorded)."""
+        labels = self.labels if labels is None else labels
+        n = len(labels) * (2 if self.flush_after else 1)
         if n == 0:
             return {}
         data = ffi.new(f"uint64_t[{n}]")
@@ -45,7 +48,7 @@ class TimestampPool(Resource):
         if bits < 64:
             ticks &= np.uint64((1 << bits) - 1)
         ns = (ticks - ticks[0]).astype(np.float64) * self.ctx.info.timestamp_period_ns
-        return dict(zip(self.labels, ns.tolist()))
+        return dict(zip(labels, ns.tolist()))
 
     def _destroy(self):
         vk.vkDestroyQueryPool(self.ctx.device, self.handle, None)

@@ -40,6 +40,9 @@ class Scene:
     scale: float | None = 1.0
     # Named viewpoints (TOML [cameras.NAME]), chosen by name with --camera.
     cameras: dict = dataclasses.field(default_factory=dict)
+    # How the decals and lights move from frame to frame (harness.scene.motion); None: static.
+    # Set last (with_motion), after the decals and lights: it keeps frame 0's arrays.
+    motion: object | None = None
 
     def __post_init__(self) -> None:
         self.sun_direction = coerce("sun_direction", self.sun_direction, np.float64)
@@ -63,6 +66,10 @@ class Scene:
         sc = self.sun_color
         if sc.shape != (3,) or not np.all(np.isfinite(sc)) or np.any(sc < 0):
             raise SceneError(f"sun_color = {format_value(sc)}: must be 3 finite numbers >= 0")
+        m = self.motion
+        if m is not None and (len(m.decals) != len(self.decals) or len(m.lights) != len(self.lights)):
+            raise SceneError(f"motion: made for {len(m.decals)} decals and {len(m.lights)} lights, the scene has "
+                             f"{len(self.decals)} and {len(self.lights)} (with_motion must come after them)")
         amb = self.ambient
         if not isinstance(amb, (int, float, np.number)) or not math.isfinite(amb) or amb < 0:
             raise SceneError(f"ambient = {format_value(amb)}: must be a finite number >= 0")

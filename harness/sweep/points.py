@@ -14,7 +14,8 @@ def scene_spec(p: dict):
                      rotation_deg=p["rotation_deg"], layers=p["layers"], lights=p["lights"],
                      light_height=p["light_height"], light_intensity=p["light_intensity"],
                      width=w, height=h, seed=p["seed"], placement=p.get("placement", "auto"),
-                     camera=p.get("camera", ""))
+                     camera=p.get("camera", ""), moving=p.get("moving", 0.0),
+                     spawn_per_frame=p.get("spawn_per_frame", 0), travel=p.get("travel", 1.0))
 
 
 def brute_force_work(p: dict, decal_technique: str, light_technique: str) -> float:

@@ -264,7 +264,7 @@ def main(argv=None) -> int:
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
-    from harness import paper, plots, regress, slurm, sweep
+    from harness import paper, plots, refit_decay, regress, slurm, sweep
     from harness.sweep import merge
     sweep.add_cli(sub)
     merge.add_cli(sub)
@@ -272,6 +272,7 @@ def main(argv=None) -> int:
     plots.add_cli(sub)
     paper.add_cli(sub)
     regress.add_cli(sub)
+    refit_decay.add_cli(sub)
     try:
         a = parser.parse_args(argv)
     except config.ConfigError as exc:

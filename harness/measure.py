@@ -153,7 +153,7 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
         return rec
     if moving:  # the frame as a static scene: also checks the moving frame's own updates
         ref_scene, ref_key = scene_at(scene, res.frame), (scene_key, res.frame)
-        rec["frame"] = res.frame
+        rec["eval_frame"] = res.frame
     else:
         ref_scene, ref_key = scene, scene_key
     ref = res if not moving and _is_reference(cfg, same) else refs.get(ref_scene, ref_key, same)

@@ -18,9 +18,11 @@ X_AXES = {
     "lights": ("light count", True),
     "light_radius": ("light radius r = sqrt(I/τ) (scene units)", "auto"),
     "pixels": ("pixels (width × height)", True),
+    "moving": ("moving fraction of the decals and lights", False),
+    "spawn_per_frame": ("decals re-placed per frame", "auto"),
 }
 WORKLOAD_KEYS = ("scene", "pixels", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_radius",
-                 "light_height", "seed")
+                 "light_height", "seed", "moving", "spawn_per_frame", "travel")
 COUNT_KEYS = ("decals", "lights", "pixels", "layers")
 # Knobs that trade accuracy for speed: in speed-vs-error plots they make configurations, not workloads.
 QUALITY_KEYS = ("depth_format", "tau", "shading")
@@ -62,8 +64,9 @@ def prepare(df):
 
 
 # What makes two rows the same work for decals / for lights (technique and mode excluded).
-_WORKLOAD = {"decal": ("scene", "resolution", "seed", "decals", "decal_size", "rotation_deg", "layers"),
-             "light": ("scene", "resolution", "seed", "lights", "light_intensity", "light_height", "tau")}
+_MOTION = ("moving", "spawn_per_frame", "travel")
+_WORKLOAD = {"decal": ("scene", "resolution", "seed", "decals", "decal_size", "rotation_deg", "layers") + _MOTION,
+             "light": ("scene", "resolution", "seed", "lights", "light_intensity", "light_height", "tau") + _MOTION}
 
 
 def lost_work(df):
@@ -233,7 +236,7 @@ def plot_breakdown(df, at: dict | None = None, path=None):
     _one_device(df, "the breakdown")
     point = chosen_point(df, at)
     d = _at(ok_rows(df), point)
-    d = d[d["pass"] != "frame/total"]
+    d = d[(d["pass"] != "frame/total") & d["pass"].str.startswith("frame/")]  # GPU passes (not host/)
     passes = list(dict.fromkeys(d["pass"]))  # first-seen order follows the frame
     configs = sorted(d["config"].unique())
     fig, ax = plt.subplots(figsize=(max(5.5, 1.1 * len(configs) + 2.5), 4.8), dpi=110)

@@ -168,8 +168,8 @@ class Technique:
         """The variant frame `frame` (1, 2, ... after the set-up's frame 0) runs."""
         return 0
 
-    def dynamic_arrays(self, scene, packed_decals: np.ndarray, packed_lights: np.ndarray) -> list:
-        """(buffer, array) pairs for one frame of a moving scene (`scene`: that frame, static),
+    def dynamic_arrays(self, scene, packed_decals: np.ndarray, packed_lights: np.ndarray, frame: int) -> list:
+        """(buffer, array) pairs for frame `frame` of a moving scene (`scene`: that frame, static),
         which the frame's upload pass copies from the upload ring into the buffers: what the
         technique derives on the host from the items, e.g. AABBs (same buffers and sizes every
         frame). The packed decal and light buffers themselves are uploaded for every technique;

@@ -31,7 +31,7 @@ def _aligned(n: int) -> int:
 class FrameUpdates:
     def __init__(self, renderer):
         self.r = renderer
-        first = self._arrays(scene_at(renderer.scene, 0))
+        first = self._arrays(scene_at(renderer.scene, 0), 0)
         self.regions, self.offsets, off = [], [], 0
         for buf, arr in first:
             self.regions.append((buf, arr.nbytes))
@@ -40,13 +40,13 @@ class FrameUpdates:
         self.slot_bytes = max(off, ALIGN)
         self.ring = renderer.own(renderer.ctx.buffer(SLOTS * self.slot_bytes, host_visible=True))
 
-    def _arrays(self, scene) -> list:
+    def _arrays(self, scene, frame: int) -> list:
         r = self.r
         decals, _ = pack_decals(scene, r.decal_order)
         lights = pack_lights(scene, r.cfg.tau)
         out = [(r.decals, decals), (r.lights, lights)]
         for t in r.techniques.values():
-            out += t.dynamic_arrays(scene, decals, lights)
+            out += t.dynamic_arrays(scene, decals, lights, frame)
         return out
 
     def record_upload(self, cmd, slot: int):
@@ -59,7 +59,7 @@ class FrameUpdates:
         """The host's work for frame `frame`: its data into a ring slot; returns the slot."""
         slot = frame % SLOTS
         base = slot * self.slot_bytes
-        arrays = self._arrays(scene_at(self.r.scene, frame))
+        arrays = self._arrays(scene_at(self.r.scene, frame), frame)
         if len(arrays) != len(self.regions):
             raise TechniqueError(f"frame {frame}: {len(arrays)} arrays to upload, {len(self.regions)} at set-up")
         ring = self.ring.bytes_

@@ -21,9 +21,11 @@ Moving scenes (harness.scene.motion): each frame the host computes the frame's A
 `update` says how the structure follows: "rebuild" (a full build every frame, pass "build") or
 "refit" (an update of the last build, VK_BUILD_ACCELERATION_STRUCTURE_MODE_UPDATE_KHR on a
 structure built with ALLOW_UPDATE, pass "refit"; the one-instance TLAS over the BLAS is rebuilt
-with it), with a full rebuild every `rebuild_every` frames (0: never). Primitives keep frame 0's
-Morton order: a refit needs the same primitives in the same places, and a rebuild with it finds
-the same boxes (lavapipe's builder keeps input order, so its tree follows frame 0's order).
+with it), with a full rebuild every `rebuild_every` frames (0: never). Every full build sorts the frame's
+boxes by Morton code again (and uploads the new primitive -> decal map): lavapipe's builder
+keeps input order, so a tree built in an old frame's order degrades as items move (measured:
+shading x13 after 100 frames of re-placed decals). A refit keeps the order of the last build, as
+it must (same primitives, same tree).
 
 `ordered` blending is supported through a per-pixel k-buffer (param `k`) of the k topmost true
 hits, sorted by packed index (= (layer, weight, index) order); pixels with more hits drop the
@@ -99,9 +101,7 @@ class _RayQueryBase(Technique):
     def _aabb_structures(self, aabbs: np.ndarray):
         """Morton-sort the AABBs; returns (blas, tlas, map) with map[primitive] = packed index.
         With update refit the BLAS allows updates and is built now (a refit updates a build)."""
-        centres = 0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64))
-        perm = morton_order(centres)
-        self.perm = perm
+        perm = self.perm = _centre_order(aabbs)
         blas = self._own(aabb_blas(self.ctx, aabbs[perm], allow_update=self.refits))
         tlas = self._own(instance_tlas(self.ctx, instance_records(IDENTITY_3x4, blas, [0])))
         if self.refits:
@@ -117,6 +117,11 @@ class _RayQueryBase(Technique):
         self.blas.record_refit(cmd)
         cmd.barrier()
         self.tlas.record_build(cmd)  # one instance: its bounds follow the refit BLAS
+
+
+def _centre_order(aabbs: np.ndarray) -> np.ndarray:
+    """The Morton order of the boxes' centres (what lavapipe's builder needs to make a good tree)."""
+    return morton_order(0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64)))
 
 
 class _NullBlas:
@@ -163,8 +168,8 @@ class RayQueryDecals(_RayQueryBase):
             e = 1.0 + REL_PAD
             self.blas = self._own(aabb_blas(ctx, np.array([[-e, -e, -e, e, e, e]], np.float32))).build_now()
             self.perm = morton_order(d[:, 0:3].astype(np.float64))
-            self.records = instance_records(self._transforms(d), self.blas, custom_index=self.perm)
-            self.tlas = self._own(instance_tlas(ctx, self.records, allow_update=self.refits))
+            records = instance_records(self._transforms(d), self.blas, custom_index=self.perm)
+            self.tlas = self._own(instance_tlas(ctx, records, allow_update=self.refits))
             if self.refits:
                 self.tlas.build_now()
             self.map = self._own(ctx.buffer(16))
@@ -190,13 +195,18 @@ class RayQueryDecals(_RayQueryBase):
         m[:, :, 3] = d[:, 0:3]
         return m
 
-    def dynamic_arrays(self, scene, packed_decals, packed_lights):
+    def dynamic_arrays(self, scene, packed_decals, packed_lights, frame):
         if self.n == 0:
             return []
+        rebuilds = self.frame_variant(frame) == VARIANT_BUILD
         if self.p["layout"] == "aabb":
-            return [(self.blas.input, self._aabbs(scene)[self.perm])]
-        self.records["m"] = self._transforms(packed_decals).astype(np.float32).reshape(-1, 12)
-        return [(self.tlas.input, self.records)]
+            aabbs = self._aabbs(scene)
+            if rebuilds:
+                self.perm = _centre_order(aabbs)
+            return [(self.blas.input, aabbs[self.perm]), (self.map, self.perm.astype(np.uint32))]
+        if rebuilds:
+            self.perm = morton_order(packed_decals[:, 0:3].astype(np.float64))
+        return [(self.tlas.input, instance_records(self._transforms(packed_decals), self.blas, custom_index=self.perm))]
 
     def _record_build_tlas(self, cmd):
         self.tlas.record_build(cmd)
@@ -257,8 +267,13 @@ class RayQueryLights(_RayQueryBase):
         rad = packed_lights[:, 3:4].astype(np.float64)
         return _padded(c - rad, c + rad)
 
-    def dynamic_arrays(self, scene, packed_decals, packed_lights):
-        return [(self.blas.input, self._aabbs(packed_lights)[self.perm])] if self.n else []
+    def dynamic_arrays(self, scene, packed_decals, packed_lights, frame):
+        if self.n == 0:
+            return []
+        aabbs = self._aabbs(packed_lights)
+        if self.frame_variant(frame) == VARIANT_BUILD:
+            self.perm = _centre_order(aabbs)
+        return [(self.blas.input, aabbs[self.perm]), (self.map, self.perm.astype(np.uint32))]
 
     def bindings(self):
         return [(0, "accel", self.tlas), (1, "storage_buffer", self.map)]

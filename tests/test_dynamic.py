@@ -161,7 +161,7 @@ def test_evaluate_measures_a_moving_frame(ctx, moving):
     refs = References(ctx)
     cfg = dict(decals="clustered", lights="clustered", blend="ordered", falloff="windowed")
     rec = evaluate(ctx, moving, cfg, refs, "moving")
-    assert rec["frame"] == EVAL_FRAME
+    assert rec["eval_frame"] == EVAL_FRAME
     assert rec["decal_overlaps"] > 0 and rec["rmse"] < 1e-6
     # a renderer that skipped the updates would show frame 0's decals: the error says so
     stale = dict(cfg, decals="brute-force", lights="brute-force")
@@ -169,3 +169,25 @@ def test_evaluate_measures_a_moving_frame(ctx, moving):
     frame0 = render(ctx, scene_at(moving, 0), frames=1, warmup=0, **stale)
     ref = refs.get(scene_at(moving, EVAL_FRAME), ("moving", EVAL_FRAME), stale)
     assert np.abs(frame0.image - ref.image).max() > 0.01
+
+
+def test_a_dynamic_sweep_reports_updates_and_the_moving_frame_error(ctx, tmp_path):
+    import pandas as pd
+
+    from harness import sweep
+    if techniques.get("decals", "ray-query").why_not(ctx.info):
+        pytest.skip("no ray queries here")
+    spec = sweep.parse_spec({
+        "name": "moving", "protocol": {"warmup": 1, "frames": 2, "rounds": 1, "error": True},
+        "fixed": {"resolution": "64x36", "decals": 60, "lights": 0, "light_technique": "none",
+                  "blend": "layered-wboit", "decal_technique": "ray-query"},
+        "decal_params": {"ray-query": {"update": ["rebuild", "refit"]}},
+        "axes": {"moving": [0.0, 1.0]}})
+    df = pd.read_csv(sweep.run_sweep(spec, tmp_path, ctx=ctx, progress=False, make_plots=True, log=lambda *a: None))
+    ok = df[df["status"] == "ok"]
+    assert len(ok["point_id"].unique()) == 4
+    still, moved = ok[ok["moving"] == 0.0], ok[ok["moving"] == 1.0]
+    assert {"frame/upload", "host/update", "frame/decals/refit", "frame/decals/build"} <= set(moved["pass"])
+    assert "frame/upload" not in set(still["pass"])  # a static scene records no upload
+    assert (moved["eval_frame"] == EVAL_FRAME).all() and (moved["rmse"] < 1e-6).all()
+    assert (tmp_path / "time-vs-moving.png").exists()

@@ -33,6 +33,8 @@ def _label(p: dict) -> str:
             parts.append(json.dumps(p[k], sort_keys=True))
     if p.get("depth_format", "d32") != "d32":
         parts.append(p["depth_format"])
+    if p.get("moving") or p.get("spawn_per_frame"):
+        parts.append(f"moving {p.get('moving', 0):g}" + (f" +{p['spawn_per_frame']}/frame" if p.get("spawn_per_frame") else ""))
     return f"{p['resolution']} " + ", ".join(parts)
 
 

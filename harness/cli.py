@@ -13,7 +13,7 @@ from harness import gpu
 from harness.scene import SceneError
 
 
-SCENE_KNOBS = ("scene", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
+SCENE_KNOBS = ("scene", "up", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
                "light_height", "tau", "falloff", "resolution", "placement", "camera", "seed",
                "moving", "spawn_per_frame", "travel")
 
@@ -54,7 +54,7 @@ def _scene_args(p: argparse.ArgumentParser):
 def _spec(a):
     from harness.run import SceneSpec, parse_resolution
     w, h = parse_resolution(a.resolution)
-    return SceneSpec(scene=a.scene, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation_deg,
+    return SceneSpec(scene=a.scene, up=a.up, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation_deg,
                      layers=a.layers, lights=a.lights, light_height=a.light_height,
                      light_intensity=a.light_intensity, width=w, height=h, seed=a.seed, placement=a.placement,
                      camera=a.camera, moving=a.moving, spawn_per_frame=a.spawn_per_frame, travel=a.travel)
@@ -146,6 +146,8 @@ def cmd_render(a) -> int:
               f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
               f"(built in {t_scene * 1e3:.0f} ms; scale {scene.scale:.3g}; camera at "
               f"{np.array2string(scene.camera.position, precision=2)})")
+        for note in scene.notes:
+            print(note)
         if scene.motion is not None:
             print(f"{scene.motion.describe()}; the image is frame {res.frame}")
         print(f"decals: {a.decal_technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "

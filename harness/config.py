@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Callable
 
+from harness.scene.up_axis import UP_CHOICES
 from techniques.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, SHADING_PATHS
 
 
@@ -132,6 +133,9 @@ def _frame_default(name):
 
 KNOBS: tuple[Knob, ...] = (
     Knob("scene", as_str, "floor", "built-in scene (floor, arena, mirror-floor), a .glb/.gltf/.obj or a .toml"),
+    Knob("up", as_str, "auto", "up axis of a mesh file, turned to +y: auto (glTF +y by its spec; OBJ detected "
+         "from its horizontal faces, else +y), " + ", ".join(UP_CHOICES[1:]) + " (a negative one as --up=-z)",
+         one_of(UP_CHOICES)),
     Knob("resolution", as_str, "320x180", "WIDTHxHEIGHT", resolution_check),
     Knob("decals", as_int, 0, "number of decals scattered on visible surfaces", at_least(0)),
     Knob("decal_size", as_float, 0.5, "decal footprint edge length (scene units)", at_least(0, strict=True)),

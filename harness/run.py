@@ -15,12 +15,14 @@ from techniques.constants import PAPER_TAU
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
+from harness.scene.up_axis import UpError
 
 
 @dataclass
 class SceneSpec:
     """Everything that defines a generated benchmark scene; a plain record so it is data."""
     scene: str = "floor"
+    up: str = "auto"         # a mesh file's up axis (harness.scene.up_axis)
     decals: int = 0
     decal_size: float = 0.5
     rotation_deg: float | None = None
@@ -179,7 +181,10 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     # Before anything is allocated: a count the host cannot hold fails now, with a message.
     check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
                          decals=spec.decals, lights=spec.lights)
-    scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height)
+    try:
+        scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height, up=spec.up)
+    except UpError as exc:
+        raise SceneError(f"{label('up', repr(spec.up))}: {exc.reason}") from None
     if spec.camera:
         scene = dataclasses.replace(scene, camera=_camera(scene, spec.camera, label), camera_authored=True)
     visible, sampler, scale = None, None, scene.scale or 1.0

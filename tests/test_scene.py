@@ -555,12 +555,14 @@ def test_toml_missing_file(tmp_path):
 
 
 def test_obj_mesh_loading_small(tmp_path):
-    # a unit quad without normals (z-up file kept as is), plus a material colour
+    # a unit quad without normals, plus a material colour; flat, so nothing tells whether it is
+    # a floor or a wall, and it is kept as written (+y up)
     (tmp_path / "m.mtl").write_text("newmtl red\nKd 0.8 0.1 0.1\n")
     (tmp_path / "q.obj").write_text(
         "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl red\nf 1 2 3\nf 1 3 4\n")
     s = load_scene(str(tmp_path / "q.obj"))
     s.validate()
+    assert s.notes[0].startswith("up: +y (not detected: the mesh is flat along z")
     assert s.geometry.num_triangles == 2
     np.testing.assert_allclose(np.abs(s.geometry.normals[:, 2]), 1.0, atol=1e-6)
     assert s.materials.albedo[0, 0] > 0.5 > s.materials.albedo[0, 1]

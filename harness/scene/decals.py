@@ -20,6 +20,9 @@ MAX_LAYERS = 4
 # clamped: a technique must not silently receive a different box than asked.
 MIN_HALF_EXTENT = 1e-6
 
+# The names of DecalMaterials.default(), in order.
+DEFAULT_DECAL_MATERIALS = ("splat", "ring", "stripes", "crack")
+
 
 @dataclass(eq=False)
 class DecalMaterials:
@@ -55,7 +58,7 @@ class DecalMaterials:
             normal=normal,
             roughness=np.array([0.35, 0.5, 0.6, 0.9], np.float32),
             metalness=np.array([0.0, 0.8, 0.0, 0.0], np.float32),
-            names=("splat", "ring", "stripes", "crack"),
+            names=DEFAULT_DECAL_MATERIALS,
         )
 
     def validate(self) -> None:

@@ -73,10 +73,10 @@ def _world_matrices(doc: dict) -> dict[int, np.ndarray]:
     return out
 
 
-def punctual_lights(path: Path) -> Lights:
+def punctual_lights(path: Path, doc: dict | None = None) -> Lights:
     """The file's point lights (empty when it has none); a malformed light is a SceneError
-    naming the light."""
-    doc = gltf_json(path)
+    naming the light. `doc`: the file's JSON document where the caller has read it already."""
+    doc = gltf_json(path) if doc is None else doc
     decl = doc.get("extensions", {}).get(EXTENSION, {}).get("lights", [])
     if not isinstance(decl, list):
         raise SceneError(f"{path}: extensions.{EXTENSION}.lights must be a list")

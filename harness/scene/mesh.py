@@ -1,17 +1,24 @@
 """Mesh files as scenes: .glb / .gltf / .obj loaded through trimesh (world transforms applied,
-one surface material per distinct file material) and a camera placed from the mesh bounds."""
+one surface material per distinct file material), turned so that the file's up axis is +y
+(harness.scene.up_axis), and a camera placed from the mesh bounds. A glTF's own point lights
+(KHR_lights_punctual, harness.scene.gltf_lights) and its decals and lights authored as named
+nodes (harness.scene.gltf_authored) come with it."""
 
 from __future__ import annotations
 
 import dataclasses
+import io
 from pathlib import Path
 
 import numpy as np
 
 from .builtin import _scene_common
 from .camera import Camera
+from .decals import DEFAULT_DECAL_MATERIALS, Decals
 from .geometry import Geometry, Materials
+from .lights import Lights
 from .model import Scene
+from .up_axis import check_up, choose_up, turned_decals, turned_geometry, turned_lights
 from .validation import SceneError
 from .vectors import Y_AXIS
 
@@ -104,18 +111,42 @@ def _check_raw(path: Path, ts) -> None:
                              f"{len(v)} vertices")
 
 
-def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Scene:
-    """.glb / .gltf / .obj through trimesh: all meshes with world transforms applied."""
+def _authored(path: Path, names: tuple[str, ...]):
+    """A glTF's JSON, its named-node decals and lights, and the bytes for trimesh to read in
+    place of the file when marker meshes must be left out (else None)."""
+    from .gltf_authored import authored_items, without_meshes
+    from .gltf_lights import gltf_json
+    doc = gltf_json(path)
+    items = authored_items(path, doc, names)
+    nodes = doc.get("nodes", [])
+    with_mesh = [i for i in items.markers if "mesh" in nodes[i]]
+    return doc, items, (without_meshes(path, doc, with_mesh) if with_mesh else None)
+
+
+def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: str = "auto") -> Scene:
+    """.glb / .gltf / .obj through trimesh: all meshes with world transforms applied, turned so
+    that `up` (harness.scene.up_axis.UP_CHOICES; "auto": glTF +y, OBJ detected) becomes +y.
+    The scene's notes say which up axis was taken and why."""
     import trimesh  # local import: loading is optional for builtin scenes
 
     path = Path(path)
+    check_up(up)
     if not path.is_file():
         raise SceneError(f"{path}: mesh file not found")
+    gltf = path.suffix.lower() in (".glb", ".gltf")
+    # (mesh scenes have the default decal materials: _scene_common)
+    doc, authored, data = _authored(path, DEFAULT_DECAL_MATERIALS) if gltf else (None, None, None)
+
+    def load(**kw):
+        if data is None:
+            return trimesh.load(str(path), force="scene", **kw)
+        return trimesh.load(io.BytesIO(data), file_type=path.suffix.lower()[1:], force="scene",
+                            resolver=trimesh.resolvers.FilePathResolver(path), **kw)
     try:
         # First as written: trimesh's processing drops non-finite vertices and the faces using
         # them without a word, so the file is checked before it is processed.
-        _check_raw(path, trimesh.load(str(path), force="scene", process=False))
-        ts = trimesh.load(str(path), force="scene")
+        _check_raw(path, load(process=False))
+        ts = load()
     except SceneError:
         raise
     except IndexError as e:  # a face index past the vertices (trimesh's OBJ reader)
@@ -156,10 +187,13 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180) -> Sc
         metalness=np.array([r[2] for r in mat_rows], np.float32),
         names=tuple(mat_keys),
     )
+    decals, lights = Decals.empty(), Lights.empty()
+    if gltf:  # the level's own decals and point lights, if it has any
+        from .gltf_lights import punctual_lights
+        decals, lights = authored.decals, Lights.concat(punctual_lights(path, doc), authored.lights)
+    R, note = choose_up(up, ("y", "glTF's convention") if gltf else None, geom)
+    geom, decals, lights = turned_geometry(geom, R), turned_decals(decals, R), turned_lights(lights, R)
     lo, hi = geom.bounds()
     sc = _scene_common(path.stem, geom, camera_for_bounds(lo, hi, width, height))
-    sc = dataclasses.replace(sc, materials=mats, camera_authored=False, scale=None)
-    if path.suffix.lower() in (".glb", ".gltf"):  # the level's own point lights, if it has any
-        from .gltf_lights import punctual_lights
-        sc = dataclasses.replace(sc, lights=punctual_lights(path))
-    return sc
+    return dataclasses.replace(sc, materials=mats, camera_authored=False, scale=None, decals=decals,
+                               lights=lights, notes=sc.notes + (note,))

@@ -40,6 +40,8 @@ class Scene:
     scale: float | None = 1.0
     # Named viewpoints (TOML [cameras.NAME]), chosen by name with --camera.
     cameras: dict = dataclasses.field(default_factory=dict)
+    # What loading decided for the user to know, one line each (e.g. a mesh's up axis and why).
+    notes: tuple[str, ...] = ()
     # How the decals and lights move from frame to frame (harness.scene.motion); None: static.
     # Set last (with_motion), after the decals and lights: it keeps frame 0's arrays.
     motion: object | None = None

@@ -6,7 +6,9 @@ relative to the TOML file); optional ``seed`` (integer; default the caller's), `
 scene's size in the built-in scenes' units: generated decal sizes and light heights/radii are
 multiplied by it; default 1 for a built-in base, measured from the view for a mesh), ``name`` (default
 the file stem), ``sun_direction`` (3 numbers, normalised here), ``sun_color`` (3 numbers),
-``ambient`` and ``angle_fade`` (true / false).
+``ambient`` and ``angle_fade`` (true / false). A mesh is turned +y up like any loaded mesh
+(harness.scene.up_axis; the caller's ``up``), and every position and direction in the file is in
+that turned world.
 
 ``[camera]``: ``position``, ``target``, ``up`` (3 numbers each), ``fov_y_deg``, ``near``,
 ``far``; keys left out keep the base scene's camera. ``[cameras.NAME]``: named viewpoints with
@@ -41,6 +43,7 @@ from .lights import Lights
 from .mesh import MESH_SUFFIXES, load_mesh_scene
 from .model import Scene, with_decals, with_lights
 from .scatter import decal_frames, scatter_decals, scatter_lights
+from .up_axis import UpError
 from .validation import SceneError, first_bad, format_value
 from .vectors import Y_AXIS
 
@@ -139,8 +142,10 @@ def _has_bool(v: Any) -> bool:
     return False
 
 
-def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: int = 180) -> Scene:
-    """The scene a TOML file describes (format in the module docstring), at width x height."""
+def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: int = 180,
+                    up: str = "auto") -> Scene:
+    """The scene a TOML file describes (format in the module docstring), at width x height;
+    `up` is passed to its mesh (harness.scene.up_axis), and a built-in base has none to choose."""
     path = Path(path)
     t = _Toml(path)
     if not path.is_file():
@@ -159,6 +164,9 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     if base is not None:
         if base not in BUILTIN_SCENES:
             raise t.err("base", base, f"unknown builtin scene (known: {', '.join(BUILTIN_SCENES)})")
+        if up != "auto":
+            raise UpError(up, f"{path}: base = {base!r} is a built-in scene, +y up: an up axis is chosen for "
+                              "mesh files only")
         scene = builtin_scene(base, seed=seed, width=width, height=height)
     else:
         mp = (path.parent / mesh) if not Path(mesh).is_absolute() else Path(mesh)
@@ -167,7 +175,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
         if not mp.is_file():
             raise t.err("mesh", mesh, f"file not found ({mp})")
         try:
-            scene = load_mesh_scene(mp, width=width, height=height)
+            scene = load_mesh_scene(mp, width=width, height=height, up=up)
         except SceneError as e:
             raise SceneError(f"{path}: mesh: {e}") from None
     name = t.string(doc, "name", path.stem)

@@ -10,7 +10,7 @@ from pathlib import Path
 def scene_spec(p: dict):
     from harness.run import SceneSpec, parse_resolution
     w, h = parse_resolution(p["resolution"])
-    return SceneSpec(scene=p["scene"], decals=p["decals"], decal_size=p["decal_size"],
+    return SceneSpec(scene=p["scene"], up=p.get("up", "auto"), decals=p["decals"], decal_size=p["decal_size"],
                      rotation_deg=p["rotation_deg"], layers=p["layers"], lights=p["lights"],
                      light_height=p["light_height"], light_intensity=p["light_intensity"],
                      width=w, height=h, seed=p["seed"], placement=p.get("placement", "auto"),

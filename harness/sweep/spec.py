@@ -25,7 +25,7 @@ class SweepError(ValueError):
 AXES: dict[str, tuple] = {k.name: (k.convert, k.default, k.check) for k in KNOB.values()}
 # Axes added after results were committed: left out of point_id at their default value, so that
 # existing output folders keep their point ids (and resume).
-LATE_AXES = ("depth_format", "shading", "placement", "camera", "moving", "spawn_per_frame", "travel")
+LATE_AXES = ("depth_format", "shading", "placement", "camera", "moving", "spawn_per_frame", "travel", "up")
 PROTOCOL: dict[str, tuple] = {
     "warmup": (as_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
     "frames": (as_int, 10, lambda v: None if v >= 1 else "must be >= 1"),

@@ -152,6 +152,8 @@ def cmd_render(a) -> int:
             print(f"{scene.motion.describe()}; the image is frame {res.frame}")
         print(f"decals: {a.decal_technique} ({a.blend}); lights: {a.light_technique} ({a.falloff}, tau={a.tau:g}); "
               f"shading path {a.shading}{', reflections' if a.reflections else ''}")
+        for line in res.left_out:
+            print(f"left out: {line}")
         print(f"GPU time per pass, median of {a.frames} frames:")
         for k, v in res.times.items():
             print(f"  {k:28s} {v:10.3f} ms")
@@ -266,7 +268,7 @@ def main(argv=None) -> int:
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
-    from harness import paper, plots, refit_decay, regress, slurm, sweep
+    from harness import dynamic_report, paper, plots, refit_decay, regress, slurm, sweep
     from harness.sweep import merge
     sweep.add_cli(sub)
     merge.add_cli(sub)
@@ -275,6 +277,7 @@ def main(argv=None) -> int:
     paper.add_cli(sub)
     regress.add_cli(sub)
     refit_decay.add_cli(sub)
+    dynamic_report.add_cli(sub)
     try:
         a = parser.parse_args(argv)
     except config.ConfigError as exc:

@@ -32,6 +32,7 @@ class RenderResult:
     config: dict = field(default_factory=dict)
     reflective_mask: np.ndarray | None = None  # pixels that traced a reflection ray
     frame: int = 1                   # the frame index of `image` (moving scenes: which frame it shows)
+    left_out: list = field(default_factory=list)  # what the frame did not build for this scene, and why
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | No
         return RenderResult(r.image(), times, samples, r.counter_totals(),
                             r.counter_image() if config.counters else None, config=cfg,
                             reflective_mask=r.reflective_mask() if config.reflections else None,
-                            frame=r.frame_index)
+                            frame=r.frame_index, left_out=list(r.left_out))
 
 
 def reference_configs(cfg: dict, focus: str | None = None) -> tuple[dict, dict]:

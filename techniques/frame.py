@@ -35,13 +35,14 @@ reflective pixels, `reflective_mask()`).
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 
 import numpy as np
 
 from harness import gpu
-from harness.scene import Scene
+from harness.scene import MAX_LAYERS, Scene
 
 from .base import TechniqueError
 from .constants import SKY
@@ -59,10 +60,15 @@ class Renderer:
     """Renders one scene with one decal technique and one light technique."""
 
     def __init__(self, ctx: gpu.Context, scene: Scene, cfg: FrameConfig | None = None):
-        self.ctx, self.scene, self.cfg = ctx, scene, cfg or FrameConfig()
-        cfg = self.cfg
-        classes, stage = check_frame(ctx, cfg)
+        self.ctx, self.scene = ctx, scene
+        cfg = cfg or FrameConfig()
+        check_frame(ctx, cfg)  # what was asked for can run here (else the error says why) ...
+        cfg, self.left_out = self._what_the_scene_needs(scene, cfg)
+        self.cfg = cfg
+        classes, stage = check_frame(ctx, cfg)  # ... and so can what the scene needs of it
         self.shading_stage = stage
+        # the accumulators of layered-wboit hold only the layers the decals use
+        self.decal_layers = _layers(scene) if cfg.blend == "layered-wboit" and len(scene.decals) else MAX_LAYERS
         limits = {"max_decals": ctx.info.limits["max_storage_buffer_range"] // 80,
                   "max_lights": ctx.info.limits["max_storage_buffer_range"] // 32,
                   "max_triangles": ctx.info.limits["max_storage_buffer_range"] // 96}
@@ -84,6 +90,28 @@ class Renderer:
         except BaseException:
             self.release()
             raise
+
+    @staticmethod
+    def _what_the_scene_needs(scene: Scene, cfg: FrameConfig) -> tuple[FrameConfig, list[str]]:
+        """The configuration less what this scene cannot use, and a line for each thing left out:
+        a kind with no items gets no technique (no passes, no structures, no gather), reflections
+        with no surface smooth enough to reflect get no scene structure and no rays."""
+        left_out = []
+        for kind, n in (("decals", len(scene.decals)), ("lights", len(scene.lights))):
+            name = getattr(cfg, kind) or "none"
+            if n == 0 and name != "none":
+                left_out.append(f"{kind}: none in the scene, so {kind}/{name} builds and records nothing")
+                cfg = dataclasses.replace(cfg, **{kind: "none", f"{kind[:-1]}_params": None})
+        if cfg.blend == "layered-wboit" and len(scene.decals) and _layers(scene) < MAX_LAYERS:
+            left_out.append(f"layers: the decals use {_layers(scene)} of {MAX_LAYERS} blend layers, so layered-wboit "
+                            f"accumulates {_layers(scene)}")
+        if cfg.reflections:
+            rough = [scene.materials.roughness] + ([scene.decal_materials.roughness] if len(scene.decals) else [])
+            if not any(np.any(r < cfg.reflection_roughness) for r in rough):
+                left_out.append(f"reflections: no scene or decal material has roughness below "
+                                f"{cfg.reflection_roughness:g}, so no scene acceleration structure and no rays")
+                cfg = dataclasses.replace(cfg, reflections=False)
+        return cfg, left_out
 
     def _inputs(self, kind: str, classes: dict):
         """What the technique of `kind` may use (techniques.base.FrameInputs). Raygen techniques
@@ -153,7 +181,7 @@ class Renderer:
 
     def shader_defines(self) -> dict:
         return {"BLEND_MODE": BLEND_IDS[self.cfg.blend], "FALLOFF": FALLOFF_IDS[self.cfg.falloff],
-                "COUNTERS": int(self.cfg.counters)}
+                "COUNTERS": int(self.cfg.counters), "DECAL_LAYERS": self.decal_layers}
 
     def _shading_defines(self) -> dict:
         """Defines of the shading pass only: path, reflections, and what techniques do at reflection hits."""
@@ -439,6 +467,11 @@ class Renderer:
 
     def __exit__(self, *exc):
         self.release()
+
+
+def _layers(scene: Scene) -> int:
+    """Blend layers the scene's decals use: 1 + the highest layer index."""
+    return int(scene.decals.layer.max()) + 1 if len(scene.decals) else 1
 
 
 FRAME_BINDINGS = [(0, "uniform_buffer")] + [(i, "storage_buffer") for i in (1, 2, 3, 4)] + \

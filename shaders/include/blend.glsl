@@ -9,18 +9,18 @@
 struct DecalAccum {
     Surface s;
 #if BLEND_MODE == BLEND_LAYERED_WBOIT
-    vec3 albedo[MAX_LAYERS];
-    vec3 normal[MAX_LAYERS];
-    vec2 rm[MAX_LAYERS];
-    float w[MAX_LAYERS];
-    float t[MAX_LAYERS];
+    vec3 albedo[DECAL_LAYERS];
+    vec3 normal[DECAL_LAYERS];
+    vec2 rm[DECAL_LAYERS];
+    float w[DECAL_LAYERS];
+    float t[DECAL_LAYERS];
 #endif
 };
 
 void accum_init(inout DecalAccum acc, Surface s) {
     acc.s = s;
 #if BLEND_MODE == BLEND_LAYERED_WBOIT
-    for (int i = 0; i < MAX_LAYERS; ++i) {
+    for (int i = 0; i < DECAL_LAYERS; ++i) {
         acc.albedo[i] = vec3(0); acc.normal[i] = vec3(0); acc.rm[i] = vec2(0); acc.w[i] = 0.0; acc.t[i] = 1.0;
     }
 #endif
@@ -29,7 +29,7 @@ void accum_init(inout DecalAccum acc, Surface s) {
 void accum_add(inout DecalAccum acc, Decal d, DecalSample x) {
     float a = x.alpha;
 #if BLEND_MODE == BLEND_LAYERED_WBOIT
-    uint L = min(d.info.y, uint(MAX_LAYERS - 1));
+    uint L = min(d.info.y, uint(DECAL_LAYERS - 1));
     float wa = d.center.w * a;
     acc.albedo[L] += wa * x.albedo;
     acc.normal[L] += wa * x.normal;
@@ -53,7 +53,7 @@ vec3 safe_normal(vec3 n, vec3 fallback) {
 Surface accum_resolve(DecalAccum acc, vec3 geometric_normal) {
     Surface s = acc.s;
 #if BLEND_MODE == BLEND_LAYERED_WBOIT
-    for (int i = 0; i < MAX_LAYERS; ++i) {
+    for (int i = 0; i < DECAL_LAYERS; ++i) {
         if (acc.w[i] > 0.0) {
             float c = 1.0 - acc.t[i];
             float inv = 1.0 / acc.w[i];

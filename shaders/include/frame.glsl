@@ -5,6 +5,11 @@
 #define FRAME_GLSL
 
 #define MAX_LAYERS 4
+// The layers a frame's decals use (the host sets it; 1..MAX_LAYERS): the size of the
+// layered-wboit accumulators.
+#ifndef DECAL_LAYERS
+#define DECAL_LAYERS MAX_LAYERS
+#endif
 #define BLEND_ORDERED 0
 #define BLEND_LAYERED_WBOIT 1
 #define FALLOFF_PAPER 0

@@ -210,8 +210,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     scene = dataclasses.replace(scene, scale=scale)
     check_motion(spec.moving, spec.spawn_per_frame, spec.travel, label)
 
-    def decals(seed):
-        return scatter_decals(scene, spec.decals, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
+    def decals(seed, n=spec.decals):
+        return scatter_decals(scene, n, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
                               layers=spec.layers, seed=seed, visible=visible, sampler=sampler)
     if spec.decals:
         scene = with_decals(scene, decals(spec.seed))
@@ -220,8 +220,9 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
                                                   intensity=spec.light_intensity * scale * scale, seed=spec.seed,
                                                   visible=visible, sampler=sampler))
     if spec.moving or spec.spawn_per_frame:
-        # re-placed decals take the placements of a second scatter, as visible as the first
-        pool = decals(spec.seed + 1) if spec.spawn_per_frame and spec.decals else None
+        # re-placed decals take the placements of a second scatter, as visible as the first; one
+        # more than the decals, so that a slot takes another placement on every pass (motion.py)
+        pool = decals(spec.seed + 1, spec.decals + 1) if spec.spawn_per_frame and spec.decals else None
         scene = with_motion(scene, spec.moving, spec.spawn_per_frame, spec.travel, spec.seed, pool)
     return scene
 

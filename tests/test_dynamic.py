@@ -62,6 +62,10 @@ def test_replaced_slots_follow_the_pool_in_turn(moving):
     assert np.array_equal(got.half_extents, m.pool.half_extents[src])
     still = ~m.decal_moves
     assert np.array_equal(got.center[still], m.pool.center[src[still]])
+    # one placement more than slots: every pass over the slots places them anew
+    assert len(m.pool) == n + 1
+    a, b = decals_at(m, n // k + 5), decals_at(m, 2 * (n // k) + 5)
+    assert (np.linalg.norm(a.center[still] - b.center[still], axis=1) > 0).mean() > 0.9
 
 
 def test_bad_motion_is_refused(ctx):

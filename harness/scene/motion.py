@@ -9,8 +9,11 @@ half extents; a light: a quarter of its cut-off radius at the paper's tau), one 
 TURN_FRAMES frames from a per-item phase, so frame 0 is the scene as placed.
 
 `spawn_per_frame` k > 0 also re-places decals, the way a game recycles a fixed pool of decals:
-frame f (f >= 1) re-places slots (f-1)k .. fk-1 (mod n), oldest first, each with the next
-placement of a second, independent scatter (the pool). A re-placed decal keeps its slot's layer,
+frame f (f >= 1) re-places slots (f-1)k .. fk-1 (mod n), oldest first; re-placement e takes
+placement e mod P of a second, independent scatter of P placements (the pool). With P = n + 1
+(what build_scene makes) slot i's j-th re-placement takes placement (i - j) mod P: another one on
+every pass, so the scene keeps changing (with P = n it would repeat itself after one pass over
+the slots, and a refit would stop decaying). A re-placed decal keeps its slot's layer,
 weight, material and opacity, so the blend order (and the packed order of every technique) never
 changes; only where the boxes are does.
 

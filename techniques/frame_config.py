@@ -86,6 +86,7 @@ def check_frame(ctx, cfg: FrameConfig) -> tuple[dict, str]:
     for kind, name in (("decals", cfg.decals), ("lights", cfg.lights)):
         name = name or "none"
         cls = classes[kind]
+        cls.checked_params(getattr(cfg, f"{kind[:-1]}_params"))
         reason = cls.why_not(ctx.info)
         if reason:
             raise gpu.UnsupportedError(f"{kind} technique {name!r} cannot run here: {reason}")

@@ -215,8 +215,10 @@ def test_no_decals_no_lights(ctx):
     img, tot, cnt = render(ctx, scene, decals="clustered", lights="clustered")
     assert image_error(img, ref)["max_abs"] == 0.0
     assert not cnt.any()
-    for k in ("decals", "lights"):
-        assert tot[f"{k}_dropped"] == 0 and tot[f"{k}_binned_entries"] == 0
+    # nothing to bin: the frame builds no grid for either kind (and says so)
+    assert not any(k.startswith(("decals_", "lights_")) for k in tot)
+    with Renderer(ctx, scene, FrameConfig(decals="clustered", lights="clustered")) as r:
+        assert [t.name for t in r.techniques.values()] == ["none", "none"] and len(r.left_out) == 2
 
 
 def test_params_and_modes_checked(ctx):

@@ -119,11 +119,8 @@ def test_a_moving_frame_equals_its_static_build(ctx, moving, cfg):
         assert r.counter_totals()["decal_overlaps"] != dyn_counts["decal_overlaps"]
 
 
-@pytest.mark.parametrize("kind", ["decals", "lights"])
-@pytest.mark.parametrize("layout", ["aabb", "instances"])
+@pytest.mark.parametrize("kind,layout", [("decals", "aabb"), ("decals", "instances"), ("lights", "aabb")])
 def test_refit_finds_exactly_what_a_rebuild_finds(ctx, moving, kind, layout):
-    if kind == "lights" and layout == "instances":
-        pytest.skip("lights have one layout")
     if techniques.get(kind, "ray-query").why_not(ctx.info):
         pytest.skip("no ray queries here")
     params = {} if kind == "lights" else {"layout": layout}

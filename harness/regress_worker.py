@@ -30,6 +30,9 @@ MATRICES = {
         "resolution": "160x90", "decal_size": 0.5, "decal_counts": [100, 1000], "light_counts": [100, 1000],
         "rotations": [0.0], "as_rotations": [0.0, 45.0], "blend": "ordered", "falloff": "windowed",
         "decal_techniques": None, "light_techniques": None,   # None: every registered one that runs here
+        # a moving scene: the upload ring and the acceleration structures' rebuild and refit
+        "moving": {"decals": 1000, "moving": 0.5, "spawn_per_frame": 10,
+                   "techniques": ["ray-query", "ray-tracing-pipeline"], "updates": ["rebuild", "refit"]},
         "rounds": 10, "frames": 3, "warmup": 1,
     },
     "quick": {
@@ -55,7 +58,8 @@ def point_key(p: dict) -> str:
     """The stable name of a point (independent of injected technique parameters)."""
     if p["decals"]:
         rot = f" rot{p['rotation_deg']:g}" if p["rotation_deg"] else ""
-        return f"decals/{p['decal_technique']}/{p['blend']} {p['decals']}@{p['decal_size']:g}{rot}"
+        return f"decals/{p['decal_technique']}/{p['blend']} {p['decals']}@{p['decal_size']:g}{rot}" + \
+            p.get("key_suffix", "")
     if p["lights"]:
         return f"lights/{p['light_technique']}/{p['falloff']} {p['lights']}"
     return "frame/empty"
@@ -89,6 +93,17 @@ def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict]
                 for n in m["light_counts"]:
                     pts.append(_point(resolution=res, lights=n, decal_technique="none", light_technique=name,
                                       falloff=m["falloff"], light_params=params.get(("lights", name))))
+    mv = m.get("moving")
+    for name in (mv or {}).get("techniques", ()):
+        if techniques.get("decals", name).why_not(info):
+            continue  # its note is made above
+        for update in mv["updates"]:
+            p = _point(resolution=res, decals=mv["decals"], decal_size=m["decal_size"], decal_technique=name,
+                       light_technique="none", blend=m["blend"], moving=mv["moving"],
+                       spawn_per_frame=mv["spawn_per_frame"],
+                       decal_params={**(params.get(("decals", name)) or {}), "update": update})
+            p["key_suffix"] = f" moving{mv['moving']:g}+{mv['spawn_per_frame']}/frame {update}"
+            pts.append(p)
     runnable = []
     for p in pts:
         reason = why_not(p, info, {"max_work": None})

@@ -124,19 +124,28 @@ def decals_at(motion: Motion, frame: int) -> Decals:
     mv = motion.decal_moves
     if not mv.any():
         return d
-    c, s = _circle(motion.decal_phase[mv], frame)
-    rot = d.rotation[mv].astype(np.float64)
-    half = d.half_extents[mv].astype(np.float64)
-    r = motion.travel * 0.5 * (half[:, 0] + half[:, 1])
-    centre = d.center.copy()
-    centre[mv] += (r * c)[:, None] * rot[:, :, 0] + (r * s)[:, None] * rot[:, :, 1]
+    every = bool(mv.all())  # whole arrays, not masked copies, when everything moves
+    pick = (lambda a: a) if every else (lambda a: a[mv])
+    c, s = _circle(pick(motion.decal_phase), frame)
+    rot = pick(d.rotation)  # float32: the offsets are a few sizes long, the centres stay float64
+    x, y = rot[:, :, 0], rot[:, :, 1]
+    half = pick(d.half_extents)
+    r = (motion.travel * 0.5) * (half[:, 0] + half[:, 1])
+    offset = (r * c).astype(np.float32)[:, None] * x + (r * s).astype(np.float32)[:, None] * y
+    centre = d.center + offset if every else d.center.copy()
+    if not every:
+        centre[mv] += offset
     spin = 2 * np.pi * SPIN_TURNS * frame / TURN_FRAMES
-    cs, sn = math.cos(spin), math.sin(spin)
-    turned = rot.copy()  # about local z: x' = cos x + sin y, y' = -sin x + cos y
-    turned[:, :, 0] = cs * rot[:, :, 0] + sn * rot[:, :, 1]
-    turned[:, :, 1] = -sn * rot[:, :, 0] + cs * rot[:, :, 1]
-    rotation = d.rotation.copy()
-    rotation[mv] = turned.astype(np.float32)
+    cs, sn = np.float32(math.cos(spin)), np.float32(math.sin(spin))
+    turned = np.empty_like(rot)  # about local z: x' = cos x + sin y, y' = -sin x + cos y
+    turned[:, :, 0] = cs * x + sn * y
+    turned[:, :, 1] = cs * y - sn * x
+    turned[:, :, 2] = rot[:, :, 2]
+    if every:
+        rotation = turned
+    else:
+        rotation = d.rotation.copy()
+        rotation[mv] = turned
     return dataclasses.replace(d, center=centre, rotation=rotation)
 
 

@@ -216,12 +216,14 @@ def cmd_compare(a) -> int:
             raise ValueError(f"--param {kind}.*: the scene has no {kind} (--{kind} N)")
     with gpu.Context(device=a.device) as ctx:
         scene = build_scene(_spec(a), ctx)
-        from techniques.frame import SHADING_PATHS
+        from techniques.constants import SHADING_PATHS
         paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
         rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
                        reflections=a.reflections, technique_params=params)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
                   f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights")
+        for line in scene.notes + ((scene.motion.describe(),) if scene.motion is not None else ()):
+            header += "\n" + line
     df = pd.DataFrame(rows)
     cols = [c for c in ["kind", "technique", "mode", "shading", "status"] if c in df] + \
         [c for c in df.columns if c.startswith("ms:")] + \

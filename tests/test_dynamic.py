@@ -192,3 +192,22 @@ def test_a_dynamic_sweep_reports_updates_and_the_moving_frame_error(ctx, tmp_pat
     assert "frame/upload" not in set(still["pass"])  # a static scene records no upload
     assert (moved["eval_frame"] == EVAL_FRAME).all() and (moved["rmse"] < 1e-6).all()
     assert (tmp_path / "time-vs-moving.png").exists()
+
+
+def test_cli_on_a_moving_scene(tmp_path, capsys):
+    import json
+
+    from harness.cli import main as cli
+    out = tmp_path / "c.json"
+    assert cli(["compare", "--decals", "30", "--lights", "10", "--resolution", "48x32", "--frames", "1",
+                "--moving", "0.5", "--spawn-per-frame", "2", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "moving 0.5:" in text and "ms:upload" in text
+    rows = [r for r in json.loads(out.read_text())["rows"] if r["status"] == "ok"]
+    # compare measures the error on the frame it timed last (1 warm-up + 1 frame): a moving one
+    assert rows and all(r["eval_frame"] == 2 for r in rows)
+    assert all(r["rmse"] < 1e-4 for r in rows if r["technique"] == "brute-force")
+    assert cli(["render", "--decals", "30", "--resolution", "48x32", "--frames", "2", "--moving", "1",
+                "--technique", "clustered", "-o", str(tmp_path / "r.png")]) == 0
+    text = capsys.readouterr().out
+    assert "the image is frame 3" in text and "frame/upload" in text and "host/update" in text

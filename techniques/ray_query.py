@@ -23,9 +23,9 @@ Moving scenes (harness.scene.motion): each frame the host computes the frame's A
 structure built with ALLOW_UPDATE, pass "refit"; the one-instance TLAS over the BLAS is rebuilt
 with it), with a full rebuild every `rebuild_every` frames (0: never). Every full build sorts the frame's
 boxes by Morton code again (and uploads the new primitive -> decal map): lavapipe's builder
-keeps input order, so a tree built in an old frame's order degrades as items move (measured:
-shading x13 after 100 frames of re-placed decals). A refit keeps the order of the last build, as
-it must (same primitives, same tree).
+keeps input order, so a tree built in an old frame's order degrades as items move (measured with
+2000 decals, 20 re-placed a frame, 160x90: the shading pass went from 9.0 to 69.7 ms over 200
+frames, x7.7). A refit keeps the order of the last build, as it must (same primitives, same tree).
 
 `ordered` blending is supported through a per-pixel k-buffer (param `k`) of the k topmost true
 hits, sorted by packed index (= (layer, weight, index) order); pixels with more hits drop the

@@ -357,6 +357,19 @@ def make_plots(source, out=None, pass_: str = "frame/total", at: dict | None = N
     return made
 
 
+def plots_after(out, log=print) -> list[Path]:
+    """make_plots(out) after a sweep or merge: the plots it made are logged, a failure is logged
+    and swallowed (plots are a convenience; the tables are the result)."""
+    try:
+        made = make_plots(out)
+    except Exception as exc:
+        log(f"plots failed: {type(exc).__name__}: {exc}")
+        return []
+    if made:
+        log(f"plots: {', '.join(p.name for p in made)}")
+    return made
+
+
 def _plots_of(df, out: Path, pass_: str, at, suffix: str = "") -> list[Path]:
     d = ok_rows(df)
     made = []

@@ -219,13 +219,8 @@ def cmd_merge(a) -> int:
     check_output_path(out, "OUT", folder=True)
     path = merge(out, a.dirs)
     if not a.no_plots:
-        try:
-            from harness import plots
-            made = plots.make_plots(out)
-            if made:
-                print(f"plots: {', '.join(p.name for p in made)}")
-        except Exception as exc:  # plots are a convenience; the tables are the result
-            print(f"plots failed: {type(exc).__name__}: {exc}")
+        from harness import plots
+        plots.plots_after(out)
     print(f"wrote {path}")
     return 0
 

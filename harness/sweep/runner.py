@@ -144,13 +144,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
             ctx.release()
     _raise_if_all_failed(spec, points, runnable, state, failed, out)
     if make_plots:
-        try:
-            from harness import plots
-            made = plots.make_plots(out)
-            if made:
-                log(f"plots: {', '.join(p.name for p in made)}")
-        except Exception as exc:  # plots are a convenience; the tables are the result
-            log(f"plots failed: {type(exc).__name__}: {exc}")
+        from harness import plots
+        plots.plots_after(out, log)
     return out / "results.csv"
 
 

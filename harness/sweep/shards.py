@@ -183,13 +183,8 @@ def sweep_on_devices(a, spec: Spec, out: Path, make_plots: bool = True, log=prin
         raise SweepError(f"sweep {spec.name}: worker(s) failed: {'; '.join(failed)}"
                          + (f"; merged what the others measured into {out}" if path else ""))
     if make_plots:
-        try:
-            from harness import plots
-            made = plots.make_plots(out)
-            if made:
-                log(f"plots: {', '.join(p.name for p in made)}")
-        except Exception as exc:  # plots are a convenience; the tables are the result
-            log(f"plots failed: {type(exc).__name__}: {exc}")
+        from harness import plots
+        plots.plots_after(out, log)
     return path
 
 

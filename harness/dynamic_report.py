@@ -17,18 +17,20 @@ from harness import plots
 UPDATE_PASSES = ("/build", "/refit", "/binning", "/sort")
 
 
-def with_update(df):
-    """The table with a derived pass, frame/update (GPU), summed over each point's update passes."""
+def with_update(df, samples):
+    """The table with a derived pass, frame/update: per measured frame the sum of the point's
+    update passes (samples.csv), then the same statistics as every pass (median, p5, p95, mean)."""
     import pandas as pd
+    upd = samples[(samples["pass"] == "frame/upload") | samples["pass"].str.endswith(UPDATE_PASSES)]
+    per_frame = upd.groupby(["point_id", "round", "frame"])["ms"].sum().groupby("point_id")
+    stats = pd.DataFrame({"median": per_frame.median(), "p5": per_frame.quantile(0.05),
+                          "p95": per_frame.quantile(0.95), "mean": per_frame.mean()})
     d = plots.ok_rows(df)
-    upd = d[(d["pass"] == "frame/upload") | d["pass"].str.endswith(UPDATE_PASSES)]
-    keys = [c for c in d.columns if c not in ("pass", "median", "p5", "p95", "mean", "std", "count")]
-    first = d[d["pass"] == "frame/total"].set_index("point_id")
-    sums = upd.groupby("point_id")[["median", "p5", "p95", "mean"]].sum()
-    rows = first.drop(columns=["median", "p5", "p95", "mean"]).join(sums, how="left").fillna(
-        {"median": 0.0, "p5": 0.0, "p95": 0.0, "mean": 0.0}).reset_index()
+    total = d[d["pass"] == "frame/total"].set_index("point_id")
+    rows = total.drop(columns=list(stats.columns)).join(stats, how="left").fillna(
+        {k: 0.0 for k in stats.columns}).reset_index()  # no update pass: a static frame of a GPU-side technique
     rows["pass"] = "frame/update"
-    return pd.concat([df, rows[[c for c in df.columns if c in rows.columns]]], ignore_index=True), keys
+    return pd.concat([df, rows[[c for c in df.columns if c in rows.columns]]], ignore_index=True)
 
 
 def table(df) -> str:
@@ -49,8 +51,8 @@ def table(df) -> str:
 
 
 def report(folder: Path) -> list[Path]:
-    df = plots.load(folder)
-    df, _ = with_update(df)
+    import pandas as pd
+    df = with_update(plots.load(folder), pd.read_csv(folder / "samples.csv", dtype={"point_id": str}))
     d = plots.ok_rows(df)
     kind = "decals" if (d["decals"] > 0).any() else "lights"
     made = []

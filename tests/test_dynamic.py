@@ -192,6 +192,15 @@ def test_a_dynamic_sweep_reports_updates_and_the_moving_frame_error(ctx, tmp_pat
     assert "frame/upload" not in set(still["pass"])  # a static scene records no upload
     assert (moved["eval_frame"] == EVAL_FRAME).all() and (moved["rmse"] < 1e-6).all()
     assert (tmp_path / "time-vs-moving.png").exists()
+    # the report: frame/update per point from the per-frame samples (upload + structure passes)
+    from harness import dynamic_report
+    made = dynamic_report.report(tmp_path)
+    assert (tmp_path / "dynamic.md") in made and (tmp_path / "update-vs-moving.png") in made
+    upd = dynamic_report.with_update(df, pd.read_csv(tmp_path / "samples.csv", dtype={"point_id": str}))
+    upd = upd[upd["pass"] == "frame/update"].set_index("point_id")["median"]
+    parts = ok[ok["pass"].isin(["frame/upload", "frame/decals/build", "frame/decals/refit"])]
+    assert (upd >= parts.groupby("point_id")["median"].max().reindex(upd.index).fillna(0) - 1e-9).all()
+    assert "| ray-query" in (tmp_path / "dynamic.md").read_text()
 
 
 def test_cli_on_a_moving_scene(tmp_path, capsys):

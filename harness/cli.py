@@ -111,10 +111,15 @@ def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
     from harness.measure import render
     from harness.run import build_scene, check_output_path, parse_params
+    outputs = {}
     for flag, path in (("-o", a.output), ("--heatmap", a.heatmap), ("--error-map", a.error_map)):
         if path:  # before the work: an unwritable output fails now, not after the rendering
             check_output_path(path, flag)
             _check_image_suffix(path, flag)
+            key = Path(path).resolve()
+            if key in outputs:
+                raise ValueError(f"{flag} {path}: the same file as {outputs[key]}: one would overwrite the other")
+            outputs[key] = f"{flag} {path}"
     with gpu.Context(device=a.device) as ctx:
         t0 = time.perf_counter()
         scene = build_scene(_spec(a), ctx)
@@ -246,6 +251,8 @@ def cmd_compare(a) -> int:
 
 def main(argv=None) -> int:
     from harness import config
+    from harness.entry import exit_status, install_stop_handlers
+    install_stop_handlers()
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
@@ -290,10 +297,14 @@ def main(argv=None) -> int:
     except (SceneError, gpu.GpuError, ValueError) as exc:
         print(f"decalbench {a.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # what was measured is on disk (sweeps resume from it)
-        print(f"decalbench {a.command}: interrupted"
+    except OSError as exc:  # a full disk, an unreadable path: one line naming the file
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"decalbench {a.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:  # what was measured is on disk (sweeps resume from it)
+        print(f"decalbench {a.command}: {'terminated' if exit_status(exc) != 130 else 'interrupted'}"
               + ("; rerun the same command to continue" if a.command in ("sweep", "paper") else ""), file=sys.stderr)
-        return 130
+        return exit_status(exc)
 
 
 if __name__ == "__main__":

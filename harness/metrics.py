@@ -2,6 +2,8 @@
 with x/(1+x) and gamma 1/2.2, so they are bounded in [0, 1] and comparable across scenes."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 
@@ -41,7 +43,10 @@ def image_error(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | Non
 
 def save_png(path, linear: np.ndarray):
     from PIL import Image
-    Image.fromarray(to_png_array(linear)).save(path)
+
+    from harness.files import atomic_write_with
+    img = Image.fromarray(to_png_array(linear))
+    atomic_write_with(path, lambda tmp: img.save(tmp, format="PNG"))
 
 
 def save_heatmap(path, counts: np.ndarray, label: str = ""):
@@ -54,8 +59,11 @@ def save_heatmap(path, counts: np.ndarray, label: str = ""):
     im = ax.imshow(counts, cmap="inferno", interpolation="nearest")
     ax.set_axis_off()
     fig.colorbar(im, ax=ax, fraction=0.03, label=label)
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+    from harness.files import atomic_write_with
+    try:
+        atomic_write_with(path, lambda tmp: fig.savefig(tmp, bbox_inches="tight", format=Path(path).suffix[1:] or "png"))
+    finally:
+        plt.close(fig)
 
 
 def flip_error(img: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:

@@ -33,8 +33,14 @@ def _spec_arg(text: str) -> str:
 def _check(a):
     if a.shards < 1:
         raise SweepError(f"--shards {a.shards}: must be >= 1")
-    if a.time is not None and not _TIME.match(a.time):
-        raise SweepError(f"--time {a.time!r}: expected HH:MM:SS, MM:SS, MM or D-HH:MM:SS")
+    if a.time is not None:
+        if not _TIME.match(a.time):
+            raise SweepError(f"--time {a.time!r}: expected HH:MM:SS, MM:SS, MM or D-HH:MM:SS")
+        fields = [int(v) for v in re.split(r"[-:]", a.time)]
+        # with a day: D-HH[:MM[:SS]]; without: MM, MM:SS or HH:MM:SS. Only the first field may exceed 59.
+        limits = ([24, 60, 60][:len(fields) - 1] if "-" in a.time else {1: [], 2: [60], 3: [60, 60]}[len(fields)])
+        if any(v >= lim for v, lim in zip(fields[1:], limits)):
+            raise SweepError(f"--time {a.time}: hours must be < 24 after a day, minutes and seconds < 60")
     for flag in ("partition", "gres"):
         v = getattr(a, flag)
         if v is not None and (not v or any(c.isspace() for c in v)):
@@ -106,8 +112,8 @@ def cmd_slurm(a) -> int:
     check_output_path(out, "--out", folder=True)
     check_merge_target(out)
     n_points = len(spec.points())
-    if a.shards > n_points:
-        print(f"warning: --shards {a.shards} > {n_points} points: some shards will be empty", file=sys.stderr)
+    if a.shards > n_points:  # a shard without points is a job that measures nothing
+        raise SweepError(f"--shards {a.shards}: the sweep has {n_points} point(s): at most {n_points} shards")
     sweep_script, merge_script = write_scripts(a, spec, _spec_arg(a.spec), out)
     if not a.submit:
         print(f"wrote {sweep_script} (job array of {a.shards} shard(s)) and {merge_script}")

@@ -15,8 +15,9 @@ from pathlib import Path
 
 from .shards import in_shard, shard_text, spec_hash
 from .spec import Spec, SweepError, parse_spec
-from .state import (SAMPLE_HEADER, FolderLock, State, _json_default, _rewrite_lines, build_results,
-                    write_results)
+from harness.files import atomic_write, json_default, rewrite_jsonl
+from .lock import FolderLock, check_not_in_use
+from .state import SAMPLE_HEADER, State, build_results, write_results
 
 # The columns of a results row that say where it was measured (what runner.py puts in every row).
 META_COLUMNS = ("device", "driver", "api_version", "commit", "host")
@@ -55,18 +56,36 @@ def read_part(path: Path, out: Path) -> Part:
         raise SweepError(f"{path}: its spec does not load here: {exc}") from None
     points = spec.points()
     part = Part(path, run, spec, points, spec_hash(spec, points))
+    where = path / "run.json"
     if run.get("merged"):
-        for e in run.get("shards", []):
+        shards = run.get("shards", [])
+        if not isinstance(shards, list) or not shards:
+            raise SweepError(f"{where}: shards = {shards!r}: a merged folder lists the folders it holds")
+        for i, e in enumerate(shards):
+            if not isinstance(e, dict) or not isinstance(e.get("folder"), str) or not e["folder"]:
+                raise SweepError(f"{where}: shards[{i}] = {e!r}: each entry needs a 'folder'")
             e = dict(e)
+            e["shard"] = _checked_shard(e.get("shard"), f"{where}: shards[{i}].shard")
             e["folder"] = _rel(path / e["folder"], out) if not Path(e["folder"]).is_absolute() else e["folder"]
             part.entries.append(e)
     else:
-        shard = tuple(run["shard"]) if run.get("shard") else None
+        shard = _checked_shard(run.get("shard"), f"{where}: shard")
         part.entries.append({"folder": _rel(path, out), "shard": list(shard) if shard else None, **folder_meta(run),
                              **({"calibration": run["calibration"]} if run.get("calibration") else {})})
     shards = [tuple(e["shard"]) if e.get("shard") else None for e in part.entries]
     part.covered = {p["point_id"] for p in points if any(in_shard(p["point_id"], s) for s in shards)}
     return part
+
+
+def _checked_shard(value, where: str):
+    """A recorded shard [K, N] (1 <= K <= N), None for a whole sweep; anything else is one line."""
+    if value is None:
+        return None
+    ok = (isinstance(value, list) and len(value) == 2
+          and all(isinstance(v, int) and not isinstance(v, bool) for v in value) and 1 <= value[0] <= value[1])
+    if not ok:
+        raise SweepError(f"{where} = {value!r}: expected [K, N] with 1 <= K <= N (whole numbers)")
+    return tuple(value)
 
 
 def _rel(p: Path, base: Path) -> str:
@@ -148,8 +167,8 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     check_parts(parts)
     samples, done, info = [], [], {}
     for part in parts:
-        with FolderLock(part.path, log=log):  # not a folder a sweep still writes
-            st = State(part.path)
+        check_not_in_use(part.path)  # not a folder a sweep still writes; inputs are only read
+        st = State(part.path, frames=part.spec.protocol["frames"], writable=False)
         if st.dropped:
             log(f"{part.path}: dropped {'; '.join(st.dropped)}")
         meta = {} if part.run.get("merged") else folder_meta(part.run)
@@ -163,9 +182,9 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     counts: dict[tuple, int] = {}
     for s in samples:
         counts[(s[0], s[1])] = counts.get((s[0], s[1]), 0) + 1
-    _rewrite_lines(out / "done.jsonl", [{"point_id": pid, "round": r, "samples": counts[(pid, r)]}
+    rewrite_jsonl(out / "done.jsonl", [{"point_id": pid, "round": r, "samples": counts[(pid, r)]}
                                         for pid, r in done])
-    _rewrite_lines(out / "points.jsonl", [info[p["point_id"]] for p in points if p["point_id"] in info])
+    rewrite_jsonl(out / "points.jsonl", [info[p["point_id"]] for p in points if p["point_id"] in info])
     _write_merged_run_json(out, parts, points, shard)
     state = State(out)
     df = build_results(points, state, {})
@@ -178,13 +197,8 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
 
 
 def _write_samples(out: Path, samples: list[tuple]):
-    tmp = out / "samples.csv.tmp"
-    with open(tmp, "w") as f:
-        f.write(SAMPLE_HEADER)
-        f.writelines(f"{pid},{int(r)},{int(fr)},{ps},{ms!r}\n" for pid, r, fr, ps, ms in samples)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, out / "samples.csv")
+    atomic_write(out / "samples.csv", SAMPLE_HEADER + "".join(
+        f"{pid},{int(r)},{int(fr)},{ps},{ms!r}\n" for pid, r, fr, ps, ms in samples))
 
 
 def _joined(values) -> str:
@@ -207,9 +221,7 @@ def _write_merged_run_json(out: Path, parts: list[Part], points: list[dict], sha
     cal = [e["calibration"] for e in entries if e.get("calibration")]
     if len(devices) == 1 and cal:  # one device: its calibration stands for the run (per shard in `shards`)
         doc["calibration"] = cal[0]
-    tmp = out / "run.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1, default=_json_default))
-    os.replace(tmp, out / "run.json")
+    atomic_write(out / "run.json", json.dumps(doc, indent=1, default=json_default))
 
 
 # -- CLI -----------------------------------------------------------------------------------------------

@@ -15,8 +15,10 @@ from pathlib import Path
 
 from . import shards as _shards
 from .points import _frame_config, git_commit, scene_spec, why_not
-from .spec import Spec, SweepError, load_spec
-from .state import FolderLock, State, _json_default, build_results, write_results
+from .spec import PROTOCOL, Spec, SweepError, load_spec
+from harness.files import WriteError, atomic_write, is_fatal_write, json_default
+from .lock import FolderLock
+from .state import State, build_results, write_results
 
 
 # -- running -------------------------------------------------------------------------------------------
@@ -61,7 +63,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
     from harness.measure import References
     prev = _read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
     _shards.check_folder_shard(out, prev, shard)
-    state = State(out)
+    _check_same_sweep(out, prev, spec)
+    state = State(out, frames=spec.protocol["frames"])
     if state.dropped:
         log(f"{out}: resuming: dropped {'; '.join(state.dropped)}")
     points = spec.points()
@@ -123,6 +126,10 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
                 except KeyboardInterrupt:
                     raise
                 except Exception as exc:  # one bad point must not lose the sweep
+                    if is_fatal_write(exc):  # ... but a full disk fails every point after it: stop now
+                        raise exc if isinstance(exc, WriteError) else SweepError(
+                            f"cannot write {exc.filename or 'a file'}: {exc.strerror} (free some space); "
+                            f"what was committed to {out} is unchanged, rerun the same command to continue") from None
                     msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
                     failed[pid] = f"point {pid} ({_label(p)}): {msg}"
                     state.set_info(pid, {"status": f"failed: {msg}"})
@@ -147,6 +154,43 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
         from harness import plots
         plots.plots_after(out, log)
     return out / "results.csv"
+
+
+# What decides what one sample is: rounds measured under other values are not one statistic.
+SAMPLE_PROTOCOL = ("frames", "warmup", "warmup_tol", "warmup_ms", "warmup_max_s", "max_point_s")
+
+
+def _check_same_sweep(out: Path, prev: dict, spec: Spec):
+    """A folder with committed samples holds one sweep under one protocol: another spec, or the
+    same one with other frames or warm-up, would drop its points from the table or mix two
+    protocols in one statistic. Refused, naming what differs (more rounds are fine)."""
+    old = prev.get("spec")
+    if not isinstance(old, dict) or {k: v for k, v in old.items() if k != "source"} == \
+            {k: v for k, v in spec.to_dict().items() if k != "source"}:
+        return
+    state = State(out, writable=False)
+    if not state.done:  # nothing committed: nothing a new spec could drop
+        return
+    from .spec import parse_spec
+    try:
+        old_spec = parse_spec({k: v for k, v in old.items() if k != "source"}, str(out / "run.json"))
+    except SweepError as exc:
+        raise SweepError(f"{out}: holds measurements of a spec that no longer loads ({exc}): use another --out") \
+            from None
+    old_ids = {p["point_id"] for p in old_spec.points()}
+    new_ids = {p["point_id"] for p in spec.points()}
+    if old_ids != new_ids or old_spec.name != spec.name:
+        measured = len({pid for pid, _ in state.done})
+        raise SweepError(f"{out}: holds sweep {old_spec.name!r} ({len(old_ids)} points, {measured} measured), not "
+                         f"{spec.name!r} ({len(new_ids)} points, {len(old_ids & new_ids)} in common): a folder holds "
+                         "one sweep; use another --out")
+    diff = [k for k in SAMPLE_PROTOCOL if old_spec.protocol.get(k) != spec.protocol.get(k)]
+    if diff:
+        was = ", ".join(f"{k} = {old_spec.protocol.get(k)}" for k in diff)
+        now = ", ".join(f"{k} = {spec.protocol.get(k)}" for k in diff)
+        flag = " (--frames {})".format(old_spec.protocol["frames"]) if "frames" in diff else ""
+        raise SweepError(f"{out}: measured with {was}; this run asks for {now}: one statistic never mixes "
+                         f"two protocols; rerun with the folder's protocol{flag} or use another --out")
 
 
 def _raise_if_all_failed(spec: Spec, points, runnable, state: State, failed: dict, out: Path):
@@ -233,9 +277,7 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
         doc["calibration"] = cal
     if old.get("spec") and old["spec"] != doc["spec"]:
         doc["previous_spec"] = old["spec"]
-    tmp = path.with_name(path.name + ".tmp")  # replaced whole: a kill never leaves half a run.json
-    tmp.write_text(json.dumps(doc, indent=1, default=_json_default))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(doc, indent=1, default=json_default))  # a kill never leaves half a run.json
 
 
 # -- CLI -----------------------------------------------------------------------------------------------
@@ -245,9 +287,12 @@ def cmd_sweep(a) -> int:
     for k in ("rounds", "frames"):  # a shorter protocol for a lent machine's budget
         v = getattr(a, k)
         if v is not None:
-            if v < 1:
-                raise ValueError(f"--{k} {v}: must be >= 1")
+            why = PROTOCOL[k][2](v)
+            if why:
+                raise SweepError(f"--{k} {v}: {why}")
             spec.protocol[k] = v
+    if a.max_tasks is not None and a.max_tasks < 0:
+        raise SweepError(f"--max-tasks {a.max_tasks}: must be >= 0")
     out = Path(a.out) if a.out else Path("out") / f"sweep-{spec.name}"
     shard = _shards.parse_shard(a.shard) if a.shard else None
     if a.dry_run:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -161,7 +162,8 @@ def sweep_on_devices(a, spec: Spec, out: Path, make_plots: bool = True, log=prin
         procs = []
         for i, s in plan:
             cmd = worker_command(a, s, device_selector(i, names), worker_folder(out, s))
-            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=package_env())
+            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=package_env(),
+                                 preexec_fn=_die_with_parent)
             t = threading.Thread(target=_relay, args=(p.stdout, f"[#{i} {shard_text(s)}] ", log), daemon=True)
             t.start()
             procs.append((i, s, p, t))
@@ -169,7 +171,10 @@ def sweep_on_devices(a, spec: Spec, out: Path, make_plots: bool = True, log=prin
             for _, _, p, t in procs:
                 p.wait()
                 t.join()
-        except KeyboardInterrupt:  # the workers got the same signal: let them commit and stop
+        except KeyboardInterrupt:  # pass the stop on (a `kill` reaches the parent alone): they commit and stop
+            for _, _, p, _ in procs:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
             for _, _, p, _ in procs:
                 p.wait()
             raise
@@ -186,6 +191,18 @@ def sweep_on_devices(a, spec: Spec, out: Path, make_plots: bool = True, log=prin
         from harness import plots
         plots.plots_after(out, log)
     return path
+
+
+def _die_with_parent():
+    """In a worker, before it runs: SIGTERM when the parent dies, so a killed parent never leaves a
+    worker measuring on its own (Linux; elsewhere the worker ends when its output pipe closes)."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
 
 
 def _relay(stream, prefix: str, log):

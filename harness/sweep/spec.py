@@ -26,10 +26,14 @@ AXES: dict[str, tuple] = {k.name: (k.convert, k.default, k.check) for k in KNOB.
 # Axes added after results were committed: left out of point_id at their default value, so that
 # existing output folders keep their point ids (and resume).
 LATE_AXES = ("depth_format", "shading", "placement", "camera", "moving", "spawn_per_frame", "travel", "up")
+# Upper bounds of what a count can mean: more rounds or frames than these never finish on any
+# device, and the task list is built before the first measurement.
+MAX_ROUNDS = 1000
+MAX_FRAMES = 10000
 PROTOCOL: dict[str, tuple] = {
     "warmup": (as_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
-    "frames": (as_int, 10, lambda v: None if v >= 1 else "must be >= 1"),
-    "rounds": (as_int, 3, lambda v: None if v >= 1 else "must be >= 1"),
+    "frames": (as_int, 10, lambda v: None if 1 <= v <= MAX_FRAMES else f"must be >= 1 and <= {MAX_FRAMES}"),
+    "rounds": (as_int, 3, lambda v: None if 1 <= v <= MAX_ROUNDS else f"must be >= 1 and <= {MAX_ROUNDS}"),
     "error": (as_bool, True, None),
     "counters": (as_bool, True, None),
     "max_reference_work": (as_float, 2e9, lambda v: None if v >= 0 else "must be >= 0"),

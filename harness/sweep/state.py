@@ -1,228 +1,168 @@
 """The output folder of a sweep: raw samples and point records appended as they are measured
 (so an interrupted run loses at most the measurement in flight), and the tidy results table
-derived from them."""
+derived from them. Raw samples are never deleted: what a resume cannot count is moved, line for
+line, into samples.set-aside.csv and named in one log line."""
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 import os
-import socket
 from pathlib import Path
 
-import numpy as np
+from harness.files import append, append_jsonl, atomic_write, atomic_write_with, read_bytes, read_jsonl, rewrite_jsonl
+from .lock import LOCK_NAME, FolderLock, check_not_in_use  # noqa: F401  (the folder's lock, re-exported)
+from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS
 
-from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS, SweepError
-
-try:
-    import fcntl
-except ImportError:  # no advisory locks: the owner's pid and host alone decide
-    fcntl = None
-
-
-# -- one run per folder ------------------------------------------------------------------------------
-LOCK_NAME = "sweep.lock"
-
-
-class FolderLock:
-    """An exclusive lock on a results folder for the whole of a run: the file `sweep.lock` holds
-    the owner's pid and host (JSON). Two runs appending to one folder interleave their samples
-    and commits, so a second run is refused. The file is also held by an advisory lock (flock),
-    which the kernel drops when the owner dies: a lock file left by a run that was killed is
-    taken over, once its pid is confirmed gone on this host. A lock of another host cannot be
-    checked from here and is never taken over."""
-
-    def __init__(self, out: Path, log=print):
-        self.path = Path(out) / LOCK_NAME
-        self.log = log
-        self.fd: int | None = None
-
-    def __enter__(self):
-        self.acquire()
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
-
-    def acquire(self):
-        me = {"pid": os.getpid(), "host": socket.gethostname(),
-              "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
-        for _ in range(10):
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise SweepError(f"{self.path}: cannot create the lock file ({exc.strerror}); "
-                                 "use another --out") from None
-            try:
-                if fcntl is not None:
-                    try:
-                        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    except BlockingIOError:
-                        raise SweepError(self._busy(_read_owner(fd), "another sweep")) from None
-                    except OSError:
-                        pass  # a file system without flock: the recorded pid and host decide
-                try:  # the owner that released it may have removed the file meanwhile: lock the new one
-                    if os.fstat(fd).st_ino != os.stat(self.path).st_ino:
-                        continue
-                except FileNotFoundError:
-                    continue
-                owner = _read_owner(fd)
-                if owner is not None:
-                    if owner.get("unreadable"):
-                        raise SweepError(f"{self.path}: a lock file that cannot be read: if no sweep writes to "
-                                         f"{self.path.parent}, delete it")
-                    if owner.get("host") != me["host"]:
-                        raise SweepError(self._busy(owner, "a sweep on another host") + f"; if that run is over, "
-                                         f"delete {self.path}")
-                    if _pid_alive(owner.get("pid")):
-                        raise SweepError(self._busy(owner, "another sweep"))
-                    self.log(f"{self.path}: stale lock of pid {owner.get('pid')} on {owner.get('host')} "
-                             f"(since {owner.get('started', '?')}; that process is gone): taken over")
-                os.ftruncate(fd, 0)
-                os.lseek(fd, 0, os.SEEK_SET)
-                os.write(fd, (json.dumps(me) + "\n").encode())
-                os.fsync(fd)
-                self.fd, fd = fd, None
-                return
-            finally:
-                if fd is not None:
-                    os.close(fd)
-        raise SweepError(f"{self.path}: could not take the lock (removed and recreated while trying); try again")
-
-    def release(self):
-        if self.fd is None:
-            return
-        try:  # remove while still holding it: a run that opened the old file sees it gone and retries
-            os.unlink(self.path)
-        except FileNotFoundError:
-            pass
-        os.close(self.fd)
-        self.fd = None
-
-    def _busy(self, owner, who):
-        if owner is None or owner.get("unreadable"):  # locked a moment ago, its owner not written yet
-            whose = "starting"
-        else:
-            since = f", since {owner['started']}" if owner.get("started") else ""
-            whose = f"pid {owner.get('pid', '?')} on {owner.get('host', '?')}{since}"
-        return (f"{self.path.parent}: in use by {who} ({whose}; lock {self.path}): "
-                "wait for it to finish or use another --out")
-
-
-def _read_owner(fd: int) -> dict | None:
-    """The owner recorded in a lock file; None when it is empty (free). Content that is not an
-    owner record is {"unreadable": True}: reported, never taken over."""
-    os.lseek(fd, 0, os.SEEK_SET)
-    data = os.read(fd, 4096)
-    if not data.strip():
-        return None
-    try:
-        rec = json.loads(data)
-    except ValueError:
-        rec = None
-    if not isinstance(rec, dict) or "pid" not in rec or "host" not in rec:
-        return {"unreadable": True}
-    return rec
-
-
-def _pid_alive(pid) -> bool:
-    if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0:
-        return True  # not a pid we can check: assume it runs
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # another user's process
-    try:  # a killed process its parent has not reaped yet is gone too
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return True
-
-
-# -- output folder state ---------------------------------------------------------------------------
 SAMPLE_HEADER = "point_id,round,frame,pass,ms\n"
 SAMPLE_COLUMNS = ["point_id", "round", "frame", "pass", "ms"]
+SET_ASIDE = "samples.set-aside.csv"
+KEY = ["point_id", "round", "frame", "pass"]
 
 
 class State:
     """What an output folder holds of committed measurements. Appends are whole lines, each
-    (point, round) committed by a done.jsonl record after its samples; on opening, what was not
-    committed (samples of a (point, round) without its record, a record whose samples are
-    missing, a line torn by a kill) is dropped, and `dropped` says what, for one log line.
-    Opening one rewrites the folder's files: only the holder of its FolderLock does (run_sweep)."""
+    (point, round) committed by a done.jsonl record after its samples. On opening:
+    - a line torn by a kill (no newline at the end) is cut off; it is not a sample;
+    - a (point, round) whose samples are there but whose record is missing (done.jsonl lost,
+      truncated, or the run killed between the two appends) is taken back into the journal when
+      its samples are whole: every frame has the same passes, and as many frames as the protocol
+      (`frames`) or another round of that point measured; a record whose samples are missing is
+      measured again;
+    - every other line that cannot be counted (malformed, duplicated, a partial round) is moved
+      to samples.set-aside.csv, never dropped; `dropped` says what, for one log line.
+    writable=False (merge's inputs, reports) reads the same and changes nothing on disk."""
 
-    def __init__(self, out: Path):
-        self.out = out
-        out.mkdir(parents=True, exist_ok=True)
+    def __init__(self, out: Path, frames: int | None = None, writable: bool = True):
+        self.out = Path(out)
+        self.writable = writable
+        if writable:
+            self.out.mkdir(parents=True, exist_ok=True)
         self.dropped: list[str] = []
         for name in ("done.jsonl", "points.jsonl"):
-            torn = _cut_torn_tail(out / name)
+            torn = self._cut_torn_tail(self.out / name)
             if torn is not None:
                 self.dropped.append(f"a torn last line of {name} ({_show(torn)})")
         done: dict[tuple[str, int], int | None] = {}
-        for rec in _read_jsonl(out / "done.jsonl"):
+        for rec in read_jsonl(self.out / "done.jsonl"):
             try:
                 done[(str(rec["point_id"]), int(rec["round"]))] = rec.get("samples")
             except (KeyError, TypeError, ValueError):
                 continue
         self.info: dict[str, dict] = {}
-        for rec in _read_jsonl(out / "points.jsonl"):
-            self.info.setdefault(rec["point_id"], {}).update(rec)
-        path = out / "samples.csv"
-        df, torn, n_bad, has_header = _read_samples(path)
+        for rec in read_jsonl(self.out / "points.jsonl"):
+            self.info.setdefault(str(rec["point_id"]), {}).update(rec)
+        df, lines, torn, bad, has_header = _read_samples(self.out / "samples.csv")
         if torn is not None:
             self.dropped.append(f"a torn last line of samples.csv ({_show(torn)})")
-        if n_bad:
-            self.dropped.append(f"{n_bad} malformed line(s) of samples.csv")
-        n_dup = int(df.duplicated(["point_id", "round", "frame", "pass"]).sum())
-        if n_dup:  # two writers measured the same (point, round): keep the first commit's samples
-            df = df.drop_duplicates(["point_id", "round", "frame", "pass"], keep="first")
-            self.dropped.append(f"{n_dup} duplicated sample(s)")
+        aside = list(bad) + ([torn] if torn and torn.strip() else [])  # raw lines that leave samples.csv
+        if bad:
+            self.dropped.append(f"{len(bad)} malformed line(s) of samples.csv")
+        dup = df.duplicated(KEY, keep="first").to_numpy() if len(df) else []
+        if len(df) and dup.any():  # two writers measured the same (point, round): the first commit counts
+            aside += [lines[i] for i in df.index[dup]]
+            self.dropped.append(f"{int(dup.sum())} duplicated sample(s)")
+            df = df[~dup]
         have = df.groupby(["point_id", "round"]).size().to_dict() if len(df) else {}
-        # A (point, round) is done only with its samples all there: a record of a (point, round)
-        # whose samples were lost is measured again.
         lost = [k for k, n in done.items() if have.get(k, 0) == 0 or (n is not None and have[k] != n)]
         for k in lost:
             del done[k]
         if lost:
             self.dropped.append(f"{len(lost)} (point, round)(s) in done.jsonl without their samples "
                                 "(measured again)")
+        recovered = _whole_rounds(df, set(done), frames)
+        if recovered:
+            done.update(recovered)
+            self.dropped.append(f"{len(recovered)} (point, round)(s) whose samples are whole but whose record "
+                                "was missing: taken back into done.jsonl")
         self.done: set[tuple[str, int]] = set(done)
-        keep = [(pid, r) in self.done for pid, r in zip(df["point_id"], df["round"])] if len(df) else []
-        n_uncommitted = len(df) - sum(keep)
-        if n_uncommitted:  # a run stopped mid-point: its partial samples
-            self.dropped.append(f"{n_uncommitted} sample(s) of (point, round)s not in done.jsonl")
+        keep = ([(pid, r) in self.done for pid, r in zip(df["point_id"], df["round"])] if len(df) else [])
+        n_partial = len(df) - sum(keep)
+        if n_partial:
+            aside += [lines[i] for i, k in zip(df.index, keep) if not k]
+            self.dropped.append(f"{n_partial} sample(s) of (point, round)s that are neither committed nor whole")
         df = df[keep] if len(df) else df
+        if aside:
+            self.dropped.append(f"{len(aside)} line(s) kept in {SET_ASIDE}")
         self.samples: list[tuple] = list(df[SAMPLE_COLUMNS].itertuples(index=False, name=None))
-        if not has_header or torn is not None or n_bad or n_dup or n_uncommitted:
+        if not writable:
+            return
+        if aside:  # first the copy, then the removal: a kill in between leaves a line twice, never none
+            self._set_aside(aside)
+        if not has_header or torn is not None or aside:
             self._rewrite_samples()
-        if lost:
-            _rewrite_lines(out / "done.jsonl", [{"point_id": pid, "round": r, **({"samples": n} if n else {})}
-                                                for (pid, r), n in done.items()])
+        if lost or recovered:
+            rewrite_jsonl(self.out / "done.jsonl", [{"point_id": pid, "round": r, **({"samples": n} if n else {}),
+                                                     **({"recovered": True} if (pid, r) in recovered else {})}
+                                                    for (pid, r), n in done.items()])
+
+    def _cut_torn_tail(self, path: Path) -> bytes | None:
+        """The bytes after a file's last newline (a line torn by a kill), cut off when writable."""
+        data = read_bytes(path) if path.exists() else b""
+        if not data or data.endswith(b"\n"):
+            return None
+        cut = data.rfind(b"\n") + 1
+        if self.writable:
+            try:
+                with open(path, "rb+") as f:
+                    f.truncate(cut)
+                    os.fsync(f.fileno())
+            except OSError:
+                pass  # read as if cut; the next writer cuts it
+        return data[cut:]
+
+    def _set_aside(self, lines: list[bytes]):
+        path = self.out / SET_ASIDE
+        have = set(read_bytes(path).split(b"\n")) if path.exists() else set()
+        new = [ln for ln in lines if ln not in have]
+        if new:
+            append(path, ("" if path.exists() else SAMPLE_HEADER)
+                   + "".join(ln.decode("utf-8", "replace") + "\n" for ln in new))
 
     def _rewrite_samples(self):
-        tmp = self.out / "samples.csv.tmp"
-        with open(tmp, "w") as f:
-            f.write(SAMPLE_HEADER)
-            f.writelines(f"{pid},{int(r)},{int(fr)},{ps},{ms!r}\n" for pid, r, fr, ps, ms in self.samples)
-        os.replace(tmp, self.out / "samples.csv")
+        atomic_write(self.out / "samples.csv", SAMPLE_HEADER + "".join(
+            f"{pid},{int(r)},{int(fr)},{ps},{ms!r}\n" for pid, r, fr, ps, ms in self.samples))
 
     def add_samples(self, pid: str, rnd: int, frames: list[dict[str, float]]):
         rows = [(pid, rnd, i, k, float(v)) for i, s in enumerate(frames) for k, v in s.items()]
-        _append(self.out / "samples.csv", "".join(f"{a},{b},{c},{d},{e!r}\n" for a, b, c, d, e in rows))
+        path = self.out / "samples.csv"
+        append(path, ("" if path.exists() and path.stat().st_size else SAMPLE_HEADER)
+               + "".join(f"{a},{b},{c},{d},{e!r}\n" for a, b, c, d, e in rows))
         # the commit: its sample count lets a resume tell complete samples from lost ones
-        _append_jsonl(self.out / "done.jsonl", {"point_id": pid, "round": rnd, "samples": len(rows)})
+        append_jsonl(self.out / "done.jsonl", {"point_id": pid, "round": rnd, "samples": len(rows)})
         self.samples.extend(rows)
         self.done.add((pid, rnd))
 
     def set_info(self, pid: str, rec: dict):
         rec = {"point_id": pid, **rec}
         self.info.setdefault(pid, {}).update(rec)
-        _append_jsonl(self.out / "points.jsonl", rec)
+        append_jsonl(self.out / "points.jsonl", rec)
+
+
+def _whole_rounds(df, done: set, frames: int | None) -> dict[tuple[str, int], int]:
+    """(point, round) -> sample count for rounds without a record whose samples are whole: frames
+    0..F-1 each with the same passes, and the frames and passes of another whole round of the point
+    (or, for a point measured once, the protocol's frames)."""
+    if not len(df):
+        return {}
+    g = df.groupby(["point_id", "round"])
+    shape = g.agg(n=("ms", "size"), frames=("frame", "nunique"), fmax=("frame", "max"), passes=("pass", "nunique"))
+    shape["whole"] = (shape["n"] == shape["frames"] * shape["passes"]) & (shape["fmax"] == shape["frames"] - 1)
+    shape["done"] = [k in done for k in shape.index]
+    todo = shape[~shape["done"] & shape["whole"]]
+    if not len(todo):
+        return {}
+    pass_sets = g["pass"].agg(frozenset)
+    out = {}
+    for (pid, rnd), r in todo.iterrows():
+        others = shape.loc[pid]
+        others = others[(others.index != rnd) & others["whole"]]
+        # another whole round of the point fixes the passes a round has (a cut at a frame's end or
+        # a writer's lines without the rest would otherwise pass for whole)
+        same = [o for o in others.index if pass_sets[(pid, o)] == pass_sets[(pid, rnd)]
+                and others.loc[o, "frames"] == r["frames"]]
+        if same or (r["frames"] == frames and not len(others)):
+            out[(pid, int(rnd))] = int(r["n"])
+    return out
 
 
 def _show(tail: bytes) -> str:
@@ -230,49 +170,15 @@ def _show(tail: bytes) -> str:
     return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _cut_torn_tail(path: Path) -> bytes | None:
-    """Truncate a file after its last newline; the bytes cut (a line torn by a kill), or None."""
-    try:
-        with open(path, "rb+") as f:
-            size = f.seek(0, os.SEEK_END)
-            if size == 0:
-                return None
-            f.seek(max(0, size - 1))
-            if f.read(1) == b"\n":
-                return None
-            f.seek(0)
-            data = f.read()
-            cut = data.rfind(b"\n") + 1
-            f.truncate(cut)
-            f.flush()
-            os.fsync(f.fileno())
-            return data[cut:]
-    except FileNotFoundError:
-        return None
-
-
-def _read_jsonl(path: Path):
-    if not path.exists():
-        return
-    for line in path.read_text(errors="replace").splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut short by an interrupted run
-        if isinstance(rec, dict) and "point_id" in rec:
-            yield rec
-
-
 def _read_samples(path: Path):
-    """(samples, torn tail or None, malformed lines, whether the header is there): every line
-    that is not a whole record (a torn tail, a cut field, a glued line) is left out."""
-    import io
-
+    """(samples, raw lines by row index, torn tail or None, malformed raw lines, whether the header
+    is there): every line that is not a whole record (a torn tail, a cut field, a glued line) is
+    left out of the samples and returned as it was."""
     import pandas as pd
     empty = pd.DataFrame({c: pd.Series(dtype=t) for c, t in zip(SAMPLE_COLUMNS, (str, int, int, str, float))})
     if not path.exists():
-        return empty, None, 0, False
-    data = path.read_bytes()
+        return empty, [], None, [], False
+    data = read_bytes(path)
     torn = None
     if data and not data.endswith(b"\n"):
         cut = data.rfind(b"\n") + 1
@@ -281,53 +187,21 @@ def _read_samples(path: Path):
     body = data[len(SAMPLE_HEADER):] if has_header else data
     lines = [ln for ln in body.split(b"\n") if ln.strip()]
     if not lines:
-        return empty, torn, 0, has_header
-    raw = pd.read_csv(io.BytesIO(b"\n".join(lines)), header=None, names=SAMPLE_COLUMNS, dtype=str,
-                      on_bad_lines="skip", keep_default_na=False).fillna("")
-    n_bad = len(lines) - len(raw)
-    rnd = pd.to_numeric(raw["round"], errors="coerce")
-    frame = pd.to_numeric(raw["frame"], errors="coerce")
-    ms = pd.to_numeric(raw["ms"], errors="coerce")
-    good = (rnd.notna() & frame.notna() & ms.notna() & (rnd == rnd.round()) & (frame == frame.round())
-            & (raw["point_id"] != "") & (raw["pass"] != ""))
-    n_bad += int((~good).sum())
-    df = pd.DataFrame({"point_id": raw["point_id"][good], "round": rnd[good].astype(int),
-                       "frame": frame[good].astype(int), "pass": raw["pass"][good], "ms": ms[good].astype(float)})
-    return df.reset_index(drop=True), torn, n_bad, has_header
-
-
-def _append(path: Path, text: str):
-    """Append whole lines, starting on a fresh line whatever the file ends with (a write torn by
-    a kill must not glue onto the next record)."""
-    with open(path, "ab+") as f:
-        if f.seek(0, os.SEEK_END) > 0:
-            f.seek(-1, os.SEEK_END)
-            if f.read(1) != b"\n":
-                text = "\n" + text
-        f.write(text.encode())
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def _rewrite_lines(path: Path, recs: list[dict]):
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.writelines(json.dumps(r, default=_json_default) + "\n" for r in recs)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _append_jsonl(path: Path, rec: dict):
-    _append(path, json.dumps(rec, default=_json_default) + "\n")
-
-
-def _json_default(v):
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating,)):
-        return float(v)
-    return str(v)
+        return empty, lines, torn, [], has_header
+    text = pd.Series([ln.decode("utf-8", "replace") for ln in lines])
+    parts = text.str.split(",", expand=True)
+    if parts.shape[1] < 5:
+        return empty, lines, torn, lines, has_header
+    ncols = text.str.count(",") + 1
+    rnd = pd.to_numeric(parts[1], errors="coerce")
+    frame = pd.to_numeric(parts[2], errors="coerce")
+    ms = pd.to_numeric(parts[4], errors="coerce")
+    good = ((ncols == 5) & rnd.notna() & frame.notna() & ms.notna() & (rnd == rnd.round())
+            & (frame == frame.round()) & (parts[0].fillna("") != "") & (parts[3].fillna("") != ""))
+    bad = [lines[i] for i in good.index[~good]]
+    df = pd.DataFrame({"point_id": parts[0][good], "round": rnd[good].astype(int), "frame": frame[good].astype(int),
+                       "pass": parts[3][good], "ms": ms[good].astype(float)})
+    return df, lines, torn, bad, has_header
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -385,8 +259,6 @@ def build_results(points: list[dict], state: State, meta: dict):
 
 
 def write_results(df, out: Path):
-    tmp = out / "results.csv.tmp"
-    df.to_csv(tmp, index=False)
-    os.replace(tmp, out / "results.csv")
+    atomic_write_with(Path(out) / "results.csv", lambda tmp: df.to_csv(tmp, index=False))
 
 

@@ -1,0 +1,147 @@
+"""Every write of a result (a results folder's files, images, tables) goes through here, so each one is whole or not there at all:
+a replaced file is written beside its target and renamed over it; an append that fails is cut
+back to where it started. A failed write (a full disk, a read-only mount) raises WriteError,
+one line naming the file, and leaves no temporary file behind."""
+from __future__ import annotations
+
+import errno
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+# What a full or read-only file system says: no later write can succeed, so a run stops at once
+# instead of logging every remaining point as failed.
+FATAL_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG})
+
+
+class FileError(ValueError):
+    """A file the suite reads or writes cannot be used: one line naming it and what to do."""
+
+
+class WriteError(FileError):
+    """A write failed; what was written before it is unchanged."""
+
+    def __init__(self, path: Path, exc: OSError):
+        self.path, self.errno = Path(path), exc.errno
+        hint = {errno.ENOSPC: "free some space", errno.EDQUOT: "free some space (disk quota)",
+                errno.EROFS: "the file system is read-only: use another --out",
+                errno.EACCES: "no permission: use another --out"}.get(exc.errno, "check the folder")
+        super().__init__(f"cannot write {path}: {exc.strerror or exc} ({hint}); what was committed before is "
+                         "unchanged, rerun the same command to continue")
+
+
+def is_fatal_write(exc: BaseException) -> bool:
+    return isinstance(exc, WriteError) or (isinstance(exc, OSError) and exc.errno in FATAL_WRITE_ERRNOS)
+
+
+def atomic_write(path: Path, data: str | bytes):
+    """Replace `path` with `data` whole: written beside it, flushed to disk, renamed over it."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        _remove(tmp)
+        raise WriteError(path, exc) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def atomic_write_with(path: Path, write):
+    """Like atomic_write, for writers that take a path (pandas' to_csv, savefig)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        _remove(tmp)
+        raise WriteError(path, exc) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def append(path: Path, text: str):
+    """Append whole lines, starting on a fresh line whatever the file ends with (a write torn by a
+    kill must not glue onto the next record). A failed append is cut back to where it began.
+    Unbuffered, so nothing of a failed write is left in a buffer to reach the file later."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
+    except OSError as exc:
+        raise WriteError(path, exc) from None
+    try:
+        start = os.lseek(fd, 0, os.SEEK_END)
+        if start > 0 and os.pread(fd, 1, start - 1) != b"\n":
+            text = "\n" + text
+        data = memoryview(text.encode())
+        try:
+            while data:
+                data = data[os.write(fd, data):]
+            os.fsync(fd)
+        except OSError as exc:
+            try:  # leave nothing half written: the bytes before this append stay as they were
+                os.ftruncate(fd, start)
+                os.fsync(fd)
+            except OSError:
+                pass
+            raise WriteError(path, exc) from None
+    finally:
+        os.close(fd)
+
+
+def append_jsonl(path: Path, rec: dict):
+    append(path, json.dumps(rec, default=json_default) + "\n")
+
+
+def rewrite_jsonl(path: Path, recs: list[dict]):
+    atomic_write(path, "".join(json.dumps(r, default=json_default) + "\n" for r in recs))
+
+
+def read_jsonl(path: Path):
+    """The records of a JSON-lines file (lines that are not records are skipped)."""
+    path = Path(path)
+    if not path.exists():
+        return
+    for line in read_bytes(path).decode("utf-8", "replace").splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut short by an interrupted run
+        if isinstance(rec, dict) and "point_id" in rec:
+            yield rec
+
+
+def read_bytes(path: Path) -> bytes:
+    """A folder file's bytes, or one line saying why it cannot be read."""
+    try:
+        return Path(path).read_bytes()
+    except IsADirectoryError:
+        raise FileError(f"{path}: is a folder, not a file: move it away (it is not this tool's)") from None
+    except OSError as exc:
+        raise FileError(f"{path}: cannot be read ({exc.strerror})") from None
+
+
+def json_default(v):
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return str(v)
+
+
+def _remove(path: Path):
+    try:
+        os.unlink(path)
+    except OSError:
+        pass

@@ -52,6 +52,8 @@ def table(df) -> str:
 
 def report(folder: Path) -> list[Path]:
     import pandas as pd
+
+    from harness.files import atomic_write
     df = with_update(plots.load(folder), pd.read_csv(folder / "samples.csv", dtype={"point_id": str}))
     d = plots.ok_rows(df)
     kind = "decals" if (d["decals"] > 0).any() else "lights"
@@ -62,7 +64,7 @@ def report(folder: Path) -> list[Path]:
             "numpy work and ring writes per frame (host/update, not part of frame/total), rmse the moving frame "
             "against brute force on that frame (0 rows: static scenes, no upload).", "", table(df), ""]
     out = folder / "dynamic.md"
-    out.write_text("\n".join(text))
+    atomic_write(out, "\n".join(text))
     made.append(out)
     if plots._varies(d, "moving"):
         top = {kind: int(d[kind].max())}

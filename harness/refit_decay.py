@@ -85,13 +85,28 @@ def cmd_refit_decay(a) -> int:
     from harness.cli import _spec
     from harness.run import check_output_path, parse_params
     out = check_output_path(a.out, "--out", folder=True)
-    ks = [int(v) for v in a.rebuild_every.split(",") if v.strip()]
+    try:
+        ks = [int(v) for v in a.rebuild_every.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--rebuild-every {a.rebuild_every!r}: expected a comma list of whole frame counts, "
+                         "e.g. 0,100") from None
     if any(k < 0 for k in ks):
         raise ValueError(f"--rebuild-every {a.rebuild_every}: frame counts must be >= 0")
-    params = parse_params(a.param).get((a.kind, "ray-query"), {})
+    if a.frames < 1:
+        raise ValueError(f"--frames {a.frames}: must be >= 1")
+    if not 1 <= a.count_every <= a.frames:
+        raise ValueError(f"--count-every {a.count_every}: must be in 1..{a.frames} (--frames), "
+                         "else no frame is counted")
+    given = parse_params(a.param)
+    other = [f"{k}.{t}" for k, t in given if (k, t) != (a.kind, "ray-query")]
+    if other:  # only ray-query of --kind runs here: a parameter for anything else would be ignored
+        raise ValueError(f"--param {', '.join(other)}: refit-decay runs {a.kind}.ray-query only")
+    params = given.get((a.kind, "ray-query"), {})
     spec = _spec(a)
     if not (spec.moving or spec.spawn_per_frame):
         raise ValueError("refit-decay needs a moving scene: give --moving FRACTION and/or --spawn-per-frame N")
+    if not (spec.decals if a.kind == "decals" else spec.lights) and not spec.scene.endswith((".gltf", ".glb", ".toml")):
+        raise ValueError(f"refit-decay --kind {a.kind}: the scene has no {a.kind}: give --{a.kind} N")
     with gpu.Context(device=a.device) as ctx:
         from harness.run import build_scene
         from techniques import get
@@ -99,6 +114,9 @@ def cmd_refit_decay(a) -> int:
         if reason:
             raise gpu.UnsupportedError(f"{a.kind} technique 'ray-query' cannot run here: {reason}")
         scene = build_scene(spec, ctx)
+        items = scene.decals if a.kind == "decals" else scene.lights
+        if not len(items):
+            raise ValueError(f"refit-decay --kind {a.kind}: the scene has no {a.kind}: give --{a.kind} N")
         print(f"{ctx.info.name}: {scene.name} {spec.width}x{spec.height}, {len(scene.decals)} decals, "
               f"{len(scene.lights)} lights; {scene.motion.describe()}")
         rows, counts = run(ctx, scene, a.kind, a.frames, ks, a.count_every, params)

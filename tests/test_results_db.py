@@ -359,3 +359,27 @@ def test_full_disk_in_merge_and_render_is_one_line(ctx, tmp_path, small_disk):
     r = _cli("render", "--decals", "3", "--resolution", "320x180", "-o", small_disk / "r.png", timeout=60)
     assert r.returncode == 2 and "r.png" in _one_line(r.stderr), r.stderr
     assert not (small_disk / "r.png").exists()
+
+
+# -- flags refused before the work -------------------------------------------------------------------------------
+@pytest.mark.parametrize("args,words", [
+    (["refit-decay", "--decals", "50", "--moving", "1", "--frames", "5", "--count-every", "10"],
+     "--count-every 10: must be in 1..5"),
+    (["refit-decay", "--decals", "50", "--moving", "1", "--count-every", "0"], "--count-every 0"),
+    (["refit-decay", "--decals", "50", "--moving", "1", "--rebuild-every", "abc"], "--rebuild-every 'abc'"),
+    (["refit-decay", "--decals", "50", "--moving", "1", "--param", "decals.clustered.capacity=8"],
+     "refit-decay runs decals.ray-query only"),
+    (["refit-decay", "--kind", "lights", "--lights", "0", "--moving", "1"], "the scene has no lights"),
+])
+def test_refit_decay_refuses_what_it_would_ignore(tmp_path, args, words):
+    r = _cli(*args, "--resolution", "32x18", "--out", tmp_path / "o", timeout=120)
+    assert r.returncode == 2 and words in _one_line(r.stderr), r.stderr
+    assert not (tmp_path / "o" / "decay.csv").exists()
+
+
+def test_hardcases_refuses_a_folder_as_out_before_rendering(tmp_path):
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "harness.hardcases", "--out", str(tmp_path)], env=_env(),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "is a directory" in _one_line(r.stderr), r.stderr
+    assert time.perf_counter() - t0 < 20

@@ -78,7 +78,7 @@ class Buffer(Resource):
         self.memory = allocate_memory(ctx, req, want, prefer=lib.VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT,
                                       device_address=bool(usage & BUFFER_USAGE_SHADER_DEVICE_ADDRESS),
                                       what=f"a {self.size}-byte buffer")
-        vk.vkBindBufferMemory(dev, self.handle, self.memory, 0)
+        call("vkBindBufferMemory", vk.vkBindBufferMemory, dev, self.handle, self.memory, 0)
         self.bytes_ = None
         if host_visible:
             ptr = call("vkMapMemory", vk.vkMapMemory, dev, self.memory, 0, self.alloc_size, 0)
@@ -151,7 +151,9 @@ class Image(Resource):
         req = vk.vkGetImageMemoryRequirements(dev, self.handle)
         self.memory = allocate_memory(ctx, req, lib.VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT,
                                       what=f"a {width}x{height} {fmt} image")
-        vk.vkBindImageMemory(dev, self.handle, self.memory, 0)
+        # lavapipe (and some drivers) commit the memory only here: its out-of-memory comes from the bind
+        call(f"binding {req.size / 2**20:.0f} MiB to a {width}x{height} {fmt} image", vk.vkBindImageMemory,
+             dev, self.handle, self.memory, 0)
         self.aspect = lib.VK_IMAGE_ASPECT_DEPTH_BIT if self.is_depth else lib.VK_IMAGE_ASPECT_COLOR_BIT
         # Layout transitions of a depth/stencil format must name both aspects; views and copies
         # use the depth aspect alone.

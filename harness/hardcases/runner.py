@@ -265,7 +265,8 @@ def write_table(rows: list[dict], path, header: str = "") -> None:
             + ("\n".join(f"- {r['case']} / {r['variant']} / {r['technique']} {r['mode']}: {r['note']}" for r in wrong)
                if wrong else "None: every technique matches brute force in every case (or reports its overflow).")
             + "\n\n" + NOTES + format_rows(rows))
-    Path(path).write_text(text)
+    from harness.files import atomic_write
+    atomic_write(Path(path), text)
 
 
 def main(argv=None) -> int:
@@ -278,6 +279,13 @@ def main(argv=None) -> int:
                     help="without the Khronos validation layers (on by default: a validation error is a finding)")
     a = ap.parse_args(argv)
     from harness import gpu
+    if a.out:  # before minutes of rendering: an output that cannot be written fails now
+        from harness.run import check_output_path
+        try:
+            check_output_path(a.out, "--out")
+        except ValueError as exc:
+            print(f"hardcases: error: {exc}", file=sys.stderr)
+            return 2
     rows = []
     t0 = time.perf_counter()
     with gpu.Context(validation=not a.no_validation) as ctx:

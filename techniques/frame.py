@@ -47,7 +47,7 @@ from harness.scene import MAX_LAYERS, Scene
 from .base import TechniqueError
 from .constants import SKY
 from .frame_config import FrameConfig, check_frame
-from .packing import frame_uniforms, pack_decals, pack_geometry, pack_lights
+from .packing import frame_uniforms, item_limits, pack_decals, pack_geometry, pack_lights
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
 BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
@@ -69,10 +69,7 @@ class Renderer:
         self.shading_stage = stage
         # the accumulators of layered-wboit hold only the layers the decals use
         self.decal_layers = _layers(scene) if cfg.blend == "layered-wboit" and len(scene.decals) else MAX_LAYERS
-        limits = {"max_decals": ctx.info.limits["max_storage_buffer_range"] // 80,
-                  "max_lights": ctx.info.limits["max_storage_buffer_range"] // 32,
-                  "max_triangles": ctx.info.limits["max_storage_buffer_range"] // 96}
-        scene.validate(limits)
+        scene.validate(item_limits(ctx.info.limits))
         self._owned: list = []
         self.width, self.height = scene.camera.width, scene.camera.height
         self.techniques = {}

@@ -10,6 +10,15 @@ from harness.scene import Scene
 
 from .constants import D2_CLAMP
 
+# Bytes of one item as the shaders' structs hold it (shaders/include/frame.glsl).
+DECAL_BYTES, LIGHT_BYTES, TRIANGLE_BYTES = 80, 32, 96
+
+
+def item_limits(device_limits: dict) -> dict:
+    """The most items of each kind one storage buffer of this device holds (Scene.validate keys)."""
+    r = device_limits["max_storage_buffer_range"]
+    return {"max_decals": r // DECAL_BYTES, "max_lights": r // LIGHT_BYTES, "max_triangles": r // TRIANGLE_BYTES}
+
 
 def pack_decals(scene: Scene, order: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Decals in blend order as the shader's Decal struct (80 bytes), camera-relative.

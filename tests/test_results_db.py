@@ -383,3 +383,11 @@ def test_hardcases_refuses_a_folder_as_out_before_rendering(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "is a directory" in _one_line(r.stderr), r.stderr
     assert time.perf_counter() - t0 < 20
+
+
+def test_count_above_the_device_limit_is_refused_before_placement(tmp_path):
+    t0 = time.perf_counter()
+    r = _cli("render", "--decals", "5000000", "--resolution", "32x18", "-o", tmp_path / "r.png", timeout=60)
+    msg = _one_line(r.stderr)
+    assert r.returncode == 2 and msg.startswith("decalbench render: error: --decals 5000000: more than one storage")
+    assert time.perf_counter() - t0 < 10  # decided before 5M decals are placed (that took 20 s)

@@ -34,6 +34,7 @@ fi
 cp "$(command -v glslangValidator)" "$out/bin/"
 # The code: a snapshot of the committed tree (HEAD), so edits in progress here never travel.
 rm -rf "$out/src" && mkdir -p "$out/src" && git archive HEAD | tar -x -C "$out/src"
+git rev-parse HEAD > "$out/src/COMMIT"   # the snapshot has no .git: results name this commit
 # SPIR-V compiled from the snapshot's shaders: every default configuration, then every variant
 # the test suite renders (so the GPU test pass needs no compiler, though it carries one).
 rm -rf "$out/spv" && mkdir -p "$out/spv"

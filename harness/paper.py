@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import sweep
+from harness import claims as claims_mod
+from harness import paper_rounds, sweep
+from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
 from harness.scene.loader import resolve_scene_path
 from harness.plots import prepare
 
@@ -29,24 +31,6 @@ EXPERIMENTS = ("decals", "lights", "real")
 # map beside the repository, when it is there), checked against the same claims.
 KIND = {"decals": "decals", "lights": "lights", "real": "decals"}
 TOTAL = "frame/total"
-# Baselines the ray-query method is compared with, in order of preference.
-BASELINES = {"decals": ("deferred-decals", "clustered", "brute-force"),
-             "lights": ("light-volumes", "clustered", "brute-force")}
-# The acceleration-structure method: its ray-query flavour (the paper's) where the device has ray
-# queries, else its ray-tracing-pipeline flavour (e.g. the H100, which has no ray queries).
-AS_FLAVOURS = ("ray-query", "ray-tracing-pipeline")
-RQ = AS_FLAVOURS[0]
-
-
-def _as_series(df, kind, blend_pref=("layered-wboit", "ordered")):
-    """(series, mode, flavour name) of the first AS flavour with measurements."""
-    for name in AS_FLAVOURS:
-        s, mode = _series(df, kind, name, blend_pref) if df is not None else (None, None)
-        if s is not None:
-            return s, mode, name
-    return None, None, RQ
-
-
 # -- specs ---------------------------------------------------------------------------------------------
 def paper_specs(quick: bool = False, resolution: str | None = None, frames: int | None = None,
                 rounds: int | None = None) -> tuple[dict[str, sweep.Spec], list[str]]:
@@ -82,168 +66,12 @@ def paper_specs(quick: bool = False, resolution: str | None = None, frames: int 
     return specs, missing
 
 
-# -- the numbers that decide -----------------------------------------------------------------------------
-# A technique that dropped more than this share of the true overlaps did less work than the
-# others: its time is not compared in the claims check (the tables show it with the share).
-LOST_WORK_TOLERANCE = 1e-6
-
-
-def _ok(df):
-    d = df[(df["status"] == "ok") & (df["pass"] == TOTAL)]
-    if "lost_work" in d:
-        d = d[d["lost_work"] <= LOST_WORK_TOLERANCE]
-    return d
-
-
-def _series(df, kind: str, tech: str, blend_pref=("layered-wboit", "ordered")):
-    """Median frame time of one technique by (size, count): (Series, mode used) or (None, None).
-    On the deferred shading path where a sweep has several (every technique has that one)."""
-    d = _ok(df)
-    if "shading" in d and (d["shading"] == "deferred").any():
-        d = d[d["shading"] == "deferred"]
-    if kind == "decals":
-        d = d[(d["decal_technique"] == tech) & (d["decals"] > 0)]
-        for b in blend_pref:
-            g = d[d["blend"] == b]
-            if len(g):
-                return g.groupby(["decal_size", "decals"])["median"].median(), b
-        return None, None
-    d = d[(d["light_technique"] == tech) & (d["lights"] > 0)]
-    if not len(d):
-        return None, None
-    return d.groupby(["light_radius", "lights"])["median"].median(), str(d["falloff"].iloc[0])
-
-
-def _baseline(df, kind):
-    for b in BASELINES[kind]:
-        s, mode = _series(df, kind, b, blend_pref=("ordered", "layered-wboit"))
-        if s is not None:
-            return b, s, mode
-    return None, None, None
-
-
-def _slope(counts, times) -> float:
-    x, y = np.log(np.asarray(counts, float)), np.log(np.asarray(times, float))
-    if len(x) < 2:
-        return float("nan")
-    return float(np.polyfit(x, y, 1)[0])
-
-
-def _gmean(v) -> float:
-    v = np.asarray(v, float)
-    return float(np.exp(np.mean(np.log(v))))
-
-
-def check_claims(tables: dict, registered: dict | None = None) -> list[dict]:
-    """tables: {'decals': df, 'lights': df} (results.csv tables; either may be missing).
-    registered: {'decals': [...], 'lights': [...]} for 'not measured' reasons.
-    Returns one dict per claim: claim, verdict (supported / not supported / not measured), evidence."""
-    registered = registered or {}
-    tables = {k: prepare(v) for k, v in tables.items() if v is not None and len(v)}
-    out = []
-
-    # 1. slower overall than deferred decals
-    claim = "the ray-query method is slower overall than deferred decals"
-    d = tables.get("decals")
-    rq, rq_mode, rqn = _as_series(d, "decals")
-    dd, _ = _series(d, "decals", "deferred-decals", ("ordered",)) if d is not None else (None, None)
-    if rq is None or dd is None:
-        miss = [t for t, s in (("/".join(AS_FLAVOURS), rq), ("deferred-decals", dd)) if s is None]
-        out.append({"claim": claim, "verdict": "not measured",
-                    "evidence": f"no measurements of {', '.join(miss)} (technique missing or could not run)"})
-    else:
-        j = (rq / dd).dropna()
-        if not len(j):
-            out.append({"claim": claim, "verdict": "not measured", "evidence": "no workload measured with both"})
-        else:
-            g = _gmean(j)
-            slower = int((j > 1).sum())
-            out.append({"claim": claim, "verdict": "supported" if g > 1 else "not supported",
-                        "evidence": f"frame time {rqn} ({rq_mode}) / deferred-decals (ordered): geometric mean "
-                                    f"{g:.2f}x over {len(j)} workloads (range {j.min():.2f}-{j.max():.2f}x); "
-                                    f"{rqn} slower at {slower}/{len(j)}"})
-
-    # 2. overhead grows with size
-    claim = "its overhead grows with decal/light size"
-    parts, verdicts = [], []
-    for kind in ("decals", "lights"):
-        t = tables.get(kind)
-        if t is None:
-            parts.append(f"{kind}: not measured")
-            continue
-        rq, _, rqn = _as_series(t, kind)
-        bname, base, _ = _baseline(t, kind)
-        if rq is None or base is None:
-            parts.append(f"{kind}: not measured ({rqn if rq is None else 'no baseline'} missing)")
-            continue
-        ratio = (rq / base).dropna()
-        sizes = sorted(ratio.index.get_level_values(0).unique())
-        if len(sizes) < 2:
-            parts.append(f"{kind}: not measured (one size only)")
-            continue
-        small, large = sizes[0], sizes[-1]
-        counts = sorted(set(ratio.loc[small].index) & set(ratio.loc[large].index))
-        if not counts:
-            parts.append(f"{kind}: not measured (no count measured at both sizes)")
-            continue
-        rs = np.array([ratio.loc[(small, c)] for c in counts])
-        rl = np.array([ratio.loc[(large, c)] for c in counts])
-        grows = int((rl > rs).sum())
-        ok = grows * 2 > len(counts)
-        verdicts.append(ok)
-        unit = "size" if kind == "decals" else "radius"
-        parts.append(f"{kind}: {rqn}/{bname} time ratio {_gmean(rs):.2f}x at {unit} {small:.3g} -> "
-                     f"{_gmean(rl):.2f}x at {unit} {large:.3g} (geometric mean over counts; grows at "
-                     f"{grows}/{len(counts)} counts)")
-    if not verdicts:
-        out.append({"claim": claim, "verdict": "not measured", "evidence": "; ".join(parts)})
-    else:
-        out.append({"claim": claim, "verdict": "supported" if all(verdicts) else "not supported",
-                    "evidence": "; ".join(parts)})
-
-    # 3. scales well to many small decals and lights
-    claim = "it scales well to many small decals and lights"
-    parts, verdicts = [], []
-    for kind in ("decals", "lights"):
-        t = tables.get(kind)
-        if t is None:
-            parts.append(f"{kind}: not measured")
-            continue
-        rq, _, rqn = _as_series(t, kind)
-        if rq is None:
-            parts.append(f"{kind}: not measured ({rqn} missing)")
-            continue
-        small = sorted(rq.index.get_level_values(0).unique())[0]
-        s = rq.loc[small].sort_index()
-        if len(s) < 2:
-            parts.append(f"{kind}: not measured (one count only)")
-            continue
-        slope_all = _slope(s.index, s.values)
-        slope_top = _slope(s.index[-2:], s.values[-2:])
-        txt = (f"{kind}: {rqn} time ~ count^{slope_top:.2f} over the largest counts "
-               f"({s.index[-2]}->{s.index[-1]}; ^{slope_all:.2f} over {s.index[0]}-{s.index[-1]}) at "
-               f"{'size' if kind == 'decals' else 'radius'} {small:.3g}")
-        ok = slope_top < 1
-        bf, _ = _series(t, kind, "brute-force", ("ordered", "layered-wboit"))
-        if bf is not None and small in bf.index.get_level_values(0):
-            b = bf.loc[small].sort_index()
-            common = [c for c in s.index if c in b.index]
-            if len(common) >= 2:
-                bslope = _slope(common[-2:], b.loc[common[-2:]].values)
-                txt += f"; brute-force ^{bslope:.2f} over {common[-2]}->{common[-1]}"
-                ok = ok and slope_top <= bslope + 0.05
-        verdicts.append(ok)
-        parts.append(txt)
-    if not verdicts:
-        out.append({"claim": claim, "verdict": "not measured", "evidence": "; ".join(parts)})
-    else:
-        out.append({"claim": claim, "verdict": "supported" if all(verdicts) else "not supported",
-                    "evidence": "; ".join(parts) + " (supported: sub-linear, and no steeper than brute force "
-                                                   "where measured)"})
-    return out
-
-
 # -- tables ---------------------------------------------------------------------------------------------------
+# A cell whose p95 is this far above its median is marked: its frames disagree (other load, a
+# clock change), so its median moves more from run to run than its neighbours'.
+SPREAD_MARK = 1.10
+
+
 def _cell(r):
     if r is None:
         return "—"
@@ -253,6 +81,8 @@ def _cell(r):
     if not np.isfinite(r["median"]):
         return "—"
     cell = f"{r['median']:.3g} ({r['p5']:.3g}–{r['p95']:.3g})"
+    if r["median"] > 0 and r["p95"] / r["median"] > SPREAD_MARK:
+        cell += " †"
     lost = r.get("lost_work", 0.0)
     if lost > LOST_WORK_TOLERANCE:
         cell += f" **lost {100 * lost:.3g}%**"
@@ -321,49 +151,109 @@ def error_table(df, kind: str) -> str:
     return "\n".join(lines)
 
 
-def protocol_lines(tables: dict, run_info: dict) -> list[str]:
-    """How the numbers were taken: warm-up convergence, set-up time per point, calibration."""
-    L = []
-    for kind, t in tables.items():
-        if t is None or not len(t) or "warmup_rounds" not in t:
+def protocol(tables: dict, rounds: dict, infos: dict, record: dict) -> dict:
+    """How the numbers were taken, per experiment (frames, rounds, added rounds, warm-up,
+    resolution, seeds, commits) and for the run (working tree, the bootstrap's seed)."""
+    exps = {}
+    for exp, t in tables.items():
+        if t is None or not len(t):
             continue
+        info = infos.get(exp, {})
+        proto = info.get("spec", {}).get("protocol", {})
         pts = t[(t["status"] == "ok") & (t["pass"] == TOTAL)]
-        if not len(pts):
-            continue
-        rounds, bad = int(pts["warmup_rounds"].sum()), int(pts["warmup_unconverged"].sum())
-        setup = pts.get("build_s", 0) + pts.get("metrics_s", 0)
-        tol = run_info.get("protocols", {}).get(kind, {}).get("warmup_tol", 0)
-        if tol:
-            warm = (f"warm-up until 4 frames agreed within {100 * tol:g} %: {rounds - bad} of {rounds} (point, "
-                    f"round) measurements converged (at most {int(pts['warmup_frames_max'].max())} warm-up frames)")
+        per = [len(v) for v in rounds.get(exp, {}).values()]
+        frames = sorted({len(f) for v in rounds.get(exp, {}).values() for f in v.values()})
+        e = {"frames_per_round": proto.get("frames"), "frames_seen": frames, "rounds": proto.get("rounds"),
+             "rounds_per_point": [min(per), max(per)] if per else [0, 0],
+             "added_rounds": record.get("added_rounds", {}).get(exp, []),
+             "warmup_frames": proto.get("warmup"), "warmup_tol": proto.get("warmup_tol", 0),
+             "resolution": sorted({str(r) for r in t["resolution"].unique()}),
+             "seed": sorted({int(v) for v in t["seed"].dropna().unique()}) if "seed" in t else [],
+             "commits": sorted({r.get("commit", "unknown") for r in info.get("runs", [])} or {info.get("commit", "?")})}
+        if len(pts) and "warmup_rounds" in pts:
+            e["warmup_measurements"] = int(pts["warmup_rounds"].sum())
+            e["warmup_unconverged"] = int(pts["warmup_unconverged"].sum())
+            e["warmup_frames_max"] = int(pts["warmup_frames_max"].max())
+            setup = pts.get("build_s", 0) + pts.get("metrics_s", 0)
+            e["setup_s_median"], e["setup_s_max"] = float(np.median(setup)), float(np.max(setup))
+        exps[exp] = e
+    runs = record.get("runs", [])
+    return {"experiments": exps, "bootstrap_seed": claims_mod.SEED, "resampling": claims_mod.RESAMPLING,
+            "max_rounds": record.get("max_rounds"), "measured_by": runs}
+
+
+def protocol_lines(proto: dict, calibration: dict | None = None) -> list[str]:
+    L = ["Protocol:", ""]
+    for exp, e in proto["experiments"].items():
+        lo, hi = e["rounds_per_point"]
+        added = sum(len(a["rounds"]) for a in e["added_rounds"])
+        rounds = f"{e['rounds']} round(s)" + (f", {added} added for the points of undecided claims (each point "
+                                              f"{lo}–{hi} rounds)" if added else "")
+        if e.get("warmup_tol"):
+            warm = (f"warm-up until 4 frames agreed within {100 * e['warmup_tol']:g} % (at least "
+                    f"{e['warmup_frames']} frame(s)): {e['warmup_measurements'] - e['warmup_unconverged']} of "
+                    f"{e['warmup_measurements']} (point, round)s converged")
         else:
-            warm = f"a fixed warm-up of {int(pts['warmup_frames_max'].max())} frame(s) per (point, round)"
-        L.append(f"- {kind}: {warm}; host set-up per point: median {float(np.median(setup)):.2f} s, max "
-                 f"{float(np.max(setup)):.2f} s (renderer build + untimed counter/error render).")
-    cal = run_info.get("calibration")
-    if cal:
+            warm = f"a fixed warm-up of {e['warmup_frames']} frame(s) per (point, round), convergence not checked"
+        frames = f"{e['frames_per_round']} frames per round" + (
+            f" (rounds with {', '.join(map(str, e['frames_seen']))} frames present)" if len(e["frames_seen"]) > 1 else "")
+        setup = (f"; host set-up per point median {e['setup_s_median']:.2f} s, max {e['setup_s_max']:.2f} s"
+                 if "setup_s_median" in e else "")
+        L.append(f"- {exp}: {frames}, {rounds}; {warm}; resolution {', '.join(e['resolution'])}; placement seed "
+                 f"{', '.join(map(str, e['seed'])) or '?'}; measured at commit {', '.join(e['commits'])}{setup}.")
+    runs = proto["measured_by"]
+    if runs:
+        dirty = [r for r in runs if r.get("dirty")]
+        state = ("clean (no change to tracked files, no untracked files under "
+                 f"{', '.join(paper_rounds.CODE_DIRS)})" if not dirty else
+                 f"DIRTY in {len(dirty)} of {len(runs)} run(s): " + ", ".join(dirty[-1].get("changed", [])[:8]))
+        L.append(f"- working tree of the {len(runs)} measuring run(s) of `decalbench paper`: {state}.")
+    else:
+        L.append("- working tree: not recorded (a `-dirty` suffix on the commit marks changed tracked files; "
+                 "untracked files were not checked).")
+    cap = f"; undecided claims get rounds up to {proto['max_rounds']} per point" if proto.get("max_rounds") else ""
+    L.append(f"- verdicts: {proto['resampling']}{cap}.")
+    if calibration:
         from harness.calibrate import format_calibration
-        L.append("- device " + format_calibration(cal).replace("\n", "\n  "))
-    return (["Protocol:", ""] + L + [""]) if L else []
+        L.append("- device " + format_calibration(calibration).replace("\n", "\n  "))
+    return L + [""]
+
+
+def claims_lines(claim_list: list[dict], title: str, numbers: tuple[int, ...] = (1, 2, 3)) -> list[str]:
+    L = [title, "", "| # | claim | verdict | deciding numbers: estimate [95 % interval] |", "|---|---|---|---|"]
+    for i, c in zip(numbers, claim_list):
+        L.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
+    L.append("")
+    for i, c in zip(numbers, claim_list):
+        left = "; ".join(c["left_out"]) or "nothing"
+        L.append(f"- Rule {i}: {c['rule']} Left out: {left}.")
+    return L + [""]
 
 
 def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], plots: dict, quick: bool,
-                 registered: dict) -> Path:
-    claims = check_claims(tables, registered)
+                 registered: dict, rounds: dict | None = None, infos: dict | None = None,
+                 record: dict | None = None) -> Path:
+    """rounds: {experiment: {point_id: {round: frame/total times}}}; infos: {experiment: run.json};
+    record: the folder's paper.json."""
+    rounds, infos, record = rounds or {}, infos or {}, record or {}
+    claims = check_claims(tables, {"decals": rounds.get("decals", {}), "lights": rounds.get("lights", {})},
+                          registered)
+    proto = protocol(tables, rounds, infos, record)
     dev = run_info.get("device", "unknown device")
     drv = run_info.get("driver", "unknown driver")
     res = ", ".join(run_info.get("resolutions", []))
     L = [f"# The poster's experiments reproduced{' (quick)' if quick else ''}", "",
          f"Device **{dev}**, driver {drv}, Vulkan {run_info.get('vulkan', '?')}; resolution {res}; "
-         f"commit {run_info.get('commit', 'unknown')}; {run_info.get('date', '')}.", "",
-         "GPU time per frame (`frame/total`, ms): median (p5–p95) over all measured frames of every round. "
-         "n/a: the technique does not support that mode; skipped: brute force over the work limit. "
-         "**lost x%**: the configuration found x% fewer true overlaps than the others on that workload "
-         "(e.g. clustered lists past their capacity); it did less work, so the claims check leaves it out.",
-         ""]
+         f"commit {run_info.get('commit', 'unknown')}; {run_info.get('date', '')}.", ""]
+    L += protocol_lines(proto, run_info.get("calibration"))
+    L += ["GPU time per frame (`frame/total`, ms): median (p5–p95) over all measured frames of every round. "
+          f"†: p95 more than {SPREAD_MARK:.2f}x the median (frames that disagree). "
+          "n/a: the technique does not support that mode; skipped: brute force over the work limit. "
+          "**lost x%**: the configuration found x% fewer true overlaps than the others on that workload "
+          "(e.g. clustered lists past their capacity); it did less work, so the claims check leaves it out.",
+          ""]
     if missing:
         L += [f"Not registered in this build (not measured): {', '.join(missing)}.", ""]
-    L += protocol_lines(tables, run_info)
     titles = {"decals": "(a) Decals with deferred shading", "lights": "(b) Many lights",
               "real": "(c) Decals on a real level"}
     for n, (exp, title) in enumerate(titles.items(), 1):
@@ -382,26 +272,41 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
         for p in plots.get(exp, []):
             L.append(f"![{p.stem}]({p.relative_to(out).as_posix()})")
         L.append("")
-    L += ["## Claims check", "", "| # | claim | verdict | deciding numbers |", "|---|---|---|---|"]
-    for i, c in enumerate(claims, 1):
-        L.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
-    L.append("")
+    L += claims_lines(claims, "## Claims check")
+    doc = {"protocol": proto, "claims": claims}
     if tables.get("real") is not None and len(tables["real"]):
-        real = check_claims({"decals": tables["real"]}, registered)
-        L += ["Claims on the real level (decals):", "", "| # | claim | verdict | deciding numbers |",
-              "|---|---|---|---|"]
-        for i, c in enumerate(real[:2], 1):
-            L.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
-        L.append("")
+        real = check_claims({"decals": tables["real"]}, {"decals": rounds.get("real", {})}, registered)[:2]
+        L += claims_lines(real, "Claims on the real level (decals):", (1, 2))
+        doc["real_level_claims"] = real
     path = out / "table.md"
     path.write_text("\n".join(L))
-    (out / "claims.json").write_text(json.dumps(claims, indent=1))
+    (out / "claims.json").write_text(json.dumps(doc, indent=1, default=str))
     return path
+
+
+def _claims_now(out: Path, tables: dict, only) -> list:
+    """For the sequential rounds: the claims of the folders as they are now, with which experiment
+    each kind of each claims table is."""
+    import pandas as pd
+    from harness.plots import prepare
+    fresh = {e: prepare(pd.read_csv(out / e / "results.csv", dtype={"point_id": str})) for e in tables}
+    rounds = {e: paper_rounds.load_rounds(out / e) for e in tables}
+    res = []
+    main = {k: fresh[k] for k in ("decals", "lights") if k in fresh}
+    if main:
+        res.append((check_claims(main, {k: rounds[k] for k in main}), {k: k for k in main}))
+    if "real" in fresh:
+        res.append((check_claims({"decals": fresh["real"]}, {"decals": rounds["real"]})[:2], {"decals": "real"}))
+    return res
 
 
 def run_paper(out, quick: bool = False, resolution: str | None = None, device: str | None = None,
               progress: bool = True, only: tuple[str, ...] = EXPERIMENTS, log=print,
-              frames: int | None = None, rounds: int | None = None, report_only: bool = False) -> Path:
+              frames: int | None = None, rounds: int | None = None, report_only: bool = False,
+              max_rounds: int = paper_rounds.MAX_ROUNDS) -> Path:
+    """Measure (or resume) the experiments, add rounds where a claim is undecided (up to max_rounds
+    per point; 0 adds none), then write table.md and claims.json. A finished folder is measured no
+    further: its report is written again from its samples (report_only: without opening a device)."""
     import pandas as pd
     import techniques
     from harness import gpu
@@ -410,39 +315,39 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
     out.mkdir(parents=True, exist_ok=True)
     specs, missing = paper_specs(quick, resolution, frames, rounds)
     registered = {k: techniques.names(k) for k in ("decals", "lights")}
-    tables, plots, run_info, protocols = {}, {}, {}, {}
-    if report_only:  # tables and plots from the folders as they are (e.g. a run copied back)
-        for exp in only:
-            path = out / exp / "results.csv"
-            if not path.exists():
-                continue
-            tables[exp] = pd.read_csv(path, dtype={"point_id": str})
+    tables, plots, infos = {}, {}, {}
+    if not report_only:
+        record = paper_rounds.note_run(out, {"quick": quick, "resolution": resolution, "frames": frames,
+                                             "rounds": rounds, "only": list(only), "max_rounds": max_rounds})
+        with gpu.Context(device=device) as ctx:
+            ran = {}
+            for exp in only:
+                if exp not in specs:
+                    log(f"{exp}: not measured ({'; '.join(m for m in missing if m.startswith(exp + ':'))})")
+                    continue
+                sweep.run_sweep(specs[exp], out / exp, ctx=ctx, progress=progress, make_plots=False, log=log)
+                ran[exp] = specs[exp]
+            if max_rounds and ran:
+                record["max_rounds"] = max(record.get("max_rounds") or 0, max_rounds)
+                paper_rounds.write_record(out, {**paper_rounds.read_record(out), "max_rounds": record["max_rounds"]})
+                paper_rounds.settle(ctx, ran, out, lambda: _claims_now(out, ran, only), cap=max_rounds, log=log)
+    for exp in only:
+        path = out / exp / "results.csv"
+        if not path.exists():
+            continue
+        tables[exp] = pd.read_csv(path, dtype={"point_id": str})
+        try:
             plots[exp] = plotmod.make_plots(out / exp)
-            info = json.loads((out / exp / "run.json").read_text())
-            protocols[exp] = info.get("spec", {}).get("protocol", {})
-            run_info = {**info, "protocols": protocols}
-        if not tables:
-            raise sweep.SweepError(f"{out}: no results.csv under {', '.join(only)}: nothing to report")
-        run_info["resolutions"] = sorted({r for t in tables.values() for r in t["resolution"].unique()})
-        return write_report(out, tables, run_info, missing, plots, quick, registered)
-    with gpu.Context(device=device) as ctx:
-        for exp in only:
-            if exp not in specs:
-                log(f"{exp}: not measured ({'; '.join(m for m in missing if m.startswith(exp + ':'))})")
-                continue
-            spec = specs[exp]
-            path = sweep.run_sweep(spec, out / exp, ctx=ctx, progress=progress, make_plots=False, log=log)
-            tables[exp] = pd.read_csv(path, dtype={"point_id": str})
-            try:
-                plots[exp] = plotmod.make_plots(out / exp)
-            except Exception as exc:
-                log(f"plots for {exp} failed: {type(exc).__name__}: {exc}")
-            info = json.loads((out / exp / "run.json").read_text())
-            protocols[exp] = info.get("spec", {}).get("protocol", {})
-            run_info = {**info, "protocols": protocols}
-    resolutions = sorted({r for t in tables.values() for r in t["resolution"].unique()})
-    run_info["resolutions"] = resolutions
-    return write_report(out, tables, run_info, missing, plots, quick, registered)
+        except Exception as exc:
+            log(f"plots for {exp} failed: {type(exc).__name__}: {exc}")
+        infos[exp] = json.loads((out / exp / "run.json").read_text())
+    if not tables:
+        raise sweep.SweepError(f"{out}: no results.csv under {', '.join(only)}: nothing to report")
+    run_info = {**infos[list(infos)[-1]]}
+    run_info["resolutions"] = sorted({r for t in tables.values() for r in t["resolution"].unique()})
+    rounds_by_exp = {e: paper_rounds.load_rounds(out / e) for e in tables}
+    return write_report(out, tables, run_info, missing, plots, quick, registered, rounds_by_exp, infos,
+                        paper_rounds.read_record(out))
 
 
 def cmd_paper(a) -> int:
@@ -452,7 +357,7 @@ def cmd_paper(a) -> int:
     only = tuple(a.only) if a.only else EXPERIMENTS
     path = run_paper(a.out, quick=a.quick, resolution=a.resolution, device=a.device,
                      progress=not a.no_progress, only=only, frames=a.frames, rounds=a.rounds,
-                     report_only=a.report_only)
+                     report_only=a.report_only, max_rounds=a.max_rounds)
     print(path.read_text().split("## Claims check", 1)[-1].strip())
     print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)")
     return 0
@@ -469,6 +374,9 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     add_checked(p, "--frames", config.as_int, config.at_least(1),
                 help="override the measured frames per point and round")
     add_checked(p, "--rounds", config.as_int, config.at_least(1), help="override the number of interleaved rounds")
+    add_checked(p, "--max-rounds", config.as_int, config.at_least(0), default=paper_rounds.MAX_ROUNDS,
+                help="rounds per point up to which the points of an undecided claim are measured again "
+                     f"(default {paper_rounds.MAX_ROUNDS}; 0: none)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", action="store_true",

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.resample import BOOTSTRAP, CONFIDENCE, interval, resample
+
 # A point fails when the lower end of its ratio's confidence interval exceeds this
 # (docs/regress.md: unchanged points' ratios stay within about x0.9-x1.1, a x1.3 slowdown is caught
 # under two CPU hogs on two cores).
 TIME_TOLERANCE = 1.10
-CONFIDENCE = 0.95
-BOOTSTRAP = 2000
 # ... and the slowdown at the interval's low end is more than this (ms): jitter on sub-millisecond frames.
 TIME_SLACK_MS = 0.05
 # An interval that still holds the tolerance has decided nothing (a noisy machine widens it): such
@@ -32,18 +32,13 @@ ORDER_ERROR_FACTOR = 3.0
 # -- statistics -------------------------------------------------------------------------------------------
 def time_ratio(base_rounds: list[list[float]], cand_rounds: list[list[float]], seed: int = 0) -> dict:
     """Candidate / baseline of the fastest frame over all rounds, with a bootstrap interval
-    (the rounds resampled, the same rounds for both sides). Other load only ever adds time to a
-    frame, so the minimum is the estimate it disturbs least (Chen & Revels, "Robust benchmarking
-    in noisy environments", 2016); docs/regress.md has the measured comparison with medians."""
-    b = np.array([min(r) for r in base_rounds])
-    c = np.array([min(r) for r in cand_rounds])
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(b), (BOOTSTRAP, len(b)))
-    boot = c[idx].min(axis=1) / np.maximum(b[idx].min(axis=1), 1e-9)
-    lo, hi = np.quantile(boot, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
-    ratio = float(c.min() / max(b.min(), 1e-9))
-    return {"ratio": ratio, "lo": float(min(lo, ratio)), "hi": float(max(hi, ratio)),
-            "base_ms": float(b.min()), "cand_ms": float(c.min())}
+    (the rounds resampled, the same rounds for both sides: harness/resample.py). Other load only
+    ever adds time to a frame, so the minimum is the estimate it disturbs least (Chen & Revels,
+    "Robust benchmarking in noisy environments", 2016); docs/regress.md has the measured
+    comparison with medians."""
+    (b, c), boot = resample([base_rounds, cand_rounds], "min", frames=False, n_boot=BOOTSTRAP, seed=seed)
+    ratio, lo, hi = interval(c / max(b, 1e-9), boot[1] / np.maximum(boot[0], 1e-9), CONFIDENCE)
+    return {"ratio": ratio, "lo": lo, "hi": hi, "base_ms": float(b), "cand_ms": float(c)}
 
 
 def undecided(pr: dict, tol: float) -> bool:

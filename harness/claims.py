@@ -173,12 +173,12 @@ def series(df, kind: str, tech: str, prefs=("layered-wboit", "ordered")):
             groups.setdefault((float(r[size]), int(r[count])), []).append(str(r["point_id"]))
         notes = []
         why = Counter()
-        for _, r in g[g["status"] != "ok"].iterrows():
+        for _, r in g[g["status"] != "ok"].drop_duplicates("point_id").iterrows():
             s = str(r["status"])
             why["skipped (over the work limit)" if s.startswith("skipped") else
                 "unsupported mode" if s.startswith("unsupported") else s.split(":")[0]] += 1
         if len(lost):
-            why[f"lost work (> {LOST_WORK_TOLERANCE:g} of the true overlaps)"] += len(lost)
+            why[f"lost work (> {LOST_WORK_TOLERANCE:g} of the true overlaps)"] += lost["point_id"].nunique()
         notes += [f"{tech}/{mode}: {n} point(s) {w}" for w, n in why.items()]
         return mode, groups, notes
     return None, {}, []

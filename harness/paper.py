@@ -204,9 +204,14 @@ def protocol_lines(proto: dict, calibration: dict | None = None) -> list[str]:
     runs = proto["measured_by"]
     if runs:
         dirty = [r for r in runs if r.get("dirty")]
-        state = ("clean (no change to tracked files, no untracked files under "
-                 f"{', '.join(paper_rounds.CODE_DIRS)})" if not dirty else
-                 f"DIRTY in {len(dirty)} of {len(runs)} run(s): " + ", ".join(dirty[-1].get("changed", [])[:8]))
+        unknown = [r for r in runs if r.get("dirty") is None]
+        if dirty:
+            state = f"DIRTY in {len(dirty)} of {len(runs)} run(s): " + ", ".join(dirty[-1].get("changed", [])[:8])
+        elif unknown:
+            state = f"not known for {len(unknown)} of {len(runs)} run(s) (not run from a git checkout)"
+        else:
+            state = ("clean (no change to tracked files, no untracked files under "
+                     f"{', '.join(paper_rounds.CODE_DIRS)})")
         L.append(f"- working tree of the {len(runs)} measuring run(s) of `decalbench paper`: {state}.")
     else:
         L.append("- working tree: not recorded (a `-dirty` suffix on the commit marks changed tracked files; "

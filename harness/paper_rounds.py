@@ -40,7 +40,7 @@ def tree_state() -> dict:
     except (OSError, subprocess.SubprocessError):
         return {"commit": "unknown", "dirty": None, "changed": []}
     changed = sorted({ln[3:] for ln in tracked + [u for u in untracked if u.startswith("??")]})
-    return {"commit": head.stdout.strip(), "dirty": bool(changed), "changed": changed[:20]}
+    return {"commit": head.stdout.strip(), "dirty": bool(changed), "changed": changed[:200]}
 
 
 def read_record(out: Path) -> dict:

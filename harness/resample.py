@@ -32,10 +32,12 @@ def resample(points: list, estimator: str = "median", frames: bool = True, n_boo
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, n, (n_boot, n))
     if frames:
+        frames_per_round = {len(r) for p in points for r in p}
+        if len(frames_per_round) != 1:
+            raise ValueError(f"resampling frames needs the same number of frames in every round "
+                             f"(got {sorted(frames_per_round)})")
         xs = [np.asarray(p, float) for p in points]
         shape = xs[0].shape
-        if len(shape) != 2 or any(x.shape != shape for x in xs):
-            raise ValueError("resampling frames needs the same number of frames in every round")
         # drawn after the rounds, so the rounds' draws match a frames=False call with the same seed
         jdx = rng.integers(0, shape[1], (n_boot, n, shape[1]))
         est = np.array([f(x) for x in xs])

@@ -1,11 +1,10 @@
-"""Sweeps, tidy results, resumability, plots from a stored table, and the claims check."""
-import math
+"""Sweeps, tidy results, resumability and plots from a stored table (the claims check: test_verdicts.py)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from harness import paper, plots, sweep
+from harness import plots, sweep
 
 TINY = {
     "name": "tiny",
@@ -231,46 +230,3 @@ def test_plots_from_a_stored_csv_without_gpu(tmp_path):
 def test_pareto_front():
     pts = np.array([[0.0, 10.0], [0.1, 5.0], [0.2, 6.0], [0.05, 20.0], [0.3, 1.0]])
     assert list(plots.pareto_front(pts)) == [0, 1, 4]
-
-
-# -- the claims check ----------------------------------------------------------------------------------------
-def _verdicts(tables, registered=None):
-    return [c["verdict"] for c in paper.check_claims(tables, registered)]
-
-
-def test_claims_supported_on_a_table_that_shows_them():
-    c = paper.check_claims({"decals": synthetic_results("decals"), "lights": synthetic_results("lights")})
-    assert [x["verdict"] for x in c] == ["supported"] * 3, c
-    assert "2.0" in c[0]["evidence"] or "x over" in c[0]["evidence"]
-
-
-def test_claims_not_supported_when_the_numbers_say_otherwise():
-    faster = {"decals": synthetic_results("decals", rq_factor=0.3, size_growth=1.0),
-              "lights": synthetic_results("lights", rq_factor=0.3, size_growth=1.0)}
-    v = _verdicts(faster)
-    assert v[0] == "not supported" and v[1] == "not supported"
-    steep = {"decals": synthetic_results("decals", rq_slope=1.3), "lights": synthetic_results("lights", rq_slope=1.3)}
-    assert _verdicts(steep)[2] == "not supported"
-
-
-def test_claims_not_measured_when_techniques_are_missing():
-    d = synthetic_results("decals")
-    d = d[d["decal_technique"] != "ray-query"]
-    v = _verdicts({"decals": d})
-    assert v == ["not measured"] * 3
-    d2 = synthetic_results("decals")
-    d2 = d2[d2["decal_technique"] != "deferred-decals"]
-    c = paper.check_claims({"decals": d2})
-    assert c[0]["verdict"] == "not measured" and "deferred-decals" in c[0]["evidence"]
-    assert c[1]["verdict"] == "supported"  # falls back to brute force as the baseline
-
-
-def test_report_tables_from_synthetic_results(tmp_path):
-    tables = {"decals": synthetic_results("decals"), "lights": synthetic_results("lights")}
-    path = paper.write_report(tmp_path, tables, {"device": "synthetic", "driver": "test", "resolutions": ["320x180"]},
-                              ["lights/clustered"], {}, True, {})
-    text = path.read_text()
-    assert "synthetic" in text and "Claims check" in text and "lights/clustered" in text
-    assert text.count("**supported**") == 3
-    assert "deferred-decals/layered-wboit: unsupported" in text
-    assert math.isfinite(float(text.split("| 0.25 | 10 | ")[1].split(" ")[0]))

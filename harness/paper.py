@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+
 from harness import claims as claims_mod
-from harness import paper_rounds, sweep
+from harness import paper_rounds, provenance, sweep
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
 from harness.scene.loader import resolve_scene_path
 from harness.plots import prepare
@@ -211,7 +212,7 @@ def protocol_lines(proto: dict, calibration: dict | None = None) -> list[str]:
             state = f"not known for {len(unknown)} of {len(runs)} run(s) (not run from a git checkout)"
         else:
             state = ("clean (no change to tracked files, no untracked files under "
-                     f"{', '.join(paper_rounds.CODE_DIRS)})")
+                     f"{', '.join(provenance.CODE_DIRS)})")
         L.append(f"- working tree of the {len(runs)} measuring run(s) of `decalbench paper`: {state}.")
     else:
         L.append("- working tree: not recorded (a `-dirty` suffix on the commit marks changed tracked files; "

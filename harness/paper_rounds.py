@@ -13,34 +13,14 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
-import subprocess
 from pathlib import Path
 
 from harness import claims as claims_mod
+from harness.files import atomic_write
+from harness.provenance import tree_state  # noqa: F401  (paper records it)
 
-ROOT = Path(__file__).resolve().parent.parent
-# What decides the numbers: a change here, committed or not, makes the run's commit not the code
-# that ran (untracked files included: a new technique is an untracked file until committed).
-CODE_DIRS = ("techniques", "shaders", "harness")
 RECORD = "paper.json"
 MAX_ROUNDS = 8
-
-
-def tree_state() -> dict:
-    """{commit, dirty, changed}: HEAD and the files that differ from it (tracked anywhere, untracked
-    under CODE_DIRS)."""
-    def git(*a):
-        return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True, timeout=20)
-    try:
-        head = git("rev-parse", "HEAD")
-        if head.returncode != 0:
-            return {"commit": "unknown", "dirty": None, "changed": []}
-        tracked = git("status", "--porcelain", "--untracked-files=no").stdout.splitlines()
-        untracked = git("status", "--porcelain", "--untracked-files=all", "--", *CODE_DIRS).stdout.splitlines()
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": "unknown", "dirty": None, "changed": []}
-    changed = sorted({ln[3:] for ln in tracked + [u for u in untracked if u.startswith("??")]})
-    return {"commit": head.stdout.strip(), "dirty": bool(changed), "changed": changed[:200]}
 
 
 def read_record(out: Path) -> dict:
@@ -56,9 +36,7 @@ def read_record(out: Path) -> dict:
 
 def write_record(out: Path, doc: dict):
     path = Path(out) / RECORD
-    tmp = path.with_name(path.name + ".tmp")  # replaced whole: a kill never leaves half a file
-    tmp.write_text(json.dumps(doc, indent=1, default=str))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(doc, indent=1, default=str))
 
 
 def note_run(out: Path, args: dict) -> dict:
@@ -107,13 +85,11 @@ def add_rounds(ctx, spec, folder: Path, pids: set[str], n: int, frames: int, log
 def load_rounds(folder: Path) -> dict:
     """{point_id: {round: frame/total times}} of a sweep folder's committed (point, round)s (read
     only: a (point, round) without its done.jsonl record is a measurement cut short)."""
-    from harness.sweep.state import _read_jsonl, _read_samples
-    df, _, _, _ = _read_samples(Path(folder) / "samples.csv")
-    done = {(str(r["point_id"]), int(r["round"])) for r in _read_jsonl(Path(folder) / "done.jsonl")
-            if "round" in r}
-    if len(df):
-        df = df[[(p, r) in done for p, r in zip(df["point_id"], df["round"])]]
-    return claims_mod.frame_rounds(df)
+    import pandas as pd
+
+    from harness.sweep.state import SAMPLE_COLUMNS, State
+    st = State(Path(folder), writable=False)  # what a resume would count, without touching the folder
+    return claims_mod.frame_rounds(pd.DataFrame(st.samples, columns=SAMPLE_COLUMNS))
 
 
 def settle(ctx, specs: dict, out: Path, evaluate, cap: int = MAX_ROUNDS, log=print):

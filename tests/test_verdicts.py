@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import claims, paper, paper_rounds
+from harness import claims, paper, paper_rounds, provenance
 from harness.resample import interval, resample
 
 COUNTS = [10, 100, 1000, 10000]
@@ -250,12 +250,12 @@ def test_report_states_protocol_rules_intervals_and_spread(tmp_path):
 
 
 def test_tree_state_counts_untracked_code_files():
-    st = paper_rounds.tree_state()
+    st = provenance.tree_state()
     assert st["commit"] != "unknown" and isinstance(st["dirty"], bool)
-    probe = paper_rounds.ROOT / "harness" / "_untracked_probe_for_tree_state.py"
+    probe = provenance.ROOT / "harness" / "_untracked_probe_for_tree_state.py"
     probe.write_text("")
     try:
-        after = paper_rounds.tree_state()
+        after = provenance.tree_state()
         assert after["dirty"] and "harness/_untracked_probe_for_tree_state.py" in after["changed"]
     finally:
         probe.unlink()

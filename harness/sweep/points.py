@@ -2,8 +2,8 @@
 device, and the commit it was measured at."""
 from __future__ import annotations
 
-import subprocess
-from pathlib import Path
+
+from harness.provenance import git_commit  # noqa: F401  (re-exported: the sweep records it)
 
 
 # -- what a point needs --------------------------------------------------------------------------
@@ -66,29 +66,3 @@ def _frame_config(p: dict, counters: bool, **override) -> dict:
         cfg["shading"] = p["shading"]
     cfg.update(override)
     return cfg
-
-
-# Where a file changes what is measured: an untracked technique or shader counts as a change.
-CODE_DIRS = ("harness", "techniques", "shaders")
-
-
-def git_commit() -> str:
-    """The commit of the code that runs, `-dirty` when a tracked file differs or an untracked file
-    lies in the code's folders. A snapshot without .git (scripts/pack_offline.sh) names its
-    commit in a COMMIT file at its root."""
-    root = Path(__file__).resolve().parents[2]
-    if not (root / ".git").exists() and (root / "COMMIT").is_file():
-        return (root / "COMMIT").read_text().strip() or "unknown"
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
-        if out.returncode != 0:
-            return "unknown"
-        commit = out.stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all", "--", *CODE_DIRS],
-                               cwd=root, capture_output=True, text=True, timeout=10).stdout
-        changed = [ln for ln in dirty.splitlines() if ln and not ln.endswith((".pyc", "__pycache__/"))]
-        return commit + ("-dirty" if changed else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-

@@ -11,6 +11,7 @@ References: brute force on the deferred path, with the configuration's reflectio
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -196,9 +197,32 @@ def visible_work_warnings(scene, rec: dict) -> list[str]:
 
 def timed(ctx, scene, cfg: dict, protocol: Protocol) -> dict:
     """Timed frames of one configuration, counters off: samples, warm-up and set-up cost."""
+    from harness.gpu.shaders import recording_sources
     from techniques.frame import FrameConfig, Renderer
     t0 = time.perf_counter()
-    with Renderer(ctx, scene, FrameConfig(**dict(cfg, counters=False))) as r:
+    with recording_sources() as shader_keys, Renderer(ctx, scene, FrameConfig(**dict(cfg, counters=False))) as r:
         build_s = time.perf_counter() - t0
         samples, n_warm, converged = time_frames(r, protocol)
-    return {"samples": samples, "warmup_frames": n_warm, "converged": converged, "build_s": build_s}
+    return {"samples": samples, "warmup_frames": n_warm, "converged": converged, "build_s": build_s,
+            "code_version": code_version(cfg, shader_keys)}
+
+
+def code_version(cfg: dict, shader_keys) -> str:
+    """A short hash of the code a measurement ran: every shader source it compiled (with its
+    includes) and the Python modules of its techniques and of the renderer. Rows of one point with
+    two code versions come from two versions of the code."""
+    import hashlib
+    import inspect
+
+    import techniques
+    from techniques import base
+    h = hashlib.sha256()
+    for k in sorted(shader_keys):
+        h.update(k.encode())
+    mods = {Path(inspect.getsourcefile(techniques.get(kind, cfg.get(kind) or "none")))
+            for kind in ("decals", "lights")}
+    plugins = {Path(inspect.getsourcefile(c)) for c in techniques.all_techniques()}
+    framework = [p for p in Path(base.__file__).parent.glob("*.py") if p not in plugins]
+    for p in sorted(mods | set(framework)):
+        h.update(p.name.encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()[:12]

@@ -391,3 +391,35 @@ def test_count_above_the_device_limit_is_refused_before_placement(tmp_path):
     msg = _one_line(r.stderr)
     assert r.returncode == 2 and msg.startswith("decalbench render: error: --decals 5000000: more than one storage")
     assert time.perf_counter() - t0 < 10  # decided before 5M decals are placed (that took 20 s)
+
+
+# -- which code measured a row ------------------------------------------------------------------------------------
+def test_every_point_records_its_code_version_and_a_change_is_named(ctx, tmp_path, monkeypatch):
+    from harness import measure
+    _sweep(ctx, tmp_path, max_tasks=2)
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["schema"] == sweep.state.RESULTS_SCHEMA
+    first = {pid: r["code_version"] for pid, r in sweep.State(tmp_path, writable=False).info.items()
+             if "code_version" in r}
+    assert first and all(len(v) == 12 for v in first.values())
+    # the same configuration's code is the same at every count (defines are configuration, not code)
+    assert len(set(first.values())) == 1
+    monkeypatch.setattr(measure, "code_version", lambda cfg, keys: "0123456789ab")
+    _sweep(ctx, tmp_path)
+    info = sweep.State(tmp_path, writable=False).info
+    mixed = [r["code_version"] for r in info.values() if "+" in str(r.get("code_version", ""))]
+    assert mixed and all(v.endswith("+0123456789ab") for v in mixed), info
+
+
+def test_merge_says_when_rows_come_from_different_code(ctx, tmp_path, monkeypatch):
+    from harness import measure
+    spec = {**TINY, "protocol": {**TINY["protocol"], "rounds": 1}, "axes": {"decals": [3, 5, 8, 12, 20, 30]}}
+    a = tmp_path / "s1"
+    _sweep(ctx, a, spec=spec, shard=(1, 2))
+    monkeypatch.setattr(measure, "code_version", lambda cfg, keys: "0123456789ab")
+    b = tmp_path / "s2"
+    _sweep(ctx, b, spec=spec, shard=(2, 2))
+    assert len(sweep.State(a).done) and len(sweep.State(b).done)  # both shards hold points
+    logs = []
+    merge(tmp_path / "m", [a, b], log=logs.append)
+    assert any("rows from different code" in str(m) and "0123456789ab" in str(m) for m in logs), logs

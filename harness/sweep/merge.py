@@ -17,7 +17,7 @@ from .shards import in_shard, shard_text, spec_hash
 from .spec import Spec, SweepError, parse_spec
 from harness.files import atomic_write, json_default, rewrite_jsonl
 from .lock import FolderLock, check_not_in_use
-from .state import SAMPLE_HEADER, State, build_results, write_results
+from .state import RESULTS_SCHEMA, SAMPLE_HEADER, State, build_results, write_results
 
 # The columns of a results row that say where it was measured (what runner.py puts in every row).
 META_COLUMNS = ("device", "driver", "api_version", "commit", "host")
@@ -190,10 +190,36 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     df = build_results(points, state, {})
     tail = [c for c in META_COLUMNS if c in df.columns]
     write_results(df[[c for c in df.columns if c not in tail] + tail], out)
+    mixed = _code_versions(parts, info)
+    if mixed:
+        log(mixed)
     n_ok = len({pid for pid, _ in done})
     log(f"merged {len(parts)} folder(s) of sweep {spec.name} ({parts[0].hash}): {n_ok} of {len(points)} points "
         f"measured" + (f", {len(missing)} in no folder given (pending rows)" if missing else "") + f" -> {out}")
     return out / "results.csv"
+
+
+def _code_versions(parts: list[Part], info: dict) -> str:
+    """One line when the merged rows of one technique come from different code (shards measured at
+    different commits, say), else ''."""
+    by_tech: dict[str, set[str]] = {}
+    points = {p["point_id"]: p for p in parts[0].points}
+    for pid, rec in info.items():
+        v = rec.get("code_version")
+        p = points.get(pid)
+        if not v or p is None:
+            continue
+        # one configuration (technique, mode, parameters, path): the same shaders at every count and size
+        tech = (f"{p['decal_technique']}/{p['blend']}" if p["decals"] else f"{p['light_technique']}/{p['falloff']}")
+        tech += (f" {json.dumps(p['decal_params'] or p['light_params'], sort_keys=True)}"
+                 if (p["decal_params"] or p["light_params"]) else "") + f" ({p.get('shading', 'deferred')})"
+        by_tech.setdefault(tech, set()).update(str(v).split("+"))
+    mixed = {t: vs for t, vs in by_tech.items() if len(vs) > 1}
+    if not mixed:
+        return ""
+    return ("note: rows from different code: " + "; ".join(f"{t} measured by {len(vs)} code versions "
+                                                         f"({', '.join(sorted(vs))})" for t, vs in sorted(mixed.items()))
+            + " (points.jsonl: code_version; the commits are in run.json's shards)")
 
 
 def _write_samples(out: Path, samples: list[tuple]):
@@ -208,7 +234,7 @@ def _joined(values) -> str:
 def _write_merged_run_json(out: Path, parts: list[Part], points: list[dict], shard):
     entries = [e for p in parts for e in p.entries]
     devices = list(dict.fromkeys(e.get("device", "") for e in entries if e.get("device")))
-    doc = {"merged": True, "device": _joined(e.get("device") for e in entries),
+    doc = {"schema": RESULTS_SCHEMA, "merged": True, "device": _joined(e.get("device") for e in entries),
            "driver": _joined(e.get("driver") for e in entries),
            "vulkan": _joined(e.get("api_version") for e in entries),
            "commit": _joined(e.get("commit") for e in entries), "host": _joined(e.get("host") for e in entries),

@@ -18,7 +18,7 @@ from .points import _frame_config, git_commit, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default
 from .lock import FolderLock
-from .state import State, build_results, write_results
+from .state import RESULTS_SCHEMA, State, build_results, write_results
 
 
 # -- running -------------------------------------------------------------------------------------------
@@ -229,7 +229,11 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
         state.set_info(pid, {"status": "ok", **rec})
     t = timed(ctx, scene, _frame_config(p, counters=False), Protocol.from_dict(proto))
     rec = state.info.get(pid, {})
-    warm = {"build_s": round(t["build_s"], 3),
+    # the code that measured this round; two versions in one point's rounds are named, not hidden
+    versions = [v for v in str(rec.get("code_version", "")).split("+") if v]
+    if t["code_version"] not in versions:
+        versions.append(t["code_version"])
+    warm = {"build_s": round(t["build_s"], 3), "code_version": "+".join(versions),
             "warmup_frames_max": max(t["warmup_frames"], rec.get("warmup_frames_max", 0)),
             "warmup_rounds": rec.get("warmup_rounds", 0) + 1,
             "warmup_unconverged": rec.get("warmup_unconverged", 0) + (0 if t["converged"] else 1)}
@@ -268,7 +272,7 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
     if calibration:
         run["calibration"] = calibration
     runs = old.get("runs", []) + [run]
-    doc = {"device": meta["device"], "driver": meta["driver"], "vulkan": meta["api_version"],
+    doc = {"schema": RESULTS_SCHEMA, "device": meta["device"], "driver": meta["driver"], "vulkan": meta["api_version"],
            "resolutions": sorted({p["resolution"] for p in points}), "commit": meta["commit"],
            "host": meta.get("host", ""), "date": old.get("date", now), "runs": runs, "points": len(points),
            **(extra or {}), "spec": spec.to_dict()}

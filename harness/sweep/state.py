@@ -13,6 +13,9 @@ from harness.files import append, append_jsonl, atomic_write, atomic_write_with,
 from .lock import LOCK_NAME, FolderLock, check_not_in_use  # noqa: F401  (the folder's lock, re-exported)
 from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS
 
+# The layout of a results folder. 2: run.json has `schema`, points.jsonl a `code_version` per
+# point (harness.measure.code_version), samples.set-aside.csv holds what a resume could not count.
+RESULTS_SCHEMA = 2
 SAMPLE_HEADER = "point_id,round,frame,pass,ms\n"
 SAMPLE_COLUMNS = ["point_id", "round", "frame", "pass", "ms"]
 SET_ASIDE = "samples.set-aside.csv"

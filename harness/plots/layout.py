@@ -1,0 +1,179 @@
+"""Small multiples: a grid of panels from matplotlib's subplots (shared axes, constrained
+layout), one legend for the whole figure outside every panel, a title and a line of the sweep's
+fixed settings, and atomic PNG + PDF writes. matplotlib rather than seaborn: it is already a
+dependency, and the fixed per-technique identity is easier to hold with explicit artists than
+through seaborn's hue mapping."""
+from __future__ import annotations
+
+import math
+import os
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from harness.plots import style
+from harness.plots.table import PlotError, facet_text, ok_rows
+
+PASS_NAMES = {"frame/total": "frame time", "frame/shading": "shading pass", "frame/gbuffer": "G-buffer pass",
+              "frame/update": "update (upload + structure passes)", "frame/upload": "upload pass",
+              "host/update": "host update"}
+
+
+def pass_name(pass_: str) -> str:
+    return PASS_NAMES.get(pass_, pass_.removeprefix("frame/").replace("/", " ") + " pass")
+
+
+def plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as pyplot
+    return pyplot
+
+
+def grid(n: int, rows_hint: int = 1, sharex=True, sharey=True, panel_h: float = 1.75):
+    """n panels: one row when they fit (up to 4), else rows of the hint's width; double-column
+    width for several panels, single-column for one."""
+    ncols = n if n <= 4 else (math.ceil(n / rows_hint) if rows_hint > 1 and math.ceil(n / rows_hint) <= 4 else 4)
+    nrows = math.ceil(n / ncols)
+    width = style.SINGLE_IN if n == 1 else style.DOUBLE_IN
+    height = 1.05 + nrows * (panel_h if n > 1 else 2.2)
+    fig, axes = plt().subplots(nrows, ncols, figsize=(width, height), dpi=style.DPI, squeeze=False,
+                               sharex=sharex, sharey=sharey, layout="constrained")
+    flat = list(axes.ravel())
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
+
+
+def label_outer(axes, xlabel: str, ylabel: str):
+    """Axis labels on the bottom row and left column (the panels share their axes)."""
+    visible = [a for a in axes if a.get_visible()]
+    for ax in visible:
+        ss = ax.get_subplotspec()
+        below = [b for b in visible if b is not ax and b.get_subplotspec().rowspan.start > ss.rowspan.start
+                 and b.get_subplotspec().colspan.start == ss.colspan.start]
+        if not below:
+            ax.set_xlabel(xlabel)
+            ax.xaxis.set_tick_params(labelbottom=True)
+        if ss.is_first_col():
+            ax.set_ylabel(ylabel)
+
+
+def fixed_settings(df, kind: str, extra=()) -> str:
+    """The settings every row of the figure shares: scene, resolution, device, what else is in
+    the frame, the fixed workload values and the number of timed frames per point."""
+    d = ok_rows(df)
+    parts = []
+
+    def one(col):
+        return col in d and d[col].nunique() == 1
+
+    if one("scene"):
+        parts.append("scene " + facet_text("scene", d["scene"].iloc[0]))
+    if one("resolution"):
+        parts.append(str(d["resolution"].iloc[0]))
+    for col in (("decals", "decal_size", "layers") if kind == "decals" else ("lights", "light_radius", "light_height")):
+        if one(col) and col not in extra:
+            parts.append(facet_text(col, d[col].iloc[0]))
+    other, tcol, mcol = (("lights", "light_technique", "falloff") if kind == "decals"
+                         else ("decals", "decal_technique", "blend"))
+    if other in d:
+        n = d[other].fillna(0)
+        if (n == 0).all():
+            parts.append(f"no {other} in the frame")
+        elif n.nunique() == 1:
+            how = "/".join(str(d[c].iloc[0]) for c in (tcol, mcol) if one(c))
+            parts.append(f"{int(n.iloc[0])} {other} in the frame" + (f" ({how})" if how else ""))
+    if one("shading"):
+        parts.append(f"{d['shading'].iloc[0]} shading")
+    if one("device"):
+        parts.append(str(d["device"].iloc[0]))
+    if "count" in d and d["count"].nunique() == 1 and d["count"].notna().all():
+        rounds = f" in {int(d['rounds'].iloc[0])} rounds" if one("rounds") and d["rounds"].notna().all() else ""
+        parts.append(f"{int(d['count'].iloc[0])} timed frames per point{rounds}")
+    return " · ".join(parts)
+
+
+def finish(fig, title: str, settings: str, handles: list, ncol: int | None = None):
+    """Title and fixed settings above the panels, the figure's one legend below them (outside
+    every data area: constrained layout reserves its room)."""
+    width_chars = int(fig.get_figwidth() * 17)
+    sub = "\n".join(textwrap.wrap(settings, width_chars)) if settings else ""
+    fig.suptitle(title + ("\n" + sub if sub else ""), fontsize=style.RC["figure.titlesize"])
+    if handles:
+        # columns as wide as the longest entry (about 0.55 em a character) that fit the width
+        longest = max(len(h.get_label()) for h in handles)
+        per_row = max(1, int(fig.get_figwidth() / (0.075 + longest * 0.052 + 0.45)))
+        ncol = ncol or math.ceil(len(handles) / math.ceil(len(handles) / per_row))
+        fig.legend(handles=handles, loc="outside lower center", ncol=ncol, handlelength=2.2,
+                   columnspacing=1.2, borderaxespad=0.2)
+
+
+def place_labels(ax, items, fontsize=5.5):
+    """Text beside markers without two labels overlapping: each label takes the first of a few
+    offsets around its point whose box is free (boxes estimated from the string length)."""
+    ax.figure.canvas.draw_idle()
+    taken = []
+    px = ax.figure.dpi / 72.0
+    offsets = [(3, 2, "left"), (3, -8, "left"), (-3, 2, "right"), (-3, -8, "right"), (3, 9, "left"),
+               (3, -15, "left"), (-3, 9, "right"), (-3, -15, "right")]
+    for x, y, text in sorted(items, key=lambda t: (t[1], t[0])):
+        X, Y = ax.transData.transform((x, y))
+        w, h = len(text) * fontsize * 0.55 * px, fontsize * 1.1 * px
+        for dx, dy, ha in offsets:
+            x0 = X + dx * px - (w if ha == "right" else 0)
+            box = (x0, Y + dy * px, x0 + w, Y + dy * px + h)
+            if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in taken):
+                break
+        taken.append(box)
+        ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, fontsize=fontsize,
+                    color="#333333", zorder=5)
+
+
+def tech_handle(technique: str, fill: str = "full", label: str | None = None, line: bool = True):
+    from matplotlib.lines import Line2D
+    colour, marker = style.technique_style(technique)
+    return Line2D([], [], color=colour, marker=marker, fillstyle=fill, mec=style.EDGE, mew=0.5,
+                  ls="-" if line else "none", label=label or technique)
+
+
+def mode_handle(mode: str, label: str | None = None):
+    from matplotlib.lines import Line2D
+    return Line2D([], [], color="#555555", ls=style.mode_style(mode), label=label or mode)
+
+
+def fill_handle(fill: str, label: str):
+    from matplotlib.lines import Line2D
+    return Line2D([], [], color="#555555", marker="o", fillstyle=fill, mec="#555555", ls="none", label=label)
+
+
+def save(fig, path) -> Path:
+    """PNG and PDF of the figure, each written to a temporary name beside it and renamed, so
+    a failed write leaves no half-written file (and no other file in the folder is touched)."""
+    path = Path(path)
+    for p in (path, path.with_suffix(".pdf")):
+        tmp = p.with_name(f".{p.name}.tmp")
+        try:
+            fig.savefig(tmp, format=p.suffix[1:], dpi=style.DPI)
+            os.replace(tmp, p)
+        except OSError as exc:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+            raise PlotError(f"{p}: cannot be written ({exc.strerror or exc}); "
+                            "pass --out with a writable folder") from None
+    plt().close(fig)
+    return path
+
+
+def log_axis(ax, axis: str, values, mode) -> bool:
+    """A log scale where the mode asks for it (or, for "auto", the values span a decade)."""
+    vals = np.asarray([v for v in values if np.isfinite(v)], float)
+    pos = vals[vals > 0]
+    log = len(pos) and len(pos) == len(vals) and (mode is True or (mode == "auto" and pos.max() / pos.min() >= 10))
+    if log:
+        (ax.set_xscale if axis == "x" else ax.set_yscale)("log")
+    style.set_plain_ticks(ax, axis, bool(log), pos.min() if len(pos) else None, pos.max() if len(pos) else None)
+    return bool(log)

@@ -175,7 +175,7 @@ def plot_breakdown(df, at: dict | None = None, path=None):
                 colour, marker = style.technique_style(tech)
                 ax.errorbar([i], [r["median"]], yerr=[[r["median"] - r["p5"]], [r["p95"] - r["median"]]],
                             fmt=marker, color=colour, mec=style.EDGE, mew=0.5, ecolor="#222222", elinewidth=0.8,
-                            capsize=2, fillstyle=fills[var], zorder=4)
+                            capsize=2, fillstyle=fills[var], zorder=4, label=" ".join(p for p in (tech, var) if p))
                 top = max(top, r["p95"], bottom[i], r["median"])
             ax.set_xticks(range(len(keys)))
             ax.set_xticklabels([f"{tch}\n{v}" if v else tch for tch, v in keys], rotation=35, ha="right",

@@ -90,8 +90,8 @@ def set_plain_ticks(ax, axis: str, log: bool, vmin=None, vmax=None):
     a = ax.xaxis if axis == "x" else ax.yaxis
     if log:
         few = vmin is not None and vmax and vmin > 0 and vmax / vmin < 100
-        a.set_major_locator(ticker.LogLocator(base=10, subs=(1, 2, 5) if few else (1.0,)))
-        a.set_minor_locator(ticker.LogLocator(base=10, subs=tuple(range(2, 10)) if not few else (3, 4, 6, 7, 8, 9)))
+        a.set_major_locator(ticker.LogLocator(base=10, subs=(1, 2, 5) if few else (1.0,), numticks=15))
+        a.set_minor_locator(ticker.LogLocator(base=10, subs=tuple(range(2, 10)) if not few else (3, 4, 6, 7, 8, 9), numticks=15))
         a.set_minor_formatter(ticker.NullFormatter())
     a.set_major_formatter(ticker.FuncFormatter(plain))
 

@@ -77,9 +77,9 @@ def check_columns(df, where="table"):
         raise PlotError(f"{where}: header only, no rows to plot")
     if not any(c in df.columns for c in ("decal_technique", "light_technique")):
         raise PlotError(f"{where}: missing columns decal_technique and light_technique (which technique each row is)")
+    import pandas as pd
     med = df["median"]
-    if med.dtype == object:
-        import pandas as pd
+    if not pd.api.types.is_numeric_dtype(med):
         bad = med[pd.to_numeric(med, errors="coerce").isna() & med.notna()]
         if len(bad):
             raise PlotError(f"{where}: column median holds {str(bad.iloc[0])!r}, not a number")

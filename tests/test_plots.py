@@ -1,0 +1,292 @@
+"""The figures, from a table built here (no GPU): every plot kind renders with readable
+panels — no legend over a data area or a title, a unit on every axis label, plain numbers on
+log axes, each technique in its one colour in every figure — and `decalbench plot` turns every
+unusable input into one line on stderr with exit code 2, changing nothing in the input folder."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.colors import to_hex
+
+from harness import plots
+from harness.cli import main
+from harness.plots import layout, style
+
+COUNTS = (10, 100, 1000, 10000)
+
+
+def table(kind="decals") -> pd.DataFrame:
+    """A results.csv-like table: two sizes (radii), four counts, two modes, a technique with
+    three parameter sets, per-pass rows with p5/p95, counters and errors."""
+    rows = []
+    if kind == "decals":
+        techs = [("brute-force", "", ("ordered", "layered-wboit")), ("deferred-decals", "", ("ordered",)),
+                 ("clustered", '{"capacity": 512}', ("ordered", "layered-wboit")),
+                 *[("ray-query", json.dumps({"k": k}), ("ordered", "layered-wboit")) for k in (2, 4, 8)],
+                 ("z-binning", "", ("ordered", "layered-wboit"))]
+    else:
+        techs = [("brute-force", "", ("paper", "windowed")), ("light-volumes", "", ("paper", "windowed")),
+                 ("clustered", '{"capacity": 512}', ("paper", "windowed")), ("ray-query", "", ("paper", "windowed"))]
+    for si, size in enumerate((0.25, 1.0)):
+        for n in COUNTS:
+            for ti, (tech, params, modes) in enumerate(techs):
+                for mi, mode in enumerate(modes):
+                    base = {"point_id": f"{tech}{params}{mode}{size}{n}", "scene": "floor", "resolution": "320x180",
+                            "width": 320, "height": 180, "layers": 1, "rotation_deg": np.nan, "seed": 0,
+                            "light_height": 0.1, "tau": 5 / 256, "device": "test GPU", "status": "ok",
+                            "count": 6, "rounds": 2}
+                    if kind == "decals":
+                        base.update(decals=n, decal_size=size, lights=0, light_intensity=0.05, decal_technique=tech,
+                                    blend=mode, light_technique="none", falloff="windowed", decal_params=params)
+                    else:  # intensity 0.01 / 0.05 at tau 5/256: radii 0.7155..., 1.6 (as the paper's sweep)
+                        base.update(decals=0, lights=n, light_intensity=(0.01, 0.05)[si], decal_technique="none",
+                                    blend="ordered", light_technique=tech, falloff=mode, light_params=params)
+                    total = 2.0 + (0.05 if tech == "brute-force" else 0.002 * (ti + 1)) * n * (1 + si)
+                    overlaps = 50 * n * (1 + si)
+                    counters = {f"{kind[:-1]}_overlaps": overlaps,
+                                f"{kind[:-1]}_candidates": overlaps * (1 + (300 if tech == "brute-force" else ti))}
+                    err = 0.0 if tech == "brute-force" and mi == 0 else 1e-4 * (ti + 1) + 3e-3 * mi
+                    passes = [("frame/gbuffer", 0.2), (f"frame/{kind}/build", 0.1), ("frame/shading", 0.7),
+                              ("frame/total", 1.0), ("host/update", 0.05)]
+                    for ps, frac in passes:
+                        m = total * frac
+                        rows.append({**base, "pass": ps, "median": m, "p5": 0.8 * m, "p95": 1.3 * m, "mean": m,
+                                     "rmse": err / 2, "rmse_vs_exact": err, **counters})
+    return pd.DataFrame(rows)
+
+
+def all_figures(kind):
+    df = plots.prepare(table(kind))
+    count, size = ("decals", "decal_size") if kind == "decals" else ("lights", "light_radius")
+    return {"vs-count": plots.plot_vs(df, count), "vs-size": plots.plot_vs(df, size),
+            "candidates": plots.plot_candidates(df), "breakdown": plots.plot_breakdown(df),
+            "speed-vs-error": plots.plot_speed_vs_error(df)}
+
+
+@pytest.fixture(scope="module")
+def figures():
+    figs = {f"{k}/{name}": f for k in ("decals", "lights") for name, f in all_figures(k).items()}
+    for f in figs.values():
+        f.canvas.draw()
+    yield figs
+    layout.plt().close("all")
+
+
+def _overlaps(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_no_legend_over_data_or_titles(figures):
+    for name, fig in figures.items():
+        r = fig.canvas.get_renderer()
+        axes = [a for a in fig.axes if a.get_visible()]
+        assert all(a.get_legend() is None for a in axes), f"{name}: a legend inside a panel"
+        assert len(fig.legends) == 1, name
+        box = fig.legends[0].get_window_extent(r)
+        assert 1 <= len(fig.legends[0].get_texts()) <= 12, name
+        for ax in axes:
+            assert not _overlaps(box, ax.get_window_extent(r)), f"{name}: legend over a panel"
+            if ax.get_title():
+                assert not _overlaps(box, ax.title.get_window_extent(r)), f"{name}: legend over a title"
+        assert not _overlaps(box, fig._suptitle.get_window_extent(r)), name
+        # nothing drawn outside the figure: legend and title inside its bounds
+        full = fig.bbox
+        for b in (box, fig._suptitle.get_window_extent(r)):
+            assert b.x0 >= full.x0 - 1 and b.x1 <= full.x1 + 1 and b.y0 >= full.y0 - 1 and b.y1 <= full.y1 + 1, name
+
+
+UNIT = re.compile(r"\((?:[^()]*)\)\s*$")
+PLAIN = re.compile(r"^(0|-?\d+(\.\d+)?[kM]?|\de-\d+)$")
+
+
+def shown(ax, which):
+    """The tick labels drawn inside the axis' limits."""
+    axis, (lo, hi) = (ax.xaxis, ax.get_xlim()) if which == "x" else (ax.yaxis, ax.get_ylim())
+    return [t.label1.get_text() for t in axis.get_major_ticks()
+            if t.label1.get_visible() and t.label1.get_text() and min(lo, hi) <= t.get_loc() <= max(lo, hi)]
+
+
+def test_axis_labels_have_units_and_log_ticks_are_plain(figures):
+    for name, fig in figures.items():
+        axes = [a for a in fig.axes if a.get_visible()]
+        for ax in axes:
+            ss = ax.get_subplotspec()
+            if ss.is_first_col():
+                assert UNIT.search(ax.get_ylabel()), f"{name}: y label {ax.get_ylabel()!r} has no unit"
+            if ss.is_last_row() or ax.get_xlabel():
+                assert UNIT.search(ax.get_xlabel()), f"{name}: x label {ax.get_xlabel()!r} has no unit"
+            outer = {"x": bool(ax.get_xlabel()), "y": ss.is_first_col()}  # inner panels share these ticks
+            for which, axis, scale in (("x", ax.xaxis, ax.get_xscale()), ("y", ax.yaxis, ax.get_yscale())):
+                labels = shown(ax, which)
+                assert all("$" not in t and "×" not in t for t in labels), (name, labels)
+                if scale == "log" and outer[which]:
+                    assert labels and all(PLAIN.match(t.replace("−", "-")) for t in labels), (name, labels)
+    # the time axis of the count figure is log and labelled 10, 100, 1k...
+    labels = set(shown(figures["decals/vs-count"].axes[0], "x"))
+    assert {"10", "100", "1k", "10k"} <= labels
+
+
+def _technique_colours(fig):
+    out = {}
+    for text, h in zip(fig.legends[0].get_texts(), fig.legends[0].legend_handles):
+        if text.get_text() in style.TECHNIQUES:
+            out[text.get_text()] = to_hex(h.get_color())
+    for ax in fig.axes:
+        for c in ax.containers:  # error-bar markers (breakdown, speed vs error)
+            tech = str(c.get_label()).split(" ")[0]
+            if tech in style.TECHNIQUES and c.lines[0] is not None:
+                out.setdefault(tech, to_hex(c.lines[0].get_color()))
+                assert out[tech] == to_hex(c.lines[0].get_color()), c.get_label()
+        for ln in ax.get_lines():
+            tech = ln.get_label().split(" ")[0]
+            if tech in style.TECHNIQUES:
+                assert to_hex(ln.get_color()) == to_hex(style.TECHNIQUES[tech][0]), ln.get_label()
+    return out
+
+
+def test_each_technique_has_one_colour_everywhere(figures):
+    seen = {}
+    for name, fig in figures.items():
+        cols = _technique_colours(fig)
+        assert cols, f"{name}: no technique drawn with a colour"
+        assert len(set(cols.values())) == len(cols), f"{name}: two techniques share a colour: {cols}"
+        for tech, c in cols.items():
+            assert seen.setdefault(tech, c) == c, (name, tech)
+    assert {"brute-force", "clustered", "ray-query", "light-volumes", "deferred-decals"} <= set(seen)
+    assert len(set(c for c, _ in style.TECHNIQUES.values())) == len(style.TECHNIQUES)
+
+
+def test_print_widths_spread_and_rounded_values(figures):
+    for name, fig in figures.items():
+        assert fig.get_figwidth() in (style.SINGLE_IN, style.DOUBLE_IN), name
+    # small multiples: a panel per size, one per mode; bands p5-p95 on every line
+    fig = figures["decals/vs-count"]
+    titles = [a.get_title() for a in fig.axes if a.get_visible()]
+    assert len(titles) == 4 and "size 0.25 · ordered" in titles
+    assert all(len(a.collections) == len(a.get_lines()) for a in fig.axes if a.get_visible())
+    # the radius is printed as the spec rounds it, never 0.715542
+    titles = " ".join(a.get_title() for a in figures["lights/vs-count"].axes)
+    assert "radius 0.716" in titles and "0.7155" not in titles
+    # the breakdown has a whisker per bar and nothing above the top of its panel
+    ax = figures["decals/breakdown"].axes[0]
+    tops = [p.get_y() + p.get_height() for p in ax.patches]
+    whisk = [seg[:, 1].max() for c in ax.collections for seg in c.get_segments()]
+    assert whisk and max(tops + whisk) <= ax.get_ylim()[1]
+    # speed vs error: a step line for the Pareto front in each panel, with its legend entry
+    fig = figures["decals/speed-vs-error"]
+    assert "Pareto front" in [t.get_text() for t in fig.legends[0].get_texts()]
+    for ax in (a for a in fig.axes if a.get_visible()):
+        assert any(len(ln.get_xdata()) >= 1 and ln.get_drawstyle().startswith("steps") for ln in ax.get_lines())
+    # the fixed settings are in the title: scene, resolution, device, the other kind
+    title = figures["decals/vs-count"]._suptitle.get_text()
+    for w in ("floor", "320x180", "test GPU", "no lights"):
+        assert w in title, (w, title)
+    assert "frame/total" not in title
+
+
+def test_make_plots_writes_png_and_pdf_and_nothing_else(tmp_path):
+    table().to_csv(tmp_path / "results.csv", index=False)
+    (tmp_path / "run.json").write_text("{}")
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    made = plots.make_plots(tmp_path)
+    names = {p.name for p in made}
+    assert {"time-vs-decals.png", "time-vs-decal-size.png", "candidates-vs-decals.png", "breakdown.png",
+            "speed-vs-error.png"} <= names
+    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    assert {k: after[k] for k in before} == before  # inputs untouched
+    assert set(after) - set(before) == names | {Path(n).with_suffix(".pdf").name for n in names}
+    from PIL import Image
+    for p in made:
+        assert Image.open(p).size[0] in (int(style.SINGLE_IN * style.DPI), int(style.DOUBLE_IN * style.DPI))
+
+
+def _one_line(capsys, argv, *words):
+    rc = main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, (rc, err)
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert str(w) in err, (w, err)
+    return err
+
+
+@pytest.fixture()
+def sweep_dir(tmp_path):
+    d = tmp_path / "sweep"
+    d.mkdir()
+    table().to_csv(d / "results.csv", index=False)
+    return d
+
+
+def _snapshot(d):
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(d.iterdir())}
+
+
+def test_bad_out_is_one_line(capsys, sweep_dir, tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    before = _snapshot(sweep_dir)
+    _one_line(capsys, ["plot", sweep_dir, "--out", f], "--out", f, "is a file")
+    _one_line(capsys, ["plot", sweep_dir, "--out", "/sys/decalbench-plots"], "--out", "/sys/decalbench-plots")
+    assert _snapshot(sweep_dir) == before
+
+
+@pytest.mark.parametrize("content,words", [
+    (b"", ["empty"]),
+    (b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR\0\0", ["binary"]),
+    (b"point_id,scene,decal_technique\n", ["missing column", "pass", "median"]),
+    (b"point_id,scene,decal_technique,pass,median\n", ["header only"]),
+    (b"point_id,decals,pass\nabc,10,frame/total\n", ["median"]),
+    (b"point_id,decal_technique,pass,median\nabc,x,frame/total,fast\n", ["median", "'fast'"]),
+])
+def test_unusable_tables_are_one_line(capsys, tmp_path, content, words):
+    (tmp_path / "results.csv").write_bytes(content)
+    _one_line(capsys, ["plot", tmp_path], "results.csv", *words)
+    assert [p.name for p in tmp_path.iterdir()] == ["results.csv"]  # no figure, no temporary file
+    assert (tmp_path / "results.csv").read_bytes() == content
+
+
+@pytest.mark.parametrize("at,words", [("decals=999", ["decals=999", "10, 100, 1000, 10000"]),
+                                      ("decals=nan", ["decals=nan"]),
+                                      ("decal_size=3", ["decal_size=3", "0.25, 1"]),
+                                      ("decals=lots", ["'lots'"]), ("colour=red", ["'colour'"])])
+def test_at_values_not_in_the_sweep_are_errors(capsys, sweep_dir, at, words):
+    before = _snapshot(sweep_dir)
+    _one_line(capsys, ["plot", sweep_dir, "--at", at], *words)
+    assert _snapshot(sweep_dir) == before  # refused before any figure is written
+
+
+def test_at_a_value_as_the_figures_print_it(sweep_dir, tmp_path):
+    lights = tmp_path / "lights"
+    lights.mkdir()
+    table("lights").to_csv(lights / "results.csv", index=False)
+    assert plots.make_plots(lights, at={"light_radius": 0.716, "lights": 100})
+    assert plots.make_plots(sweep_dir, at={"decals": 100})
+
+
+def test_read_only_input_folder_is_one_line_and_untouched(capsys, sweep_dir, monkeypatch):
+    before = _snapshot(sweep_dir)
+    real_replace = layout.os.replace
+
+    def refuse(src, dst):  # the folder refuses writes, also for root (who ignores mode bits)
+        if Path(dst).parent == sweep_dir:
+            raise PermissionError(13, "Permission denied")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(layout.os, "replace", refuse)
+    sweep_dir.chmod(0o555)
+    try:
+        _one_line(capsys, ["plot", sweep_dir], sweep_dir, "--out")
+        after = _snapshot(sweep_dir)
+    finally:
+        sweep_dir.chmod(0o755)
+    assert after == before  # no figure, no temporary file, results.csv unchanged
+    out = sweep_dir.parent / "figs"
+    monkeypatch.setattr(layout.os, "replace", real_replace)
+    assert main(["plot", str(sweep_dir), "--out", str(out)]) == 0
+    assert (out / "time-vs-decals.png").exists() and _snapshot(sweep_dir) == before

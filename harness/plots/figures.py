@@ -247,11 +247,16 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
             ax.grid(True, which="major")
         ax0 = axes[0]
         ax0.set_xscale("log")
-        ax0.set_xlim(floor / 2, max(float(ex.max()), floor * 10) * 3)
-        style.set_plain_ticks(ax0, "x", True, floor, float(ex.max()))
-        from matplotlib import ticker
-        ax0.xaxis.set_major_formatter(ticker.FuncFormatter(
-            lambda v, p: "0" if np.isclose(v, floor) else style.plain(v)))
+        exact = bool((err == 0).any())
+        lo = floor if exact else float(pos.min())
+        ax0.set_xlim(lo / 2, max(float(ex.max()), lo * 10) * 2)
+        style.set_plain_ticks(ax0, "x", True, lo / 2, float(ex.max()) * 2)
+        if exact:
+            from matplotlib import ticker
+            ax0.xaxis.set_major_locator(ticker.FixedLocator(
+                [floor] + [t for t in ax0.xaxis.get_major_locator().tick_values(floor * 5, ex.max() * 2) if t > floor * 5]))
+            ax0.xaxis.set_major_formatter(ticker.FuncFormatter(
+                lambda v, p: "0" if np.isclose(v, floor) else style.plain(v)))
         ys = np.concatenate([d[c].to_numpy(float) for c in ("median", "p5", "p95")])
         layout.log_axis(ax0, "y", ys[np.isfinite(ys)], "auto")
         layout.label_outer(axes, f"image error: {ERROR_LABELS.get(ecol, ecol)} (display values 0–1)",

@@ -100,6 +100,7 @@ def finish(fig, title: str, settings: str, handles: list, ncol: int | None = Non
     every data area: constrained layout reserves its room)."""
     width_chars = int(fig.get_figwidth() * 17)
     sub = "\n".join(textwrap.wrap(settings, width_chars)) if settings else ""
+    title = "\n".join(textwrap.wrap(title, int(width_chars * 0.92)))
     fig.suptitle(title + ("\n" + sub if sub else ""), fontsize=style.RC["figure.titlesize"])
     if handles:
         # columns as wide as the longest entry (about 0.55 em a character) that fit the width

@@ -423,3 +423,25 @@ def test_merge_says_when_rows_come_from_different_code(ctx, tmp_path, monkeypatc
     logs = []
     merge(tmp_path / "m", [a, b], log=logs.append)
     assert any("rows from different code" in str(m) and "0123456789ab" in str(m) for m in logs), logs
+
+
+# -- what a run tells the user ------------------------------------------------------------------------------------
+def test_sweep_names_what_cannot_run_and_ends_with_a_summary(ctx, tmp_path):
+    spec = {**TINY, "protocol": {**TINY["protocol"], "rounds": 1},
+            "axes": {"decals": [3, 12], "decal_technique": ["brute-force", "deferred-decals"],
+                     "blend": ["ordered", "layered-wboit"]}}
+    logs = []
+    _sweep(ctx, tmp_path, spec=spec, logs=logs)
+    text = "\n".join(map(str, logs))
+    assert "2 unsupported: decals technique 'deferred-decals' does not support blend 'layered-wboit'" in text
+    assert "deferred-decals/layered-wboit 3d@" in text  # the points are named, not only counted
+    assert "summary: 6 ok, 2 unsupported" in text
+    fastest = text.split("fastest per workload")[1].splitlines()[1:]
+    assert len([ln for ln in fastest if " ms " in ln]) == 2  # one line per workload (3 and 12 decals)
+
+
+def test_progress_label_gives_way_to_the_bar(monkeypatch):
+    from harness.sweep import summary
+    monkeypatch.setattr(summary.shutil, "get_terminal_size", lambda fallback=None: os.terminal_size((80, 24)))
+    label = summary.bar_description("r1 1920x1017 ray-tracing-pipeline/layered-wboit 100000d@0.25, {\"k\": 8}")
+    assert len(label) <= 80 - 48

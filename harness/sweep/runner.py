@@ -14,6 +14,7 @@ from dataclasses import astuple
 from pathlib import Path
 
 from . import shards as _shards
+from . import summary
 from .points import _frame_config, git_commit, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default
@@ -92,7 +93,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
                 state.set_info(p["point_id"], {"status": reason})
             elif not reason and old and old != "ok" and not old.startswith("failed"):
                 state.set_info(p["point_id"], {"status": "pending"})
-        runnable = [p for p in points if not why_not(p, info, proto)]
+        reasons = {p["point_id"]: why_not(p, info, proto) for p in points}
+        runnable = [p for p in points if not reasons[p["point_id"]]]
         tasks = [(r, p) for r in range(1, proto["rounds"] + 1) for p in runnable
                  if (p["point_id"], r) not in state.done]
         write_results(build_results(points, state, meta), out)
@@ -100,6 +102,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
         name = spec.name + (f" shard {_shards.shard_text(shard)}" if shard else "")
         log(f"sweep {name}: {len(points)} points ({n_unsup} cannot run here), {proto['rounds']} rounds; "
             f"{len(tasks)} measurements to do -> {out}")
+        for line in summary.cannot_run(points, reasons, _label):
+            log(line)
         scenes: dict = {}
         refs = References(ctx)
         failed: dict[str, str] = {}  # point_id -> why, in the order they failed
@@ -116,7 +120,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
                     break
                 pid = p["point_id"]
                 if bar is not None:
-                    bar.set_description_str(f"r{rnd} {_label(p)}"[:70])
+                    bar.set_description_str(summary.bar_description(f"r{rnd} {_label(p)}"))
                 if pid in failed:
                     if bar is not None:
                         bar.update(1)
@@ -149,6 +153,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
     finally:
         if own_ctx:
             ctx.release()
+    for line in summary.summary(points, state.info, state.samples, _label):
+        log(line)
     _raise_if_all_failed(spec, points, runnable, state, failed, out)
     if make_plots:
         from harness import plots

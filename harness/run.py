@@ -178,6 +178,9 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         raise SceneError(f"{label('decal_size', spec.decal_size)}: must be a positive number")
     if spec.seed < 0:
         raise SceneError(f"{label('seed', spec.seed)}: must be >= 0")
+    # Before anything is allocated: a count the host cannot hold fails now, with a message.
+    check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
+                         decals=spec.decals, lights=spec.lights)
     if ctx is not None:  # before placement: a count no storage buffer of this device holds
         from techniques.packing import item_limits
         lim = item_limits(ctx.info.limits)
@@ -187,9 +190,6 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
                 raise SceneError(f"{label(name, n)}: more than one storage buffer of {ctx.info.name} holds "
                                  f"({most} {name}; maxStorageBufferRange "
                                  f"{ctx.info.limits['max_storage_buffer_range'] / 2**20:.0f} MiB): use a smaller count")
-    # Before anything is allocated: a count the host cannot hold fails now, with a message.
-    check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
-                         decals=spec.decals, lights=spec.lights)
     try:
         scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height, up=spec.up)
     except UpError as exc:

@@ -33,7 +33,8 @@ if [ -z "$(ls "$out/whl" 2>/dev/null)" ]; then
 fi
 cp "$(command -v glslangValidator)" "$out/bin/"
 # The code: a snapshot of the committed tree (HEAD), so edits in progress here never travel.
-rm -rf "$out/src" && mkdir -p "$out/src" && git archive HEAD | tar -x -C "$out/src"
+rm -rf "$out/src" && mkdir -p "$out/src" && git archive HEAD -- . ":(exclude)results" ":(exclude)docs" | tar -x -C "$out/src"
+mkdir -p "$out/src/results" && git archive HEAD results/baselines | tar -x -C "$out/src"   # the committed results stay here: the call carries the tree already
 git rev-parse HEAD > "$out/src/COMMIT"   # the snapshot has no .git: results name this commit
 # SPIR-V compiled from the snapshot's shaders: every default configuration, then every variant
 # the test suite renders (so the GPU test pass needs no compiler, though it carries one).

@@ -57,6 +57,8 @@ def lit_doc(**edit):
     d = gltf_doc([LIT], [POINT])
     if "light" in edit:
         d["extensions"]["KHR_lights_punctual"]["lights"] = [edit["light"]]
+    if "lights" in edit:
+        d["extensions"]["KHR_lights_punctual"]["lights"] = edit["lights"]
     if "node" in edit:
         d["nodes"][1] = edit["node"]
     if "khr" in edit:
@@ -102,8 +104,9 @@ LOAD_CASES = [
     ("gltf-range-1e200", "a.gltf", lit_doc(light={**POINT, "range": 1e200}), ["a.gltf", "light 0", "range", "1e+200"]),
     ("gltf-range-1e30", "a.gltf", lit_doc(light={**POINT, "range": 1e30}), ["a.gltf", "light 0", "range", "1e+30"]),
     ("gltf-intensity-1e39", "a.gltf", lit_doc(light={**POINT, "intensity": 1e39}), ["a.gltf", "intensity", "1e+39"]),
-    ("gltf-light-index-true", "a.gltf", lit_doc(node={**LIT, "extensions": {"KHR_lights_punctual": {"light": True}}}),
-     ["a.gltf", "node 1", "light", "True"]),
+    # with two lights declared, `true` passed for light 1 (a bool is an int in Python)
+    ("gltf-light-index-true", "a.gltf", lit_doc(node={**LIT, "extensions": {"KHR_lights_punctual": {"light": True}}},
+                                                lights=[POINT, POINT]), ["a.gltf", "node 1", "light", "true"]),
     ("gltf-light-translation-1e39", "a.gltf", lit_doc(node={**LIT, "translation": [1e39, 0, 0]}),
      ["a.gltf", "node 1", "translation", "1e+39"]),
     ("gltf-mesh-translation-1e39", "a.gltf", gltf_doc([{"mesh": 0, "translation": [0, 1e39, 0]}]),

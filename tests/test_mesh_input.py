@@ -19,7 +19,7 @@ def test_a_non_finite_vertex_is_named(tmp_path):
 def test_an_obj_face_past_the_vertices_is_an_error(tmp_path):
     p = tmp_path / "idx.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 1 0 1\nf 1 2 3\nf 1 3 9\n")
-    with pytest.raises(SceneError, match=r"idx.obj: a face refers to a vertex"):
+    with pytest.raises(SceneError, match=r"idx.obj: line 5: 'f 1 3 9' refers to vertex 9; the file has 3 vertices"):
         load_scene(str(p))
 
 

@@ -13,12 +13,19 @@ from typing import Any
 
 import numpy as np
 
-from .validation import SceneError, format_value
+from .validation import MAX_COORDINATE, SceneError, format_value
 from .vectors import normalize
 
 
 def _vec3(x: Any) -> np.ndarray:
     return np.array(x, dtype=np.float64).reshape(3)
+
+
+# The field of view a camera may have (degrees). Placement draws surface points over the whole
+# scene and keeps those the camera sees: below a degree, that is so small a part of any scene
+# that the search finds none (a 1e-6 degree view would draw points for minutes); near 180
+# degrees the projection degenerates.
+MIN_FOV_DEG, MAX_FOV_DEG = 1.0, 170.0
 
 
 @dataclass(eq=False)
@@ -111,14 +118,20 @@ class Camera:
             a = getattr(self, nm)
             if a.shape != (3,) or not np.all(np.isfinite(a)):
                 raise SceneError(f"camera.{nm} = {format_value(a)}: must be 3 finite numbers")
+            if np.abs(a).max() > MAX_COORDINATE:
+                raise SceneError(f"camera.{nm} = {format_value(a)}: beyond +-{MAX_COORDINATE:g} (float32 on the "
+                                 "GPU cannot hold its distances)")
         fov = self.fov_y_deg
-        if not (isinstance(fov, (int, float, np.number)) and math.isfinite(fov) and 0 < fov < 180):
-            raise SceneError(f"camera.fov_y_deg = {format_value(fov)}: must be in (0, 180)")
+        if not (isinstance(fov, (int, float, np.number)) and math.isfinite(fov) and MIN_FOV_DEG <= fov <= MAX_FOV_DEG):
+            raise SceneError(f"camera.fov_y_deg = {format_value(fov)}: must be in [{MIN_FOV_DEG:g}, {MAX_FOV_DEG:g}] "
+                             "degrees")
         n, f = self.near, self.far
         if not (math.isfinite(n) and n > 0):
             raise SceneError(f"camera.near = {format_value(n)}: must be > 0")
         if not (math.isfinite(f) and f > n):
             raise SceneError(f"camera.far = {format_value(f)}: must be > near ({format_value(n)})")
+        if f > 4 * MAX_COORDINATE:  # a view across the largest scene, corner to corner, and then some
+            raise SceneError(f"camera.far = {format_value(f)}: beyond {4 * MAX_COORDINATE:g}")
         for nm in ("width", "height"):
             v = getattr(self, nm)
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:

@@ -9,7 +9,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .textures import default_decal_textures
-from .validation import (ORTHONORMAL_TOL, UNIT_TOL, SceneError, check_array, check_finite, coerce,
+from .validation import (ORTHONORMAL_TOL, UNIT_TOL, SceneError, check_array, check_finite, check_magnitude, coerce,
                          raise_at)
 
 # Number of decal blend layers: Decals.layer must be below it.
@@ -168,6 +168,8 @@ class Decals:
             check_array(f"decals.{nm}", getattr(self, nm), (N,) + tail, dt)
         for nm in _DECAL_FIELDS:
             check_finite(f"decals.{nm}", getattr(self, nm))
+        check_magnitude("decals.center", self.center)
+        check_magnitude("decals.half_extents", self.half_extents)
         h = self.half_extents
         raise_at("decals.half_extents", h, h <= 0, "must be > 0")
         raise_at("decals.half_extents", h, h < MIN_HALF_EXTENT,

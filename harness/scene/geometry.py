@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .validation import UNIT_TOL, SceneError, check_array, check_finite, coerce, raise_at
+from .validation import UNIT_TOL, SceneError, check_array, check_finite, check_magnitude, coerce, raise_at
 from .vectors import normalize
 
 
@@ -76,7 +76,7 @@ class Geometry:
         check_array("geometry.indices", self.indices, (None, 3), np.uint32)
         T = self.indices.shape[0]
         check_array("geometry.material", self.material, (T,), np.uint32)
-        check_finite("geometry.positions", self.positions)
+        check_magnitude("geometry.positions", self.positions)
         check_finite("geometry.normals", self.normals)
         ln = np.linalg.norm(self.normals.astype(np.float64), axis=1)
         raise_at("geometry.normals", self.normals, np.abs(ln - 1.0) > UNIT_TOL, "must be unit length")

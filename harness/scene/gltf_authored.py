@@ -47,7 +47,8 @@ import numpy as np
 from techniques.constants import PAPER_TAU
 
 from .decals import MAX_LAYERS, MIN_HALF_EXTENT, Decals
-from .gltf_lights import EXTENSION, _world_matrices
+from .gltf_document import world_matrices
+from .gltf_lights import EXTENSION
 from .lights import Lights
 from .validation import ORTHONORMAL_TOL, SceneError
 
@@ -99,7 +100,9 @@ def _box(where: str, world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     positive scales, or a SceneError saying why it is not one."""
     m = world[:3, :3]
     scales = np.linalg.norm(m, axis=0)
-    if not np.all(np.isfinite(scales)) or scales.min() < MIN_HALF_EXTENT:
+    if not np.all(np.isfinite(scales)):  # gltf_document refuses these; a caller's own matrix may hold them
+        raise SceneError(f"{where}: scale = {np.round(scales, 6).tolist()}: must be finite")
+    if scales.min() < MIN_HALF_EXTENT:
         raise SceneError(f"{where}: scale = {np.round(scales, 6).tolist()}: a zero scale (a flat box)")
     r = m / scales
     if np.abs(r.T @ r - np.eye(3)).max() > ORTHONORMAL_TOL:
@@ -117,13 +120,19 @@ def _check_marker_mesh(where: str, doc: dict, node: dict, kind: str) -> None:
     by its POSITION bounds (which glTF requires)."""
     meshes, accessors = doc.get("meshes", []), doc.get("accessors", [])
     m = node.get("mesh")
-    if not isinstance(m, int) or not 0 <= m < len(meshes):
-        return  # no mesh (an empty in Blender), or a bad index that the mesh loader reports
-    for prim in meshes[m].get("primitives", []):
-        acc = prim.get("attributes", {}).get("POSITION")
-        if not isinstance(acc, int) or not 0 <= acc < len(accessors) or "min" not in accessors[acc]:
+    if not isinstance(m, int) or not 0 <= m < len(meshes) or not isinstance(meshes[m], dict):
+        return  # no mesh (an empty in Blender), or a malformed one that the mesh loader reports
+    prims = meshes[m].get("primitives", [])
+    for prim in prims if isinstance(prims, list) else []:
+        attrs = prim.get("attributes", {}) if isinstance(prim, dict) else {}
+        acc = attrs.get("POSITION") if isinstance(attrs, dict) else None
+        if not isinstance(acc, int) or not 0 <= acc < len(accessors) or not isinstance(accessors[acc], dict):
             continue
-        lo, hi = np.asarray(accessors[acc]["min"], np.float64), np.asarray(accessors[acc]["max"], np.float64)
+        bounds = accessors[acc].get("min"), accessors[acc].get("max")
+        if not all(isinstance(b, list) and len(b) == 3 and all(isinstance(x, (int, float)) for x in b)
+                   for b in bounds):
+            continue  # no bounds to read the size from (glTF requires them; trimesh reports the rest)
+        lo, hi = np.asarray(bounds[0], np.float64), np.asarray(bounds[1], np.float64)
         if kind == DECAL:
             bad = np.abs(lo + 1).max() > _UNIT_TOL or np.abs(hi - 1).max() > _UNIT_TOL
             shape = "Blender's default cube [-1, 1]^3"
@@ -142,7 +151,7 @@ def authored_items(path: Path, doc: dict, materials: tuple[str, ...]) -> Authore
     marked = [(i, kind) for i, n in enumerate(nodes) if (kind := _kind(n))]
     if not marked:
         return Authored(Decals.empty(), Lights.empty(), ())
-    worlds = _world_matrices(doc)
+    worlds = world_matrices(doc, path)
     decals, lights = [], []
     for i, kind in marked:
         node = nodes[i]

@@ -10,102 +10,58 @@ without a range the file's intensity is used as I directly.
 """
 from __future__ import annotations
 
-import json
-import struct
 from pathlib import Path
 
 import numpy as np
 
 from techniques.constants import PAPER_TAU
 
+from .gltf_document import LIGHTS_EXTENSION as EXTENSION
+from .gltf_document import gltf_json, world_matrices
 from .lights import Lights
-from .validation import SceneError
+from .validation import MAX_COORDINATE, SceneError, format_value
 
-EXTENSION = "KHR_lights_punctual"
-
-
-def gltf_json(path: Path) -> dict:
-    """The JSON document of a .gltf, or of a .glb's first chunk."""
-    data = path.read_bytes()
-    if path.suffix.lower() == ".glb":
-        if len(data) < 20 or data[:4] != b"glTF":
-            raise SceneError(f"{path}: not a binary glTF file (no glTF header)")
-        length, kind = struct.unpack_from("<II", data, 12)
-        if kind != 0x4E4F534A:  # "JSON"
-            raise SceneError(f"{path}: binary glTF without a JSON chunk first")
-        data = data[20:20 + length]
-    try:
-        doc = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SceneError(f"{path}: glTF JSON cannot be read: {exc}") from None
-    if not isinstance(doc, dict):
-        raise SceneError(f"{path}: glTF JSON is not an object")
-    return doc
+__all__ = ["EXTENSION", "gltf_json", "punctual_lights"]
 
 
-def _local_matrix(node: dict) -> np.ndarray:
-    if "matrix" in node:
-        return np.asarray(node["matrix"], np.float64).reshape(4, 4).T  # column-major in glTF
-    m = np.eye(4)
-    x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    m[:3, :3] = r * np.asarray(node.get("scale", (1.0, 1.0, 1.0)), np.float64)[None, :]
-    m[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
-    return m
-
-
-def _world_matrices(doc: dict) -> dict[int, np.ndarray]:
-    nodes = doc.get("nodes", [])
-    parent = {c: i for i, n in enumerate(nodes) for c in n.get("children", [])}
-    out: dict[int, np.ndarray] = {}
-
-    def world(i, depth=0):
-        if i not in out:
-            if depth > len(nodes):
-                raise SceneError("glTF nodes form a cycle")
-            m = _local_matrix(nodes[i])
-            out[i] = world(parent[i], depth + 1) @ m if i in parent else m
-        return out[i]
-    for i in range(len(nodes)):
-        world(i)
-    return out
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
 
 
 def punctual_lights(path: Path, doc: dict | None = None) -> Lights:
     """The file's point lights (empty when it has none); a malformed light is a SceneError
-    naming the light. `doc`: the file's JSON document where the caller has read it already."""
+    naming the light. `doc`: the file's (checked, harness.scene.gltf_document) JSON document
+    where the caller has read it already."""
     doc = gltf_json(path) if doc is None else doc
     decl = doc.get("extensions", {}).get(EXTENSION, {}).get("lights", [])
-    if not isinstance(decl, list):
-        raise SceneError(f"{path}: extensions.{EXTENSION}.lights must be a list")
-    placed = [(i, n["extensions"][EXTENSION].get("light")) for i, n in enumerate(doc.get("nodes", []))
-              if isinstance(n.get("extensions"), dict) and EXTENSION in n["extensions"]]
+    placed = [(i, n["extensions"][EXTENSION]["light"]) for i, n in enumerate(doc.get("nodes", []))
+              if EXTENSION in n.get("extensions", {})]
     if not placed:
         return Lights.empty()
-    worlds = _world_matrices(doc)
+    worlds = world_matrices(doc, path)
     pos, col, inten = [], [], []
     for node, li in placed:
         where = f"{path}: node {node}: {EXTENSION}.light = {li!r}"
-        if not isinstance(li, int) or not 0 <= li < len(decl):
+        if not 0 <= li < len(decl):
             raise SceneError(f"{where}: no such light (the file declares {len(decl)})")
         light = decl[li]
         name = f"{path}: light {li} ({light.get('name', 'unnamed')!r})"
         kind = light.get("type")
         if kind != "point":
             raise SceneError(f"{name}: type {kind!r}: only point lights are modelled")
-        c = np.asarray(light.get("color", (1.0, 1.0, 1.0)), np.float64)
+        c = light.get("color", [1.0, 1.0, 1.0])
         i = light.get("intensity", 1.0)
         rng = light.get("range")
-        if c.shape != (3,) or not np.all(np.isfinite(c)) or np.any(c < 0):
-            raise SceneError(f"{name}: color = {light.get('color')!r}: expected 3 numbers >= 0")
-        if isinstance(i, bool) or not isinstance(i, (int, float)) or not np.isfinite(i) or i < 0:
-            raise SceneError(f"{name}: intensity = {i!r}: expected a number >= 0")
-        if rng is not None and (isinstance(rng, bool) or not isinstance(rng, (int, float)) or not rng > 0):
-            raise SceneError(f"{name}: range = {rng!r}: expected a number > 0")
+        if not (isinstance(c, list) and len(c) == 3 and all(_number(x) and 0 <= x <= MAX_COORDINATE for x in c)):
+            raise SceneError(f"{name}: color = {format_value(c)}: expected 3 numbers in [0, {MAX_COORDINATE:g}]")
+        if not (_number(i) and 0 <= i <= MAX_COORDINATE):
+            raise SceneError(f"{name}: intensity = {format_value(i)}: expected a number in [0, {MAX_COORDINATE:g}]")
+        # the range is the cut-off radius, so I = tau * range^2 must stay within float32 too
+        if rng is not None and not (_number(rng) and 0 < rng <= MAX_COORDINATE and PAPER_TAU * float(rng) ** 2 <= MAX_COORDINATE):
+            raise SceneError(f"{name}: range = {format_value(rng)}: expected a number > 0 and at most "
+                             f"{format_value((MAX_COORDINATE / PAPER_TAU) ** 0.5)} (the cut-off radius)")
         pos.append(worlds[node][:3, 3])
-        col.append(c)
+        col.append(np.asarray(c, np.float64))
         inten.append(PAPER_TAU * float(rng) ** 2 if rng is not None else float(i))
     return Lights(position=np.array(pos, np.float64), color=np.array(col, np.float32),
                   intensity=np.array(inten, np.float32))

@@ -8,7 +8,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .validation import SceneError, check_array, check_finite, coerce, format_value, raise_at
+from .validation import (MAX_COORDINATE, SceneError, check_array, check_finite, check_magnitude, coerce, format_value,
+                         raise_at)
 
 # field: (dtype, shape of one element); one table drives coercion, empty(), concat(), subset()
 # and validate(), so a new Lights field cannot be forgotten in one of them.
@@ -56,7 +57,9 @@ class Lights:
             raise SceneError(f"lights.radius tau = {format_value(tau)}: must be a number > 0") from None
         if not (math.isfinite(t) and t > 0):
             raise SceneError(f"lights.radius tau = {format_value(tau)}: must be > 0")
-        return np.sqrt(self.intensity.astype(np.float64) / t).astype(np.float32)
+        r = np.sqrt(self.intensity.astype(np.float64) / t)
+        check_radius(r, self.intensity, tau, "tau =")
+        return r.astype(np.float32)
 
     def validate(self) -> None:
         check_array("lights.position", self.position, (None, 3), np.float64)
@@ -65,7 +68,28 @@ class Lights:
             check_array(f"lights.{nm}", getattr(self, nm), (N,) + tail, dt)
         for nm in _LIGHT_FIELDS:
             check_finite(f"lights.{nm}", getattr(self, nm))
+        check_magnitude("lights.position", self.position)
+        check_magnitude("lights.intensity", self.intensity)
         c = self.color
         raise_at("lights.color", c, c < 0, "must be >= 0")
         i = self.intensity
         raise_at("lights.intensity", i, i < 0, "must be >= 0")
+
+
+def check_radius(radius: np.ndarray, intensity: np.ndarray, tau: float, label: str) -> None:
+    """Cut-off radii sqrt(I / tau) within MAX_COORDINATE, else a SceneError naming `label` (how
+    the caller names tau: `--tau`, `tau =`) and the first light: a tiny tau makes every radius
+    infinite in float32, and every technique would then cull nothing, silently."""
+    r = np.asarray(radius, np.float64)
+    bad = np.flatnonzero(~(r <= MAX_COORDINATE))
+    if bad.size:
+        i = int(bad[0])
+        raise SceneError(f"{label} {format_value(float(tau))}: light {i}'s radius sqrt(I / tau) = "
+                         f"{format_value(r[i])} (intensity {format_value(float(intensity[i]))}) is beyond "
+                         f"{MAX_COORDINATE:g}; use a larger tau")
+
+
+def check_tau(lights: Lights, tau: float, label: str) -> None:
+    """check_radius for every light of a scene at `tau` (before anything is rendered)."""
+    if len(lights) and math.isfinite(tau) and tau > 0:
+        check_radius(np.sqrt(lights.intensity.astype(np.float64) / tau), lights.intensity, tau, label)

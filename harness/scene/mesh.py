@@ -19,7 +19,7 @@ from .geometry import Geometry, Materials
 from .lights import Lights
 from .model import Scene
 from .up_axis import check_up, choose_up, turned_decals, turned_geometry, turned_lights
-from .validation import SceneError
+from .validation import MAX_COORDINATE, SceneError, read_scene_file
 from .vectors import Y_AXIS
 
 MESH_SUFFIXES = (".glb", ".gltf", ".obj")
@@ -105,10 +105,41 @@ def _check_raw(path: Path, ts) -> None:
         if bad.size:
             raise SceneError(f"{path}: mesh {name!r}: vertex {int(bad[0])} = {v[bad[0]].tolist()} is not finite "
                              f"({bad.size} such vertices)")
+        far = np.flatnonzero((np.abs(v) > MAX_COORDINATE).any(axis=1))
+        if far.size:
+            raise SceneError(f"{path}: mesh {name!r}: vertex {int(far[0])} = {v[far[0]].tolist()} is beyond "
+                             f"+-{MAX_COORDINATE:g} (float32 on the GPU cannot hold its distances; "
+                             f"{far.size} such vertices)")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             i = int(np.flatnonzero((f < 0) | (f >= len(v))).min() // 3)
-            raise SceneError(f"{path}: mesh {name!r}: face {i} = {f[i].tolist()} refers to a vertex past its "
-                             f"{len(v)} vertices")
+            raise SceneError(_obj_face_error(path) or f"{path}: mesh {name!r}: face {i} = {f[i].tolist()} refers "
+                                                      f"to a vertex past its {len(v)} vertices")
+
+
+def _obj_face_error(path: Path) -> str | None:
+    """For an OBJ: the first face (or line, or point) referring to a vertex the file does not
+    have, by its line and the file's own 1-based index (trimesh reports 0-based ones); else None."""
+    if path.suffix.lower() != ".obj":
+        return None
+    lines = read_scene_file(path).decode("utf-8", "replace").splitlines()
+    total = sum(1 for ln in lines if ln.split()[:1] == ["v"])
+    so_far = 0
+    for number, line in enumerate(lines, 1):
+        tokens = line.split()
+        if tokens[:1] == ["v"]:
+            so_far += 1
+        elif tokens[:1] in (["f"], ["l"], ["p"]):
+            for ref in tokens[1:]:
+                try:
+                    k = int(ref.split("/")[0])
+                except ValueError:
+                    continue
+                # positive: 1-based over the file (trimesh reads every vertex first); negative:
+                # counted back from the vertices defined so far
+                if not (1 <= k <= total if k > 0 else 1 <= so_far + k + 1 <= so_far):
+                    return (f"{path}: line {number}: {line.strip()[:80]!r} refers to vertex {k}; the file has "
+                            f"{total} vertices")
+    return None
 
 
 def _authored(path: Path, names: tuple[str, ...]):
@@ -131,9 +162,9 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
 
     path = Path(path)
     check_up(up)
-    if not path.is_file():
-        raise SceneError(f"{path}: mesh file not found")
     gltf = path.suffix.lower() in (".glb", ".gltf")
+    if not gltf:
+        read_scene_file(path)  # missing, a directory, unreadable: named here, not by trimesh
     # (mesh scenes have the default decal materials: _scene_common)
     doc, authored, data = _authored(path, DEFAULT_DECAL_MATERIALS) if gltf else (None, None, None)
 
@@ -150,7 +181,7 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     except SceneError:
         raise
     except IndexError as e:  # a face index past the vertices (trimesh's OBJ reader)
-        raise SceneError(f"{path}: a face refers to a vertex the file does not have ({e})") from None
+        raise SceneError(_obj_face_error(path) or f"{path}: cannot load mesh: an index past its array ({e})") from None
     except Exception as e:  # trimesh raises many kinds
         raise SceneError(f"{path}: cannot load mesh: {type(e).__name__}: {e}") from None
     parts: list[Geometry] = []
@@ -164,6 +195,10 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
         T = np.asarray(T, np.float64)
         M3 = T[:3, :3]
         V = np.asarray(geom.vertices, np.float64) @ M3.T + T[:3, 3]
+        far = np.flatnonzero(~(np.abs(V) <= MAX_COORDINATE).all(axis=1))
+        if far.size:  # each vertex was within bounds: the node's transform took it out
+            raise SceneError(f"{path}: mesh {gname!r} (node {node!r}): vertex {int(far[0])} is at "
+                             f"{V[far[0]].tolist()} after its node's transform, beyond +-{MAX_COORDINATE:g}")
         nrm = _mesh_vertex_normals(geom)
         nrm = nrm @ np.linalg.inv(M3)  # inverse-transpose transform
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)

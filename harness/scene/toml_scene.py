@@ -44,7 +44,7 @@ from .mesh import MESH_SUFFIXES, load_mesh_scene
 from .model import Scene, with_decals, with_lights
 from .scatter import decal_frames, scatter_decals, scatter_lights
 from .up_axis import UpError
-from .validation import SceneError, first_bad, format_value
+from .validation import MAX_COORDINATE, SceneError, first_bad, format_value, read_scene_file
 from .vectors import Y_AXIS
 
 _TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "cameras", "decals", "lights",
@@ -65,7 +65,10 @@ class _Toml:
         self.path = path
 
     def err(self, key: str, value: Any, what: str) -> SceneError:
-        return SceneError(f"{self.path}: {key} = {format_value(value)}: {what}")
+        shown = format_value(value)
+        if len(shown) > 160:  # a whole array of a thousand decals would be pages long
+            shown = shown[:157] + "..."
+        return SceneError(f"{self.path}: {key} = {shown}: {what}")
 
     def check_keys(self, tbl: dict, allowed: set, where: str) -> None:
         for k in tbl:
@@ -82,6 +85,8 @@ class _Toml:
             raise self.err(full, v, "must be an integer" if integer else "must be a number")
         if integer and not isinstance(v, int):
             raise self.err(full, v, "must be an integer")
+        if not integer and not abs(v) <= MAX_COORDINATE:  # TOML writes inf and nan as inf, nan
+            raise self.err(full, v, f"must be a finite number within +-{MAX_COORDINATE:g}")
         return v
 
     def boolean(self, tbl: dict, key: str, where: str, default=None):
@@ -113,6 +118,9 @@ class _Toml:
             raise self.err(full, v, "must be a (nested) list of numbers") from None
         if a.dtype == object or _has_bool(v):
             raise self.err(full, v, "must be a (nested) list of numbers")
+        if not np.all(np.abs(a) <= MAX_COORDINATE):  # a coordinate, size or intensity float32 cannot hold
+            raise self.err(full, v, f"must be finite numbers within +-{MAX_COORDINATE:g} (float32 on the GPU "
+                                    "cannot hold larger ones)")
         for tail in tails:
             if a.ndim == len(tail) and all(t is None or t == s for t, s in zip(tail, a.shape)):
                 break
@@ -148,11 +156,12 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     `up` is passed to its mesh (harness.scene.up_axis), and a built-in base has none to choose."""
     path = Path(path)
     t = _Toml(path)
-    if not path.is_file():
-        raise SceneError(f"{path}: scene file not found")
+    data = read_scene_file(path)
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        doc = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise SceneError(f"{path}: not a text file (not UTF-8): a scene file is TOML") from None
+    except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: invalid TOML: {e}") from None
     t.check_keys(doc, _TOP_KEYS, "")
     seed = t.num(doc, "seed", "", seed, integer=True)

@@ -8,6 +8,7 @@ a TOML file.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,11 @@ import numpy as np
 # direction) checks.
 ORTHONORMAL_TOL = 1e-3
 UNIT_TOL = 1e-3
+
+# The largest coordinate (and distance, size, radius, intensity) a scene may hold. The GPU works in
+# float32 (largest 3.4e38) and squares distances: differences of coordinates within +-1e18 square
+# to at most 4e36, so nothing on the way overflows; float64 on the host holds it exactly enough.
+MAX_COORDINATE = 1e18
 
 
 class SceneError(ValueError):
@@ -43,6 +49,31 @@ def format_value(value: Any) -> str:
             s += ".0"
         return s
     return repr(value)
+
+
+def read_scene_file(path: Path) -> bytes:
+    """A scene file's bytes, or a SceneError naming it and why it cannot be read (missing, a
+    directory, no permission): the loaders all read through here, so none of them raises an
+    OSError of its own."""
+    path = Path(path)
+    if path.is_dir():
+        raise SceneError(f"{path}: is a directory, not a scene file; name a file in it")
+    if not path.exists():
+        raise SceneError(f"{path}: scene file not found")
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read the scene file: {exc.strerror or exc}") from None
+
+
+def check_magnitude(name: str, arr: np.ndarray, limit: float = MAX_COORDINATE) -> None:
+    """Finite and within +-limit (MAX_COORDINATE by default), naming the first bad row."""
+    a = np.asarray(arr)
+    if a.dtype.kind != "f":
+        return
+    raise_at(name, a, ~np.isfinite(a), "must be finite")
+    raise_at(name, a, np.abs(a) > limit, f"beyond +-{limit:g} (float32 on the GPU cannot hold its distances)")
 
 
 def first_bad(bad: np.ndarray) -> int | None:

@@ -47,8 +47,11 @@ def _scene_args(p: argparse.ArgumentParser):
                         "`decalbench techniques` lists them)")
     p.add_argument("--reflections", action="store_true",
                    help="ray-traced reflections (ray queries, or a ray-tracing pipeline where there are none)")
-    p.add_argument("--reflection-roughness", type=float, default=0.1, help="surfaces below this roughness reflect")
-    p.add_argument("--reflection-bounces", type=int, default=2)
+    from techniques.frame_config import MAX_REFLECTION_BOUNCES
+    add_checked(p, "--reflection-roughness", config.as_float,
+                lambda v: None if 0 < v <= 1 else "must be in (0, 1]", 0.1, "surfaces below this roughness reflect")
+    add_checked(p, "--reflection-bounces", config.as_int, config.in_range(1, MAX_REFLECTION_BOUNCES), 2,
+                "reflection rays per pixel at most")
 
 
 def _spec(a):
@@ -107,12 +110,39 @@ def _check_image_suffix(path, flag: str) -> None:
                          f"use e.g. .png ({', '.join(sorted(known)[:8])}, ...)")
 
 
+def _check_not_empty(path, flag: str) -> None:
+    """An output flag given an empty string (an unset shell variable): said as such, not as an
+    unknown extension or a silently skipped output."""
+    if path is not None and not str(path).strip():
+        raise ValueError(f"{flag} {path!r}: the output path is empty; name a file to write, e.g. out/render.png")
+
+
+def _check_tau(scene, tau) -> None:
+    """Before the rendering: every light's cut-off radius sqrt(I / tau) fits float32."""
+    from harness.scene.lights import check_tau
+    check_tau(scene.lights, tau, "--tau")
+
+
+def _shading_paths(text: str) -> tuple[str, ...]:
+    """compare --shading: 'all' or a comma list of known paths, else a ValueError naming the flag."""
+    from techniques.constants import SHADING_PATHS
+    if text == "all":
+        return SHADING_PATHS
+    paths = tuple(p.strip() for p in text.split(","))
+    for p in paths:
+        if p not in SHADING_PATHS:
+            raise ValueError(f"--shading {text!r}: unknown shading path {p!r}; use a comma list of "
+                             f"{', '.join(SHADING_PATHS)}, or all")
+    return paths
+
+
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
     from harness.measure import render
     from harness.run import build_scene, check_output_path, parse_params
     outputs = {}
     for flag, path in (("-o", a.output), ("--heatmap", a.heatmap), ("--error-map", a.error_map)):
+        _check_not_empty(path, flag)
         if path:  # before the work: an unwritable output fails now, not after the rendering
             check_output_path(path, flag)
             _check_image_suffix(path, flag)
@@ -123,6 +153,7 @@ def cmd_render(a) -> int:
     with gpu.Context(device=a.device) as ctx:
         t0 = time.perf_counter()
         scene = build_scene(_spec(a), ctx)
+        _check_tau(scene, a.tau)
         t_scene = time.perf_counter() - t0
         params = parse_params(a.param)
         known = {("decals", a.decal_technique), ("lights", a.light_technique)}
@@ -213,6 +244,8 @@ def cmd_techniques(a) -> int:
 def cmd_compare(a) -> int:
     import pandas as pd
     from harness.run import build_scene, check_output_path, compare, parse_params
+    _check_not_empty(a.json, "--json")
+    paths = _shading_paths(a.shading)
     if a.json:
         check_output_path(a.json, "--json")
     params = parse_params(a.param)
@@ -221,8 +254,7 @@ def cmd_compare(a) -> int:
             raise ValueError(f"--param {kind}.*: the scene has no {kind} (--{kind} N)")
     with gpu.Context(device=a.device) as ctx:
         scene = build_scene(_spec(a), ctx)
-        from techniques.constants import SHADING_PATHS
-        paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
+        _check_tau(scene, a.tau)
         rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
                        reflections=a.reflections, technique_params=params)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"

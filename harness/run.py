@@ -164,6 +164,22 @@ def key_label(name: str, value) -> str:
     return f"{name} = {value}"
 
 
+def check_decal_size(size: float, scale: float, label=flag_label) -> None:
+    """Decals of `size` at the scene's `scale` are boxes the scene model takes (half extents in
+    [MIN_HALF_EXTENT, MAX_COORDINATE]), else a SceneError naming the knob, not the half extents
+    that scatter_decals would make of it."""
+    from harness.scene import MIN_HALF_EXTENT
+    from harness.scene.scatter import DEFAULT_THICKNESS
+    from harness.scene.validation import MAX_COORDINATE
+    half = size * scale / 2
+    if not (half * DEFAULT_THICKNESS >= MIN_HALF_EXTENT and half <= MAX_COORDINATE):
+        at = f" at the scene's scale {scale:.3g}" if scale != 1 else ""
+        raise SceneError(f"{label('decal_size', size)}: decals of this size{at} have half extents "
+                         f"{half:.3g} x {half * DEFAULT_THICKNESS:.3g}, outside [{MIN_HALF_EXTENT:g}, "
+                         f"{MAX_COORDINATE:g}]; use a size between {2 * MIN_HALF_EXTENT / DEFAULT_THICKNESS / scale:.3g} "
+                         f"and {2 * MAX_COORDINATE / scale:.3g}")
+
+
 def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     """The scene of a spec with its decals and lights scattered on visible surfaces; errors name
     a value by `label(name, value)` (flags by default).
@@ -176,6 +192,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
             raise SceneError(f"{label(name, getattr(spec, name))}: must be >= 0")
     if not (np.isfinite(spec.decal_size) and spec.decal_size > 0):
         raise SceneError(f"{label('decal_size', spec.decal_size)}: must be a positive number")
+    if spec.decals:  # at the declared scale now; at the measured one below, before the scatter
+        check_decal_size(spec.decal_size, 1.0, label)
     if spec.seed < 0:
         raise SceneError(f"{label('seed', spec.seed)}: must be >= 0")
     # Before anything is allocated: a count the host cannot hold fails now, with a message.
@@ -209,6 +227,9 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
             scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible), mode)
     scene = dataclasses.replace(scene, scale=scale)
     check_motion(spec.moving, spec.spawn_per_frame, spec.travel, label)
+
+    if spec.decals:
+        check_decal_size(spec.decal_size, scale, label)
 
     def decals(seed, n=spec.decals):
         return scatter_decals(scene, n, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,

@@ -6,15 +6,26 @@ Everything is seeded: the same scene, counts, parameters and seed give the same 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
 
-from .decals import MAX_LAYERS, Decals
+from .decals import MAX_LAYERS, MIN_HALF_EXTENT, Decals
 from .lights import Lights
 from .model import Scene
-from .validation import SceneError, format_value
+from .validation import MAX_COORDINATE, SceneError, format_value
 from .vectors import X_AXIS, Y_AXIS, normalize
+
+# A decal box's depth as a fraction of its footprint edge (scatter_decals' default).
+DEFAULT_THICKNESS = 0.25
+# The visible-surface search of sample_surface stops after this many drawn points or seconds: a
+# view that sees so little of the scene that neither finds the points never will, and says so.
+# (16M points: about 7 s on one core.) After ESTIMATE_DRAWS points the visible fraction so far
+# decides: when the rest would need more than the bound, it stops at once.
+MAX_SURFACE_DRAWS = 16_000_000
+MAX_SURFACE_SECONDS = 10.0
+ESTIMATE_DRAWS = 1_000_000
 
 
 def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only: bool = True,
@@ -63,10 +74,13 @@ def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only:
     if not visible_only:
         return draw(n)
     cam = scene.camera
-    got_p, got_n, have = [], [], 0
+    got_p, got_n, have, drawn = [], [], 0, 0
     batch = max(4096, 2 * n)
-    for _ in range(64):
+    t0 = time.perf_counter()
+    while drawn < MAX_SURFACE_DRAWS and time.perf_counter() - t0 < MAX_SURFACE_SECONDS:
+        batch = min(batch, MAX_SURFACE_DRAWS - drawn)
         p, nr = draw(batch)
+        drawn += batch
         keep = cam.in_frustum(p)
         if front_facing:
             keep &= np.einsum("ij,ij->i", cam.position - p, nr) > 0
@@ -78,12 +92,17 @@ def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only:
         have += len(p)
         if have >= n:
             break
-        frac = max(have, 1) / (batch * len(got_p))
-        batch = int(min(max(4096, 1.3 * (n - have) / frac), 8_000_000))
+        if drawn >= ESTIMATE_DRAWS and (n - have) * drawn / (have + 1) > MAX_SURFACE_DRAWS:
+            break  # at this rate the rest needs more draws than the bound allows: say so now
+        frac = max(have, 1) / drawn
+        # at most doubling what was drawn, so the estimate above comes before a large batch
+        batch = int(min(max(4096, 1.3 * (n - have) / frac), 2 * drawn, 8_000_000))
     if have < n:
-        raise SceneError(f"{scene.name}: only {have} of {n} surface samples visible from the camera "
-                         f"(tried {sum(map(len, got_p)) and batch * len(got_p)} points): the view sees too "
-                         "little surface; choose another camera or fewer items")
+        raise SceneError(f"{scene.name}: only {have} of {n} surface samples visible from the camera (drew "
+                         f"{drawn} area-weighted points in {time.perf_counter() - t0:.1f} s; the camera sees "
+                         f"{f'{have / drawn:.2g}' if have else f'less than {1 / drawn:.2g}'} of the surface, "
+                         f"fov_y_deg {format_value(cam.fov_y_deg)}): "
+                         "widen the field of view, move the camera to see more of the scene, or place fewer items")
     return np.concatenate(got_p)[:n], np.concatenate(got_n)[:n]
 
 
@@ -105,7 +124,7 @@ def decal_frames(normals: np.ndarray, spin_rad: Any = 0.0, tilt_rad: Any = 0.0) 
 
 
 def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
-                   rotation_deg: float | None = None, thickness: float = 0.25, layers: int = 1,
+                   rotation_deg: float | None = None, thickness: float = DEFAULT_THICKNESS, layers: int = 1,
                    seed: int = 0, visible_only: bool = True, visible=None, sampler=None) -> Decals:
     """n decals centred on surface points, projecting along the surface normal.
 
@@ -113,12 +132,17 @@ def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float =
     s ~ U[1-jitter, 1+jitter] per decal.  rotation_deg tilts each box about its
     local x axis (z then no longer equals the normal).
     """
-    if not (size > 0 and math.isfinite(size)):
-        raise SceneError(f"decals.size = {format_value(size)}: must be > 0")
+    if not (0 < size <= MAX_COORDINATE):
+        raise SceneError(f"decals.size = {format_value(size)}: must be in (0, {MAX_COORDINATE:g}]")
     if not (0 <= size_jitter < 1):
         raise SceneError(f"decals.size_jitter = {format_value(size_jitter)}: must be in [0, 1)")
-    if not (thickness > 0 and math.isfinite(thickness)):
-        raise SceneError(f"decals.thickness = {format_value(thickness)}: must be > 0")
+    if not (0 < thickness <= 1 / MIN_HALF_EXTENT):
+        raise SceneError(f"decals.thickness = {format_value(thickness)}: must be in (0, {1 / MIN_HALF_EXTENT:g}]")
+    smallest = size / 2 * min(1.0, thickness) * (1 - size_jitter)
+    if smallest < MIN_HALF_EXTENT or size / 2 * max(1.0, thickness) * (1 + size_jitter) > MAX_COORDINATE:
+        raise SceneError(f"decals.size = {format_value(size)}: with thickness {format_value(thickness)} and "
+                         f"size_jitter {format_value(size_jitter)} a half extent reaches {format_value(smallest)}, "
+                         f"outside [{MIN_HALF_EXTENT:g}, {MAX_COORDINATE:g}]")
     if not (1 <= int(layers) <= MAX_LAYERS):
         raise SceneError(f"decals.layers = {format_value(layers)}: must be in [1, {MAX_LAYERS}]")
     rng = np.random.default_rng(seed)

@@ -94,6 +94,16 @@ def _mesh_vertex_normals(geom) -> np.ndarray:
     return _area_weighted_normals(V, np.asarray(geom.faces, np.int64))
 
 
+def _normal_matrix(m3: np.ndarray) -> np.ndarray:
+    """The matrix taking row-vector normals through the transform m3: the inverse (n @ inv(m3) is
+    the inverse transpose on column vectors), up to a positive factor. Written as the cofactor
+    matrix over the sign of the determinant, which stays defined for a singular transform (a zero
+    scale flattens a mesh: its normals are then the flattened plane's)."""
+    c0, c1, c2 = m3[:, 0], m3[:, 1], m3[:, 2]
+    cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=1)  # det * inv(m3).T
+    return cof.T * (-1.0 if np.linalg.det(m3) < 0 else 1.0)
+
+
 def _check_raw(path: Path, ts) -> None:
     """Non-finite vertices and out-of-range face indices, named by mesh and index."""
     import trimesh
@@ -199,8 +209,7 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
         if far.size:  # each vertex was within bounds: the node's transform took it out
             raise SceneError(f"{path}: mesh {gname!r} (node {node!r}): vertex {int(far[0])} is at "
                              f"{V[far[0]].tolist()} after its node's transform, beyond +-{MAX_COORDINATE:g}")
-        nrm = _mesh_vertex_normals(geom)
-        nrm = nrm @ np.linalg.inv(M3)  # inverse-transpose transform
+        nrm = _mesh_vertex_normals(geom) @ _normal_matrix(M3)
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.where(ln > 1e-12, nrm / np.where(ln > 1e-12, ln, 1), Y_AXIS)
         F = np.asarray(geom.faces, np.int64)
@@ -216,6 +225,10 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     if not parts:
         raise SceneError(f"{path}: no triangle meshes found")
     geom = Geometry.concat(parts)
+    a, b, c = geom.triangle_vertices()
+    if not np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() > 0:
+        raise SceneError(f"{path}: every triangle has zero area (a zero scale on its nodes, or coincident "
+                         "vertices): there is no surface to render")
     mats = Materials(
         albedo=np.array([r[0] for r in mat_rows], np.float32),
         roughness=np.array([r[1] for r in mat_rows], np.float32),

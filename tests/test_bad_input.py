@@ -226,6 +226,41 @@ def test_bad_flag_is_one_line_naming_the_flag(tmp_path, capsys, case):
     assert time.perf_counter() - t0 < CASE_SECONDS
 
 
+# -- placement that cannot succeed is said in seconds -------------------------------------------------------
+def test_a_flat_mesh_in_a_toml_scene_gets_its_decals_in_seconds(tmp_path):
+    """The automatic camera of a flat mesh stood in its plane, seeing only edges: generated decals
+    found no front-facing surface and the search drew points for minutes."""
+    from harness.scene import load_toml_scene
+    (tmp_path / "q.obj").write_text("v -5 0 -5\nv 5 0 -5\nv 5 0 5\nv -5 0 5\nf 1 3 2\nf 1 4 3\n")
+    (tmp_path / "s.toml").write_text('mesh = "q.obj"\n[decals]\ncount = 10\n')
+    t0 = time.perf_counter()
+    scene = load_toml_scene(tmp_path / "s.toml", width=32, height=18)
+    assert len(scene.decals) == 10 and scene.camera.position[1] > 1.0
+    assert time.perf_counter() - t0 < CASE_SECONDS
+
+
+def test_a_view_that_sees_no_surface_is_refused_in_seconds():
+    import dataclasses
+    from harness.scene import builtin_scene, scatter_decals
+    scene = builtin_scene("floor", width=32, height=18)
+    sky = dataclasses.replace(scene.camera, position=[0.0, 50.0, 0.0], target=[0.0, 100.0, 1.0], fov_y_deg=1.0)
+    sky.__post_init__()
+    t0 = time.perf_counter()
+    with pytest.raises(SceneError, match=r"only 0 of 1000 surface samples visible .*drew [1-9]\d+ area-weighted "
+                                         r"points.*widen the field of view") as e:
+        scatter_decals(dataclasses.replace(scene, camera=sky), 1000)
+    _check_message(e.value, ["floor", "fov_y_deg 1.0"])
+    assert time.perf_counter() - t0 < CASE_SECONDS
+
+
+def test_a_tau_too_small_for_float32_radii_is_refused_by_the_scene_model():
+    from harness.scene import Lights
+    lights = Lights(np.zeros((2, 3)), np.ones((2, 3)), np.array([0.05, 1.0]))
+    with pytest.raises(SceneError, match=r"tau = 1e-300: light 0's radius sqrt\(I / tau\) = 2.236068e\+149"):
+        lights.radius(1e-300)
+    assert np.allclose(lights.radius(1.0), np.sqrt([0.05, 1.0]))
+
+
 # -- as a script: the case matrix ----------------------------------------------------------------------------
 class _TimeUp(Exception):
     pass

@@ -38,6 +38,8 @@ def camera_for_bounds(lo: np.ndarray, hi: np.ndarray, width: int = 320, height: 
     centre = (lo + hi) / 2
     pos = centre + ext * np.array([0.35, 0.3, 0.35])
     tgt = centre - ext * np.array([0.0, 0.2, 0.0])
+    if ext[1] < 1e-3 * diag:  # a flat, horizontal mesh: from its plane the camera would see only edges
+        pos[1] += 0.15 * diag
     return Camera(pos, tgt, fov_y_deg=60.0, near=diag * 1e-3, far=diag * 2.0, width=width, height=height)
 
 
@@ -173,8 +175,11 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     path = Path(path)
     check_up(up)
     gltf = path.suffix.lower() in (".glb", ".gltf")
-    if not gltf:
-        read_scene_file(path)  # missing, a directory, unreadable: named here, not by trimesh
+    if not gltf:  # missing, a directory, unreadable, not text: named here, not by trimesh
+        try:
+            read_scene_file(path).decode("utf-8")
+        except UnicodeDecodeError:
+            raise SceneError(f"{path}: not a text file (not UTF-8): an OBJ file is text") from None
     # (mesh scenes have the default decal materials: _scene_common)
     doc, authored, data = _authored(path, DEFAULT_DECAL_MATERIALS) if gltf else (None, None, None)
 

@@ -22,7 +22,8 @@ DEFAULT_THICKNESS = 0.25
 # The visible-surface search of sample_surface stops after this many drawn points or seconds: a
 # view that sees so little of the scene that neither finds the points never will, and says so.
 # (16M points: about 7 s on one core.) After ESTIMATE_DRAWS points the visible fraction so far
-# decides: when the rest would need more than the bound, it stops at once.
+# decides: none visible (the camera sees less than a millionth of the surface), or a rate at which
+# the rest would need more than the bound, stops it at once.
 MAX_SURFACE_DRAWS = 16_000_000
 MAX_SURFACE_SECONDS = 10.0
 ESTIMATE_DRAWS = 1_000_000
@@ -92,7 +93,7 @@ def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only:
         have += len(p)
         if have >= n:
             break
-        if drawn >= ESTIMATE_DRAWS and (n - have) * drawn / (have + 1) > MAX_SURFACE_DRAWS:
+        if drawn >= ESTIMATE_DRAWS and (not have or (n - have) * drawn / have > MAX_SURFACE_DRAWS):
             break  # at this rate the rest needs more draws than the bound allows: say so now
         frac = max(have, 1) / drawn
         # at most doubling what was drawn, so the estimate above comes before a large batch

@@ -142,6 +142,12 @@ class _Toml:
         return v
 
 
+def _in_file(path: Path, exc: SceneError) -> SceneError:
+    """The error with the file named once (the typed reads name it already)."""
+    msg = str(exc)
+    return SceneError(msg if msg.startswith(f"{path}: ") else f"{path}: {msg}")
+
+
 def _has_bool(v: Any) -> bool:
     if isinstance(v, bool):
         return True
@@ -276,7 +282,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                     visible_only=t.boolean(dt, "visible_only", "decals", True),
                 )
             except SceneError as e:
-                raise SceneError(f"{path}: {e}") from None
+                raise _in_file(path, e) from None
             scene = with_decals(scene, d)
 
     # lights
@@ -309,7 +315,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                     visible_only=t.boolean(lt, "visible_only", "lights", True),
                 )
             except SceneError as e:
-                raise SceneError(f"{path}: {e}") from None
+                raise _in_file(path, e) from None
             scene = with_lights(scene, lights)
     try:
         scene.validate()

@@ -19,7 +19,7 @@ from .geometry import Geometry, Materials
 from .lights import Lights
 from .model import Scene
 from .up_axis import check_up, choose_up, turned_decals, turned_geometry, turned_lights
-from .validation import SceneError
+from .validation import MAX_COORDINATE, SceneError, read_scene_file
 from .vectors import Y_AXIS
 
 MESH_SUFFIXES = (".glb", ".gltf", ".obj")
@@ -38,6 +38,8 @@ def camera_for_bounds(lo: np.ndarray, hi: np.ndarray, width: int = 320, height: 
     centre = (lo + hi) / 2
     pos = centre + ext * np.array([0.35, 0.3, 0.35])
     tgt = centre - ext * np.array([0.0, 0.2, 0.0])
+    if ext[1] < 1e-3 * diag:  # a flat, horizontal mesh: from its plane the camera would see only edges
+        pos[1] += 0.15 * diag
     return Camera(pos, tgt, fov_y_deg=60.0, near=diag * 1e-3, far=diag * 2.0, width=width, height=height)
 
 
@@ -94,6 +96,16 @@ def _mesh_vertex_normals(geom) -> np.ndarray:
     return _area_weighted_normals(V, np.asarray(geom.faces, np.int64))
 
 
+def _normal_matrix(m3: np.ndarray) -> np.ndarray:
+    """The matrix taking row-vector normals through the transform m3: the inverse (n @ inv(m3) is
+    the inverse transpose on column vectors), up to a positive factor. Written as the cofactor
+    matrix over the sign of the determinant, which stays defined for a singular transform (a zero
+    scale flattens a mesh: its normals are then the flattened plane's)."""
+    c0, c1, c2 = m3[:, 0], m3[:, 1], m3[:, 2]
+    cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=1)  # det * inv(m3).T
+    return cof.T * (-1.0 if np.linalg.det(m3) < 0 else 1.0)
+
+
 def _check_raw(path: Path, ts) -> None:
     """Non-finite vertices and out-of-range face indices, named by mesh and index."""
     import trimesh
@@ -105,10 +117,41 @@ def _check_raw(path: Path, ts) -> None:
         if bad.size:
             raise SceneError(f"{path}: mesh {name!r}: vertex {int(bad[0])} = {v[bad[0]].tolist()} is not finite "
                              f"({bad.size} such vertices)")
+        far = np.flatnonzero((np.abs(v) > MAX_COORDINATE).any(axis=1))
+        if far.size:
+            raise SceneError(f"{path}: mesh {name!r}: vertex {int(far[0])} = {v[far[0]].tolist()} is beyond "
+                             f"+-{MAX_COORDINATE:g} (float32 on the GPU cannot hold its distances; "
+                             f"{far.size} such vertices)")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             i = int(np.flatnonzero((f < 0) | (f >= len(v))).min() // 3)
-            raise SceneError(f"{path}: mesh {name!r}: face {i} = {f[i].tolist()} refers to a vertex past its "
-                             f"{len(v)} vertices")
+            raise SceneError(_obj_face_error(path) or f"{path}: mesh {name!r}: face {i} = {f[i].tolist()} refers "
+                                                      f"to a vertex past its {len(v)} vertices")
+
+
+def _obj_face_error(path: Path) -> str | None:
+    """For an OBJ: the first face (or line, or point) referring to a vertex the file does not
+    have, by its line and the file's own 1-based index (trimesh reports 0-based ones); else None."""
+    if path.suffix.lower() != ".obj":
+        return None
+    lines = read_scene_file(path).decode("utf-8", "replace").splitlines()
+    total = sum(1 for ln in lines if ln.split()[:1] == ["v"])
+    so_far = 0
+    for number, line in enumerate(lines, 1):
+        tokens = line.split()
+        if tokens[:1] == ["v"]:
+            so_far += 1
+        elif tokens[:1] in (["f"], ["l"], ["p"]):
+            for ref in tokens[1:]:
+                try:
+                    k = int(ref.split("/")[0])
+                except ValueError:
+                    continue
+                # positive: 1-based over the file (trimesh reads every vertex first); negative:
+                # counted back from the vertices defined so far
+                if not (1 <= k <= total if k > 0 else 1 <= so_far + k + 1 <= so_far):
+                    return (f"{path}: line {number}: {line.strip()[:80]!r} refers to vertex {k}; the file has "
+                            f"{total} vertices")
+    return None
 
 
 def _authored(path: Path, names: tuple[str, ...]):
@@ -131,9 +174,12 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
 
     path = Path(path)
     check_up(up)
-    if not path.is_file():
-        raise SceneError(f"{path}: mesh file not found")
     gltf = path.suffix.lower() in (".glb", ".gltf")
+    if not gltf:  # missing, a directory, unreadable, not text: named here, not by trimesh
+        try:
+            read_scene_file(path).decode("utf-8")
+        except UnicodeDecodeError:
+            raise SceneError(f"{path}: not a text file (not UTF-8): an OBJ file is text") from None
     # (mesh scenes have the default decal materials: _scene_common)
     doc, authored, data = _authored(path, DEFAULT_DECAL_MATERIALS) if gltf else (None, None, None)
 
@@ -150,7 +196,7 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     except SceneError:
         raise
     except IndexError as e:  # a face index past the vertices (trimesh's OBJ reader)
-        raise SceneError(f"{path}: a face refers to a vertex the file does not have ({e})") from None
+        raise SceneError(_obj_face_error(path) or f"{path}: cannot load mesh: an index past its array ({e})") from None
     except Exception as e:  # trimesh raises many kinds
         raise SceneError(f"{path}: cannot load mesh: {type(e).__name__}: {e}") from None
     parts: list[Geometry] = []
@@ -164,8 +210,11 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
         T = np.asarray(T, np.float64)
         M3 = T[:3, :3]
         V = np.asarray(geom.vertices, np.float64) @ M3.T + T[:3, 3]
-        nrm = _mesh_vertex_normals(geom)
-        nrm = nrm @ np.linalg.inv(M3)  # inverse-transpose transform
+        far = np.flatnonzero(~(np.abs(V) <= MAX_COORDINATE).all(axis=1))
+        if far.size:  # each vertex was within bounds: the node's transform took it out
+            raise SceneError(f"{path}: mesh {gname!r} (node {node!r}): vertex {int(far[0])} is at "
+                             f"{V[far[0]].tolist()} after its node's transform, beyond +-{MAX_COORDINATE:g}")
+        nrm = _mesh_vertex_normals(geom) @ _normal_matrix(M3)
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.where(ln > 1e-12, nrm / np.where(ln > 1e-12, ln, 1), Y_AXIS)
         F = np.asarray(geom.faces, np.int64)
@@ -181,6 +230,10 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     if not parts:
         raise SceneError(f"{path}: no triangle meshes found")
     geom = Geometry.concat(parts)
+    a, b, c = geom.triangle_vertices()
+    if not np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() > 0:
+        raise SceneError(f"{path}: every triangle has zero area (a zero scale on its nodes, or coincident "
+                         "vertices): there is no surface to render")
     mats = Materials(
         albedo=np.array([r[0] for r in mat_rows], np.float32),
         roughness=np.array([r[1] for r in mat_rows], np.float32),

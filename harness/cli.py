@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -211,41 +210,54 @@ def cmd_techniques(a) -> int:
 
 
 def cmd_compare(a) -> int:
-    import pandas as pd
-    from harness.run import build_scene, check_output_path, compare, parse_params
-    if a.json:
-        check_output_path(a.json, "--json")
+    from harness import compare as cmp
+    from harness.metrics import save_png
+    from harness.run import build_scene, check_output_path, parse_params
+    paths = cmp.parse_shading(a.shading)
+    outputs = {}
+    for flag, path in (("--json", a.json), ("--csv", a.csv)):
+        if path:  # before the work: an unwritable output fails now, not after the rendering
+            check_output_path(path, flag)
+            key = Path(path).resolve()
+            if key in outputs:
+                raise ValueError(f"{flag} {path}: the same file as {outputs[key]}: one would overwrite the other")
+            outputs[key] = f"{flag} {path}"
+    if a.images:
+        check_output_path(a.images, "--images", folder=True)
     params = parse_params(a.param)
     for kind in {k for k, _ in params}:
         if not getattr(a, kind):
             raise ValueError(f"--param {kind}.*: the scene has no {kind} (--{kind} N)")
+
+    def on_image(row, image):
+        folder = Path(a.images)
+        folder.mkdir(parents=True, exist_ok=True)
+        save_png(folder / cmp.image_name(row), image)
+
     with gpu.Context(device=a.device) as ctx:
         scene = build_scene(_spec(a), ctx)
-        from techniques.constants import SHADING_PATHS
-        paths = SHADING_PATHS if a.shading == "all" else tuple(p.strip() for p in a.shading.split(","))
-        rows = compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
-                       reflections=a.reflections, technique_params=params)
+        cmp.other_techniques(a.other, scene)  # a wrong --other fails before the first render
+        rows = cmp.compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
+                           reflections=a.reflections, technique_params=params, other=a.other,
+                           on_image=on_image if a.images else None)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
-                  f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights")
+                  f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights\nother kind: "
+                  + (f"{a.other} (decal rows with lights {a.other}, light rows with decals {a.other})"
+                     if a.other != "none" else "none (decal rows render no lights, light rows no decals)"))
         for line in scene.notes + ((scene.motion.describe(),) if scene.motion is not None else ()):
             header += "\n" + line
-    df = pd.DataFrame(rows)
-    cols = [c for c in ["kind", "technique", "mode", "shading", "status"] if c in df] + \
-        [c for c in df.columns if c.startswith("ms:")] + \
-        [c for c in ["decal_candidates", "decal_overlaps", "decal_false_positives", "light_candidates",
-                     "light_overlaps", "decal_work_per_item", "light_work_per_item", "decals_dropped",
-                     "lights_dropped", "rmse", "max_abs", "psnr", "flip",
-                     "rmse_vs_exact", "reflective_pixels", "rmse_reflective", "max_abs_reflective",
-                     "rmse_primary"] if c in df]
-    print(header)
-    with pd.option_context("display.width", 250, "display.max_columns", 40):
-        print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print("error columns: rmse/max_abs/psnr against brute force in the same mode; rmse_vs_exact against "
-          "brute-force `ordered` (decals) or `physical` falloff (lights)")
+    import textwrap
+    for line in header.splitlines():
+        print(textwrap.fill(line, cmp.WIDTH, subsequent_indent="    ", break_on_hyphens=False))
+    print(cmp.format_table(rows))
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps({"header": header, "rows": rows}, indent=1, default=float))
+        cmp.write_json(a.json, header, a.other, rows)
         print(f"wrote {a.json}")
+    if a.csv:
+        cmp.write_csv(a.csv, rows)
+        print(f"wrote {a.csv}")
+    if a.images:
+        print(f"images: {a.images}/ (one PNG per row that rendered)")
     return 0
 
 
@@ -273,7 +285,12 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_render)
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
     _scene_args(p)
-    p.add_argument("--json", default=None, help="also write the rows as JSON")
+    p.add_argument("--json", default=None, help="also write the full rows as JSON (strict: null for inf/NaN)")
+    p.add_argument("--csv", default=None, help="also write the full rows as CSV")
+    p.add_argument("--images", default=None, metavar="DIR", help="write each row's image into DIR as PNG")
+    p.add_argument("--other", default="none", metavar="none|brute-force|TECH",
+                   help="technique of the other kind in every row (default none: decal rows render no lights, "
+                        "light rows no decals, so each row times only its own kind)")
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)

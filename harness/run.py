@@ -1,5 +1,5 @@
-"""Building scenes from command-line style parameters and running techniques on them: the
-shared core of `decalbench render` and `decalbench compare` (and of the tests)."""
+"""Building scenes from command-line style parameters: the shared core of `decalbench render`
+and `decalbench compare` (harness.compare) and of the tests."""
 from __future__ import annotations
 
 import dataclasses
@@ -9,9 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import gpu
-from harness.measure import Protocol, References, evaluate, render
-from techniques.constants import PAPER_TAU
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
@@ -235,66 +232,3 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         scene = with_motion(scene, spec.moving, spec.spawn_per_frame, spec.travel, spec.seed, pool)
     return scene
 
-
-def compare(ctx, scene: Scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = "windowed",
-            technique_params: dict | None = None, shading=("deferred",), reflections: bool = False) -> list[dict]:
-    """Every technique that can run here against the reference: one row per technique x mode x
-    shading path (harness.measure: times, counters, error against brute force in the same mode
-    and against the exact reference). technique_params: {(kind, technique): {param: value}}."""
-    import techniques
-    from techniques.base import BLEND_MODES, TechniqueError
-    technique_params = technique_params or {}
-    refs = References(ctx, size=16)
-    rows = []
-    has_decals, has_lights = len(scene.decals) > 0, len(scene.lights) > 0
-    common = dict(falloff=falloff, tau=tau, reflections=reflections)
-    protocol = Protocol(warmup=1, frames=frames)
-
-    def run_row(row, cls, **cfg):
-        if row["shading"] not in cls.shading_paths:
-            return {**row, "status": f"unsupported: shading path (supports {', '.join(cls.shading_paths)})"}
-        cfg = dict(common, shading=row["shading"], **cfg)
-        try:
-            res = render(ctx, scene, protocol=protocol, **cfg)
-            rec = evaluate(ctx, scene, cfg, refs, "scene", result=res, flip=True, focus=row["kind"])
-        except (gpu.UnsupportedError, TechniqueError) as exc:
-            return {**row, "status": f"unsupported: {exc}"}
-        out = {**row, "status": "ok"}
-        # The geometry pass is named by path (gbuffer, depth_prepass, vbuffer): one column for all.
-        for k, v in res.times.items():
-            k = k.removeprefix("frame/")
-            out["ms:geometry" if k in ("gbuffer", "depth_prepass", "vbuffer") else f"ms:{k}"] = round(v, 3)
-        out.update(rec)
-        return out
-
-    # Decals: lights fixed to the reference so only the decal technique varies.
-    light_ref = "brute-force" if has_lights else "none"
-    if has_decals or not has_lights:
-        for cls in techniques.all_techniques():
-            if cls.kind != "decals" or cls.name == "none":
-                continue
-            for mode in BLEND_MODES:
-                if mode not in cls.blend_modes:
-                    continue
-                for path in shading:
-                    row = {"kind": "decals", "technique": cls.name, "mode": mode, "shading": path}
-                    reason = cls.why_not(ctx.info)
-                    if reason:
-                        rows.append({**row, "status": f"unsupported: {reason}"})
-                        continue
-                    rows.append(run_row(row, cls, decals=cls.name, lights=light_ref, blend=mode,
-                                        decal_params=technique_params.get(("decals", cls.name))))
-    if has_lights:
-        decal_ref = "brute-force" if has_decals else "none"
-        for cls in techniques.all_techniques():
-            if cls.kind != "lights" or cls.name == "none":
-                continue
-            for path in shading:
-                row = {"kind": "lights", "technique": cls.name, "mode": falloff, "shading": path}
-                reason = cls.why_not(ctx.info) or (None if falloff in cls.falloffs else "falloff not supported")
-                if reason:
-                    rows.append({**row, "status": f"unsupported: {reason}"})
-                    continue
-                rows.append(run_row(row, cls, decals=decal_ref, lights=cls.name,
-                                    light_params=technique_params.get(("lights", cls.name))))
-    return rows

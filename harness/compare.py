@@ -224,6 +224,9 @@ def format_table(rows: list[dict], width: int = WIDTH) -> str:
     if own:
         notes.append("own passes (under frame/decals/ or frame/lights/): "
                      + "; ".join(f"{k} {'+'.join(sorted(v))}" for k, v in own.items()) + ".")
+    rest = sorted({p for r in ok for p in r.get("rest:passes", "").split()})
+    if rest:
+        notes.append("rest passes: " + ", ".join(rest) + ".")
     notes += [f"[{i + 1}] {r}" for i, r in enumerate(reasons)]
     for n in notes:
         lines += textwrap.wrap(n, width, subsequent_indent="    ", break_on_hyphens=False)

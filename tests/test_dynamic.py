@@ -211,7 +211,7 @@ def test_cli_on_a_moving_scene(tmp_path, capsys):
     assert cli(["compare", "--decals", "30", "--lights", "10", "--resolution", "48x32", "--frames", "1",
                 "--moving", "0.5", "--spawn-per-frame", "2", "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "moving 0.5:" in text and "ms:upload" in text
+    assert "moving 0.5:" in text and "rest passes: upload" in text
     rows = [r for r in json.loads(out.read_text())["rows"] if r["status"] == "ok"]
     # compare measures the error on the frame it timed last (1 warm-up + 1 frame): a moving one
     assert rows and all(r["eval_frame"] == 2 for r in rows)

@@ -254,6 +254,7 @@ def write_json(path, header: str, other: str, rows: list[dict]) -> None:
                               "(geometry, own, shading, rest, total)",
                      "null": "a non-finite number: psnr null means the images are identical (infinite PSNR)"},
            "rows": finite(rows)}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)  # checked writable before the work
     atomic_write(Path(path), json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 
@@ -261,6 +262,7 @@ def write_csv(path, rows: list[dict]) -> None:
     import pandas as pd
 
     from harness.files import atomic_write
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     atomic_write(Path(path), pd.DataFrame(rows).to_csv(index=False))
 
 

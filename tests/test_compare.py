@@ -89,7 +89,7 @@ def test_csv_and_images_one_per_row(default_run):
 
 
 def test_other_brute_force_puts_the_other_kind_back(tmp_path, capsys):
-    out = tmp_path / "c.json"
+    out = tmp_path / "new" / "c.json"  # a folder that does not exist yet is made
     assert cli(["compare", "--decals", "10", "--lights", "4", "--resolution", "32x18", "--frames", "1",
                 "--other", "brute-force", "--json", str(out)]) == 0
     rows = [r for r in _strict(out.read_text())["rows"] if r["status"] == "ok"]

@@ -74,9 +74,9 @@ class FrameInputs:
     cfg: "FrameConfig"
     width: int
     height: int
-    packed_decals: np.ndarray     # (n, 20) float32: the shader's Decal structs in blend order
+    packed_decals: np.ndarray     # (n,) layout.DECAL records in blend order
     decal_order: np.ndarray       # packed index -> original decal index
-    packed_lights: np.ndarray     # (n, 8) float32: the shader's Light structs
+    packed_lights: np.ndarray     # (n,) layout.LIGHT records
     frame_layout: Any             # descriptor set 0 of every pass (frame uniforms, scene, G-buffer)
     frame_group: Any
     gbuffer: tuple                # the G-buffer images (albedo, normal, material, position)

@@ -53,6 +53,13 @@ def refuse_unordered(technique, other: str):
                              "'ordered' needs order 'blend' (or use blend mode 'layered-wboit')")
 
 
+def item_centres(frame, kind: str) -> np.ndarray:
+    """(n, 3) float32 camera-relative centres of the packed items of `kind`."""
+    if kind == "decals":
+        return frame.packed_decals["center"][:, :3]
+    return frame.packed_lights["pos_radius"][:, :3]
+
+
 ITEM_KINDS = {"decals": 0, "lights": 1}
 BUILD_STAGES = ("bounds", "finalize", "bin")
 

@@ -27,6 +27,7 @@ from harness import gpu
 
 from . import register
 from .base import Param, Technique, TechniqueError
+from .layout import CLUSTER_GRID
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
@@ -52,13 +53,12 @@ class ClusteredGrid:
                                  f"exceeds the device's storage buffer range ({limit} bytes): lower capacity or "
                                  "slices, or raise tile")
         near, far = float(cam.near), float(cam.far)
-        u = np.zeros(16, np.float32)
-        u[0:3] = cam.view_rotation()[2]
-        u[3] = near
-        u[4], u[5], u[6] = far, slices / math.log(far / near), math.log(near)
-        u[8:12].view(np.uint32)[:] = (self.tiles_x, self.tiles_y, slices, tile)
+        u = np.zeros(1, CLUSTER_GRID)
+        u["fwd_near"] = (*cam.view_rotation()[2], near)
+        u["slicing"][:, :3] = far, slices / math.log(far / near), math.log(near)
+        u["dims"] = (self.tiles_x, self.tiles_y, slices, tile)
         small_max = capacity if capacity > SORT_SHARED_MAX else min(capacity, SORT_SMALL_MAX)
-        u[12:16].view(np.uint32)[:] = (capacity, self.num_clusters, small_max, 0)
+        u["cap"][:, :3] = capacity, self.num_clusters, small_max
         self.grid_np = u
         self.grid = frame.own(ctx.uniform_buffer(u))
         self.counts = frame.own(ctx.buffer(self.num_clusters * 4, host_visible=False))

@@ -47,6 +47,7 @@ from harness.scene import MAX_LAYERS, Scene
 from .base import TechniqueError
 from .constants import SKY
 from .frame_config import FrameConfig, check_frame
+from .layout import DECAL_MATERIAL, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
 from .packing import frame_uniforms, item_limits, pack_decals, pack_geometry, pack_lights
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
@@ -134,14 +135,14 @@ class Renderer:
         self.vertex_count = len(self.vertices_np)
         self.vertices = self.own(ctx.array_buffer(self.vertices_np))
         m = s.materials
-        mats = np.zeros((len(m.albedo), 8), np.float32)
-        mats[:, 0:3], mats[:, 3], mats[:, 4] = m.albedo, m.roughness, m.metalness
+        mats = np.zeros(len(m.albedo), MATERIAL)
+        mats["albedo_rough"][:, :3], mats["albedo_rough"][:, 3], mats["metal"][:, 0] = m.albedo, m.roughness, m.metalness
         self.materials = self.own(ctx.array_buffer(mats))
         self.decals_np, self.decal_order = pack_decals(s)
         self.decals = self.own(ctx.array_buffer(self.decals_np))
         dm = s.decal_materials
-        dmat = np.zeros((len(dm.roughness), 4), np.float32)
-        dmat[:, 0], dmat[:, 1] = dm.roughness, dm.metalness
+        dmat = np.zeros(len(dm.roughness), DECAL_MATERIAL)
+        dmat["rough_metal"][:, 0], dmat["rough_metal"][:, 1] = dm.roughness, dm.metalness
         self.decal_materials = self.own(ctx.array_buffer(dmat))
         normal_rgba = np.concatenate([dm.normal * 0.5 + 0.5, np.ones(dm.normal.shape[:-1] + (1,), np.float32)], -1)
         self.decal_albedo = self.own(ctx.texture_array(dm.albedo))
@@ -157,7 +158,7 @@ class Renderer:
         vb = cfg.shading == "visibility-buffer"
         self.vbuffer = self.own(ctx.image(w if vb else 1, h if vb else 1, "r32ui"))
         self.refl_mask = self.own(ctx.image(w if cfg.reflections else 1, h if cfg.reflections else 1, "r32ui"))
-        bindings = list(FRAME_BINDINGS) + [(14, "storage_image"), (15, "storage_image")]
+        bindings = [(b, kind) for b, (kind, _) in FRAME_SET.items() if b not in REFLECTION_BINDINGS]
         resources = {
             0: self.uniforms, 1: self.vertices, 2: self.materials, 3: self.decals, 4: self.decal_materials,
             5: (self.decal_albedo, self.sampler), 6: (self.decal_normal, self.sampler), 7: self.lights,
@@ -167,10 +168,10 @@ class Renderer:
         if cfg.reflections:
             from harness.gpu.accel import IDENTITY_3x4, instance_records, instance_tlas
             from harness.gpu.accel_triangles import triangle_blas
-            self.scene_blas = self.own(triangle_blas(ctx, self.vertices_np[:, 0:3])).build_now()
+            self.scene_blas = self.own(triangle_blas(ctx, self.vertices_np["pos_mat"][:, :3])).build_now()
             self.scene_tlas = self.own(instance_tlas(ctx, instance_records(IDENTITY_3x4, self.scene_blas))).build_now()
-            bindings.append((16, "accel"))
-            resources[16] = self.scene_tlas
+            bindings += [(b, FRAME_SET[b][0]) for b in REFLECTION_BINDINGS]
+            resources[REFLECTION_BINDINGS[0]] = self.scene_tlas
         self.frame_layout = self.own(gpu.SetLayout(ctx, bindings))
         self.frame_group = self.own(gpu.BindGroup(self.frame_layout, resources))
         self.timestamps = self.own(gpu.TimestampPool(ctx, 32))
@@ -281,16 +282,8 @@ class Renderer:
 
     def _shading_source(self, defs: dict, extensions: list[str], gather: bool = True,
                         tail: str = "") -> str:
-        """The generated shading source: defines, extensions, the shared includes, then (gather)
-        both techniques' gather functions and shade_main.glsl, then `tail`."""
-        source = gpu.preamble(defs, extensions)
-        source += ('#include "frame.glsl"\n#include "gbuffer_io.glsl"\n#include "blend.glsl"\n'
-                   '#include "light.glsl"\n')
-        if gather:
-            source += f'#include "{self.techniques["decals"].gather_shader}"\n'
-            source += f'#include "{self.techniques["lights"].gather_shader}"\n'
-            source += '#include "shade_main.glsl"\n'
-        return source + tail
+        gathers = (self.techniques["decals"].gather_shader, self.techniques["lights"].gather_shader)
+        return shading_source(defs, extensions, gathers if gather else None, tail)
 
     # -- the frame -----------------------------------------------------------------------------
     def _record(self):
@@ -471,9 +464,15 @@ def _layers(scene: Scene) -> int:
     return int(scene.decals.layer.max()) + 1 if len(scene.decals) else 1
 
 
-FRAME_BINDINGS = [(0, "uniform_buffer")] + [(i, "storage_buffer") for i in (1, 2, 3, 4)] + \
-    [(5, "sampled_image"), (6, "sampled_image"), (7, "storage_buffer"), (8, "storage_buffer")] + \
-    [(i, "storage_image") for i in range(9, 14)]
+def shading_source(defs: dict, extensions: list[str], gathers: tuple[str, str] | None, tail: str = "") -> str:
+    """The generated shading source: defines, extensions, the shared includes, then (with
+    `gathers`, the decal and light techniques' gather_shader files) both gather functions and
+    shade_main.glsl, then `tail`."""
+    source = gpu.preamble(defs, extensions)
+    source += '#include "frame.glsl"\n#include "gbuffer_io.glsl"\n#include "blend.glsl"\n#include "light.glsl"\n'
+    if gathers:
+        source += "".join(f'#include "{g}"\n' for g in gathers) + '#include "shade_main.glsl"\n'
+    return source + tail
 
 
 def pass_times(stamps: dict[str, float]) -> dict[str, float]:

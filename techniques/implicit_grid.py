@@ -39,9 +39,10 @@ from harness.gpu.accel import morton_order
 
 from . import register
 from .base import Param, Technique
-from .bitmask import BitmaskStructure, check_buffer, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
+from .layout import IG_DIMS, IG_STATE_HEADER, words
 
-STATE_HEADER = 24  # uints before the per-row word ranges (shaders/implicit_grid_common.glsl)
+STATE_HEADER = words(IG_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "morton")
 
 
@@ -63,15 +64,15 @@ class ImplicitGrid(BitmaskStructure):
                      4 * self.mask_uints, hint)
         check_buffer(ctx, owner, f"the word ranges of {rows} cells", 4 * self.state_uints, hint)
         self.groups = item_groups(ctx, owner, self.n)
-        self.dims = frame.own(ctx.uniform_buffer(np.array([resolution, self.words, self.coarse_words, self.n],
-                                                          np.uint32)))
+        dims = np.zeros(1, IG_DIMS)
+        dims["dims"] = (resolution, self.words, self.coarse_words, self.n)
+        self.dims = frame.own(ctx.uniform_buffer(dims))
         self.state = frame.own(ctx.buffer(4 * self.state_uints, host_visible=False))
         self.masks = frame.own(ctx.buffer(4 * self.mask_uints, host_visible=False))
         self.counts = frame.own(ctx.buffer(8))  # binned (item, axis, cell) entries, 64-bit
         bit_item = None
         if order == "morton" and self.n > 0:  # neighbours in space share words
-            centres = frame.packed_decals[:, 0:3] if kind == "decals" else frame.packed_lights[:, 0:3]
-            bit_item = morton_order(centres.astype(np.float64))
+            bit_item = morton_order(item_centres(frame, kind).astype(np.float64))
         self.finish(frame, ctx, kind, bit_item, "implicit_grid_build.comp")
 
     def passes(self):
@@ -79,8 +80,8 @@ class ImplicitGrid(BitmaskStructure):
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The grid's (low, high) corners of the last frame, camera-relative float32."""
-        s = self.state.read(np.uint32, STATE_HEADER)
-        return s[8:11].view(np.float32).copy(), s[16:19].view(np.float32).copy()
+        s = self.state.read(np.uint32, STATE_HEADER).view(IG_STATE_HEADER)[0]
+        return s["origin"][:3].copy(), s["top"][:3].copy()
 
     def row_masks(self) -> np.ndarray:
         """(3, resolution, words) uint32 fine masks of the last frame; bit b is item bit_item[b]."""

@@ -40,6 +40,7 @@ from harness.gpu.accel import (IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instan
 
 from . import register
 from .base import Param, Technique, TechniqueError
+from .layout import DECAL_AXES
 
 # Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
 # the padded box is conservative so the true-overlap count equals the brute-force one exactly.
@@ -167,7 +168,7 @@ class RayQueryDecals(_RayQueryBase):
                                      "use layout 'aabb'")
             e = 1.0 + REL_PAD
             self.blas = self._own(aabb_blas(ctx, np.array([[-e, -e, -e, e, e, e]], np.float32))).build_now()
-            self.perm = morton_order(d[:, 0:3].astype(np.float64))
+            self.perm = morton_order(d["center"][:, :3].astype(np.float64))
             records = instance_records(self._transforms(d), self.blas, custom_index=self.perm)
             self.tlas = self._own(instance_tlas(ctx, records, allow_update=self.refits))
             if self.refits:
@@ -190,9 +191,8 @@ class RayQueryDecals(_RayQueryBase):
         from packed decals: axes * half extents, camera-relative centre."""
         d = d[self.perm]
         m = np.zeros((len(d), 3, 4))
-        m[:, :, :3] = np.stack([d[:, 4:7], d[:, 8:11], d[:, 12:15]], axis=2) * \
-            np.stack([d[:, 7], d[:, 11], d[:, 15]], axis=1)[:, None, :]
-        m[:, :, 3] = d[:, 0:3]
+        m[:, :, :3] = np.stack([d[a][:, :3] * d[a][:, 3:4] for a in DECAL_AXES], axis=2)
+        m[:, :, 3] = d["center"][:, :3]
         return m
 
     def dynamic_arrays(self, scene, packed_decals, packed_lights, frame):
@@ -205,7 +205,7 @@ class RayQueryDecals(_RayQueryBase):
                 self.perm = _centre_order(aabbs)
             return [(self.blas.input, aabbs[self.perm]), (self.map, self.perm.astype(np.uint32))]
         if rebuilds:
-            self.perm = morton_order(packed_decals[:, 0:3].astype(np.float64))
+            self.perm = morton_order(packed_decals["center"][:, :3].astype(np.float64))
         return [(self.tlas.input, instance_records(self._transforms(packed_decals), self.blas, custom_index=self.perm))]
 
     def _record_build_tlas(self, cmd):
@@ -263,8 +263,8 @@ class RayQueryLights(_RayQueryBase):
 
     @staticmethod
     def _aabbs(packed_lights: np.ndarray) -> np.ndarray:
-        c = packed_lights[:, 0:3].astype(np.float64)
-        rad = packed_lights[:, 3:4].astype(np.float64)
+        c = packed_lights["pos_radius"][:, :3].astype(np.float64)
+        rad = packed_lights["pos_radius"][:, 3:4].astype(np.float64)
         return _padded(c - rad, c + rad)
 
     def dynamic_arrays(self, scene, packed_decals, packed_lights, frame):

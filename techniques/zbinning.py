@@ -42,9 +42,10 @@ import numpy as np
 
 from . import register
 from .base import Param, Technique
-from .bitmask import BitmaskStructure, check_buffer, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
+from .layout import ZB_DIMS, ZB_STATE_HEADER, words
 
-STATE_HEADER = 8  # uints before the per-row word ranges (shaders/zbinning_common.glsl)
+STATE_HEADER = words(ZB_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "depth")
 
 
@@ -70,19 +71,18 @@ class ZBins(BitmaskStructure):
                      f"{self.coarse_words} words", 4 * self.mask_uints, hint)
         check_buffer(ctx, owner, f"the word ranges of {rows} rows", 4 * self.state_uints, hint)
         self.groups = item_groups(ctx, owner, self.n)
-        u = np.zeros(16, np.float32)
-        u[0:4].view(np.uint32)[:] = (self.tiles_x, self.tiles_y, tile, bins)
-        u[4:8].view(np.uint32)[:] = (self.words, self.coarse_words, self.n, self.num_tiles)
-        u[8:11] = cam.view_rotation()[2]
-        u[11], u[12] = cam.near, cam.far
+        u = np.zeros(1, ZB_DIMS)
+        u["grid"] = (self.tiles_x, self.tiles_y, tile, bins)
+        u["sizes"] = (self.words, self.coarse_words, self.n, self.num_tiles)
+        u["fwd_near"] = (*cam.view_rotation()[2], cam.near)
+        u["far_"][:, 0] = cam.far
         self.dims = frame.own(ctx.uniform_buffer(u))
         self.state = frame.own(ctx.buffer(4 * self.state_uints, host_visible=False))
         self.masks = frame.own(ctx.buffer(4 * self.mask_uints, host_visible=False))
         self.counts = frame.own(ctx.buffer(16))  # binned (item, tile) and (item, bin) entries, 64-bit each
         bit_item = None
         if order == "depth" and self.n > 0:  # by ascending view depth of the centre (Drobot)
-            centres = frame.packed_decals[:, 0:3] if kind == "decals" else frame.packed_lights[:, 0:3]
-            bit_item = np.argsort(centres.astype(np.float64) @ cam.view_rotation()[2], kind="stable")
+            bit_item = np.argsort(item_centres(frame, kind).astype(np.float64) @ cam.view_rotation()[2], kind="stable")
         self.finish(frame, ctx, kind, bit_item, "zbinning_build.comp")
 
     def passes(self):
@@ -90,8 +90,8 @@ class ZBins(BitmaskStructure):
 
     def depth_range(self) -> tuple[float, float]:
         """(first bin's start, last bin's end) view depth of the last frame; start > end: nothing visible."""
-        s = self.state.read(np.uint32, STATE_HEADER)[4:6].view(np.float32)
-        return float(s[0]), float(s[1])
+        depth = self.state.read(np.uint32, STATE_HEADER).view(ZB_STATE_HEADER)[0]["depth"]
+        return float(depth[0]), float(depth[1])
 
     def row_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """(tiles_y, tiles_x, words) tile masks and (bins, words) bin masks, uint32, of the last frame."""

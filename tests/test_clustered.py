@@ -180,7 +180,7 @@ def test_camera_inside_light_reaches_every_pixel(ctx):
     with Renderer(ctx, scene, FrameConfig(decals="none", lights="clustered", light_params=BIG)) as r:
         r.render(1)
         cnt = r.counter_image()
-        d = r.lights_np[-1]
+        d = r.lights_np["pos_radius"][-1]
         pos = r.gbuffer[3].read()
     geo = pos[..., 3] != 0
     inside = np.sum((pos[..., :3] - d[:3]) ** 2, -1) <= d[3] ** 2

@@ -1,0 +1,104 @@
+"""The host layouts (techniques.layout) against the compiled shaders: every struct's members,
+offsets, sizes and array strides, set 0's bindings and descriptor kinds, and the state headers'
+#defines. Compiles with glslang only (no Vulkan device)."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from harness import gpu
+from harness.gpu.reflect import Member, reflect
+from harness.gpu.shaders import SHADER_DIR
+from techniques import layout
+from techniques.frame import shading_source
+
+BASE = {"BLEND_MODE": 0, "FALLOFF": 1, "COUNTERS": 1, "DECAL_LAYERS": 4}
+# Shading passes as the renderer composes them: between them every gather, both descriptor
+# sets of the techniques, and every binding of set 0 (the visibility buffer, reflections).
+SHADING = {
+    "implicit-grid decals, z-binning lights, deferred": (
+        ("decals/implicit_grid.glsl", "lights/zbinning.glsl"), {"SHADE_PATH": 0, "REFLECTIONS": 0}, []),
+    "z-binning decals, implicit-grid lights, visibility buffer, reflections": (
+        ("decals/zbinning.glsl", "lights/implicit_grid.glsl"),
+        {"SHADE_PATH": 2, "REFLECTIONS": 1, "DECALS_AT_HITS": 0, "LIGHTS_AT_HITS": 1, "REFL_RT_PIPELINE": 0},
+        ["GL_EXT_ray_query"]),
+    "clustered decals and lights, deferred": (
+        ("decals/clustered.glsl", "lights/clustered.glsl"), {"SHADE_PATH": 0, "REFLECTIONS": 0}, []),
+}
+BUILDS = ("implicit_grid_build.comp", "zbinning_build.comp", "clustered_bin.comp")
+
+
+@pytest.fixture(scope="module")
+def modules() -> dict:
+    out = {}
+    for name, (gathers, defs, exts) in SHADING.items():
+        out[name] = reflect(gpu.compile_source(shading_source({**BASE, **defs}, exts, gathers), "comp", "layout-probe"))
+    for build in BUILDS:
+        for kind in (0, 1):
+            defs = {**BASE, "ITEM_KIND": kind, "STAGE": 2, "ITEM_MAPPED": 1}
+            out[f"{build} kind {kind}"] = reflect(gpu.compile_file(build, defs))
+    return out
+
+
+def host_members(dtype: np.dtype) -> tuple[Member, ...]:
+    fields = sorted(dtype.fields.items(), key=lambda kv: kv[1][1])
+    return tuple(Member(name, off, sub.itemsize, sub.base.kind) for name, (sub, off) in fields)
+
+
+def layout_mismatches(name: str, dtype: np.dtype, modules: dict) -> list[str]:
+    """What the compiled modules declare differently from `dtype` for GLSL struct `name`."""
+    out = []
+    want = host_members(dtype)
+    for where, m in modules.items():
+        for got in m.structs.get(name, []):
+            if got != want:
+                out.append(f"{name} in {where}: GLSL {got} != host {want}")
+            size = max(x.offset + x.size for x in got)
+            if size != dtype.itemsize:
+                out.append(f"{name} in {where}: GLSL size {size} != host itemsize {dtype.itemsize}")
+        for stride in m.array_strides.get(name, ()):
+            if stride != dtype.itemsize:
+                out.append(f"{name}[] in {where}: array stride {stride} != host itemsize {dtype.itemsize}")
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(layout.GLSL_STRUCTS))
+def test_struct_matches_glsl(modules, name):
+    assert any(name in m.structs for m in modules.values()), f"no compiled shader declares struct {name}"
+    assert layout_mismatches(name, layout.GLSL_STRUCTS[name], modules) == []
+
+
+def test_a_changed_field_is_caught(modules):
+    """The check itself can fail: a Decal with its info words moved, or a light 4 bytes longer."""
+    d = layout.DECAL.descr
+    moved = np.dtype([d[0], d[4], d[1], d[2], d[3]])
+    assert any("Decal in" in e for e in layout_mismatches("Decal", moved, modules))
+    longer = np.dtype(layout.LIGHT.descr + [("extra", "<f4")])
+    assert any("stride 32 != host itemsize 36" in e for e in layout_mismatches("Light", longer, modules))
+
+
+def test_item_bytes():
+    assert (layout.DECAL_BYTES, layout.LIGHT_BYTES, layout.TRIANGLE_BYTES) == (80, 32, 96)
+
+
+def test_frame_bindings_match_glsl(modules):
+    seen = {}
+    for where, m in modules.items():
+        for (s, b), (kind, name) in m.bindings.items():
+            if s == 0:
+                seen.setdefault(b, set()).add((kind, name, where))
+    assert set(seen) == set(layout.FRAME_SET), "bindings of set 0 declared in GLSL but not on the host, or unused"
+    for b, found in seen.items():
+        assert {(k, n) for k, n, _ in found} == {layout.FRAME_SET[b]}, f"binding {b}: {found}"
+
+
+@pytest.mark.parametrize("prefix", sorted(layout.STATE_HEADERS))
+def test_state_header_matches_defines(prefix):
+    dtype, path = layout.STATE_HEADERS[prefix]
+    text = (SHADER_DIR / path).read_text()
+    defines = {m[1].lower(): int(m[2]) for m in re.finditer(rf"#define {prefix}_(\w+) (\d+)", text)}
+    assert defines.pop("ranges") == layout.words(dtype), "the word ranges start where the header ends"
+    fields = {n: dtype.fields[n][1] // 4 for n in dtype.names if n != "spare"}
+    assert defines == fields

@@ -86,6 +86,10 @@ class BitmaskStructure:
             build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s, "ITEM_MAPPED": int(self.mapped)}), layouts))
             for s in range(len(BUILD_STAGES))]
 
+    def gather_defines(self) -> dict:
+        """The shading pass's defines of this kind's gather (shaders/bitmask_set.glsl)."""
+        return {"DECAL_BITS_MAPPED" if self.kind == "decals" else "LIGHT_BITS_MAPPED": int(self.mapped)}
+
     def bindings(self):
         return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),
                 (2, "storage_buffer", self.masks), (3, "storage_buffer", self.counts),

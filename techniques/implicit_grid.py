@@ -114,7 +114,7 @@ class _ImplicitGrid(Technique):
         return self.grid.bindings()
 
     def defines(self):
-        return {"IGD_MAPPED" if self.kind == "decals" else "IGL_MAPPED": int(self.grid.mapped)}
+        return self.grid.gather_defines()
 
     def passes_before_shading(self):
         return self.grid.passes()

@@ -126,7 +126,7 @@ class _ZBinning(Technique):
         return self.zbins.bindings()
 
     def defines(self):
-        return {"ZBD_MAPPED" if self.kind == "decals" else "ZBL_MAPPED": int(self.zbins.mapped)}
+        return self.zbins.gather_defines()
 
     def passes_before_shading(self):
         return self.zbins.passes()

@@ -18,8 +18,9 @@ BASE = {"BLEND_MODE": 0, "FALLOFF": 1, "COUNTERS": 1, "DECAL_LAYERS": 4}
 # Shading passes as the renderer composes them: between them every gather, both descriptor
 # sets of the techniques, and every binding of set 0 (the visibility buffer, reflections).
 SHADING = {
-    "implicit-grid decals, z-binning lights, deferred": (
-        ("decals/implicit_grid.glsl", "lights/zbinning.glsl"), {"SHADE_PATH": 0, "REFLECTIONS": 0}, []),
+    "implicit-grid decals with mapped bits, z-binning lights, deferred": (
+        ("decals/implicit_grid.glsl", "lights/zbinning.glsl"),
+        {"SHADE_PATH": 0, "REFLECTIONS": 0, "DECAL_BITS_MAPPED": 1}, []),
     "z-binning decals, implicit-grid lights, visibility buffer, reflections": (
         ("decals/zbinning.glsl", "lights/implicit_grid.glsl"),
         {"SHADE_PATH": 2, "REFLECTIONS": 1, "DECALS_AT_HITS": 0, "LIGHTS_AT_HITS": 1, "REFL_RT_PIPELINE": 0},

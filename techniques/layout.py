@@ -19,7 +19,7 @@ def _struct(*members: tuple) -> np.dtype:
     """A dtype of (name, base, shape) members laid out back to back, as every struct here is:
     all members are 16-byte vec4/uvec4/mat4 (or arrays of 4-byte words sized in vec4s), so std140
     and std430 give the same offsets."""
-    return np.dtype(list(members), align=False)
+    return np.dtype(list(members))
 
 
 def _vec4(name: str, base: str = F4) -> tuple:

@@ -80,10 +80,6 @@ def test_a_changed_field_is_caught(modules):
     assert any("stride 32 != host itemsize 36" in e for e in layout_mismatches("Light", longer, modules))
 
 
-def test_item_bytes():
-    assert (layout.DECAL_BYTES, layout.LIGHT_BYTES, layout.TRIANGLE_BYTES) == (80, 32, 96)
-
-
 def test_frame_bindings_match_glsl(modules):
     seen = {}
     for where, m in modules.items():

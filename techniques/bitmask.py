@@ -53,6 +53,13 @@ def refuse_unordered(technique, other: str):
                              "'ordered' needs order 'blend' (or use blend mode 'layered-wboit')")
 
 
+def item_centres(frame, kind: str) -> np.ndarray:
+    """(n, 3) float32 camera-relative centres of the packed items of `kind`."""
+    if kind == "decals":
+        return frame.packed_decals["center"][:, :3]
+    return frame.packed_lights["pos_radius"][:, :3]
+
+
 ITEM_KINDS = {"decals": 0, "lights": 1}
 BUILD_STAGES = ("bounds", "finalize", "bin")
 
@@ -78,6 +85,10 @@ class BitmaskStructure:
         self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
             build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s, "ITEM_MAPPED": int(self.mapped)}), layouts))
             for s in range(len(BUILD_STAGES))]
+
+    def gather_defines(self) -> dict:
+        """The shading pass's defines of this kind's gather (shaders/bitmask_set.glsl)."""
+        return {"DECAL_BITS_MAPPED" if self.kind == "decals" else "LIGHT_BITS_MAPPED": int(self.mapped)}
 
     def bindings(self):
         return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),

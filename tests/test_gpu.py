@@ -168,7 +168,7 @@ def test_the_package_imports_one_way():
     as the object they were given, and only this package imports `vulkan`."""
     import ast
     import pathlib
-    order = ["errors", "binding", "device", "validation", "shaders", "resources", "commands", "context",
+    order = ["errors", "binding", "device", "validation", "shaders", "reflect", "resources", "commands", "context",
              "pipelines", "queries", "accel", "accel_triangles", "rt_pipeline"]
     pkg = pathlib.Path(gpu.__file__).parent
     assert sorted(p.stem for p in pkg.glob("*.py") if p.stem != "__init__") == sorted(order)

@@ -36,6 +36,17 @@ def is_fatal_write(exc: BaseException) -> bool:
     return isinstance(exc, WriteError) or (isinstance(exc, OSError) and exc.errno in FATAL_WRITE_ERRNOS)
 
 
+def remove_temporaries(folder: Path) -> list[str]:
+    """Remove what a killed writer left in `folder` (a `NAME.tmp` or `.NAME.tmp` beside its target):
+    only the holder of the folder's lock calls this, so no live writer owns them."""
+    gone = []
+    for p in Path(folder).glob("*.tmp"):
+        if p.is_file():
+            _remove(p)
+            gone.append(p.name)
+    return gone
+
+
 def atomic_write(path: Path, data: str | bytes):
     """Replace `path` with `data` whole: written beside it, flushed to disk, renamed over it."""
     path = Path(path)

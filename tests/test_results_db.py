@@ -297,7 +297,7 @@ def test_killed_merge_leaves_inputs_unchanged(ctx, tmp_path):
             assert _snapshot(d) == before[d]
     r = _cli("merge", tmp_path / "m", a, b, "--no-plots")
     assert r.returncode == 0, r.stderr
-    assert not [q for q in (tmp_path / "m").iterdir() if q.name.endswith(".tmp")]
+    _no_temporaries(tmp_path / "m")  # what a killed merge left half written is cleared by the next one
 
 
 # -- a full disk -------------------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .shards import in_shard, shard_text, spec_hash
 from .spec import Spec, SweepError, parse_spec
-from harness.files import atomic_write, json_default, rewrite_jsonl
+from harness.files import atomic_write, json_default, remove_temporaries, rewrite_jsonl
 from .lock import FolderLock, check_not_in_use
 from .state import RESULTS_SCHEMA, SAMPLE_HEADER, State, build_results, write_results
 
@@ -163,6 +163,7 @@ def merge(out, dirs, shard=None, lock: bool = True, log=print) -> Path:
 
 def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     check_merge_target(out)
+    remove_temporaries(out)  # a killed merge's half-written files (we hold the lock)
     parts = [read_part(d, out) for d in dirs]
     check_parts(parts)
     samples, done, info = [], [], {}

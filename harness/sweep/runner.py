@@ -17,7 +17,7 @@ from . import shards as _shards
 from . import summary
 from .points import _frame_config, git_commit, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
-from harness.files import WriteError, atomic_write, is_fatal_write, json_default
+from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
 from .state import RESULTS_SCHEMA, State, build_results, write_results
 
@@ -65,6 +65,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
     prev = _read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
     _shards.check_folder_shard(out, prev, shard)
     _check_same_sweep(out, prev, spec)
+    remove_temporaries(out)  # a killed run's half-written files (we hold the lock)
     state = State(out, frames=spec.protocol["frames"])
     if state.dropped:
         log(f"{out}: resuming: dropped {'; '.join(state.dropped)}")

@@ -1,4 +1,4 @@
-"""The `decalbench` command line: doctor, render, compare."""
+"""The `decalbench` command line: doctor, scenes, render, compare."""
 from __future__ import annotations
 
 import argparse
@@ -120,6 +120,13 @@ def _check_tau(scene, tau) -> None:
     """Before the rendering: every light's cut-off radius sqrt(I / tau) fits float32."""
     from harness.scene.lights import check_tau
     check_tau(scene.lights, tau, "--tau")
+
+
+def cmd_scenes(a) -> int:
+    from harness.scene.catalog import catalog, format_catalog, scene_dirs
+    print(format_catalog(catalog()))
+    print(f"(found in {', '.join(str(d) for d in scene_dirs())}; a file path works too)")
+    return 0
 
 
 def cmd_render(a) -> int:
@@ -296,6 +303,9 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_doctor)
     p = sub.add_parser("techniques", help="the registered techniques, their modes and parameters")
     p.set_defaults(fn=cmd_techniques)
+    p = sub.add_parser("scenes", help="the scenes --scene takes by name: built-in ones and those found beside "
+                                      "the repository, with triangles, scale, up axis and cameras")
+    p.set_defaults(fn=cmd_scenes)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     _scene_args(p)
     config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))

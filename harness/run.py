@@ -177,6 +177,11 @@ def check_decal_size(size: float, scale: float, label=flag_label) -> None:
                          f"and {2 * MAX_COORDINATE / scale:.3g}")
 
 
+def _noted(notes: tuple, prefix: str, line: str) -> tuple:
+    """The notes with those starting with `prefix` replaced by `line`."""
+    return tuple(n for n in notes if not n.startswith(prefix)) + (line,)
+
+
 def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     """The scene of a spec with its decals and lights scattered on visible surfaces; errors name
     a value by `label(name, value)` (flags by default).
@@ -210,28 +215,45 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     except UpError as exc:
         raise SceneError(f"{label('up', repr(spec.up))}: {exc.reason}") from None
     if spec.camera:
-        scene = dataclasses.replace(scene, camera=_camera(scene, spec.camera, label), camera_authored=True)
+        which = spec.camera if spec.camera in scene.cameras else "as given"
+        scene = dataclasses.replace(scene, camera=_camera(scene, spec.camera, label), camera_authored=True,
+                                    notes=_noted(scene.notes, "camera:", f"camera: {which} ({label('camera', spec.camera)})"))
     visible, sampler, scale = None, None, scene.scale or 1.0
     auto_framed = scene.scale is None  # a loaded mesh: no declared scale (and maybe no camera)
     if spec.placement not in PLACEMENTS:
         raise SceneError(f"{label('placement', spec.placement)}: must be one of {', '.join(PLACEMENTS)}")
     if spec.placement == "pixels" and ctx is None:
         raise SceneError("placement 'pixels' samples the pixels of a rendered view: it needs a device")
+    framing = None  # the scene cache's entry for a mesh file (harness.scene.cache)
     if ctx is not None and (spec.decals or spec.lights or not scene.camera_authored):
         from harness.placement import View, choose_viewpoint, scene_scale, visibility_test
+        mode = spec.placement if spec.placement != "auto" else ("pixels" if auto_framed else "area")
+        from harness.scene.cache import Framing
+        framing = Framing(spec.scene, scene, up=spec.up, mode=mode, camera=spec.camera)
         if not scene.camera_authored:
-            cam, _ = choose_viewpoint(ctx, scene)
-            scene = dataclasses.replace(scene, camera=cam, camera_authored=True)
+            if framing.cached and "camera" in framing.cached:
+                cam = framing.camera(scene.camera)
+            else:
+                cam, _ = choose_viewpoint(ctx, scene)
+            framing.computed["camera"] = cam
+            scene = dataclasses.replace(scene, camera=cam, camera_authored=True,
+                                        notes=_noted(scene.notes, "camera:", "camera: automatic viewpoint"))
         view = View.render(ctx, scene)
         if not view.covered.any():
             raise SceneError(f"{scene.name}: the camera sees no surface (an empty view): give the scene a camera")
         visible = visibility_test(view, scene.camera)
-        mode = spec.placement if spec.placement != "auto" else ("pixels" if auto_framed else "area")
         sampler = view.pixel_sampler(scene.camera) if mode == "pixels" else None
         if scene.scale is None:
             from harness.placement import calibrated_scale
-            scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible), mode)
+            if framing.cached and "scale" in framing.cached:
+                scale = float(framing.cached["scale"])
+            else:
+                scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible), mode)
+            framing.computed["scale"] = scale
+        framing.store(scene)
     scene = dataclasses.replace(scene, scale=scale)
+    if framing is not None and framing.note:
+        scene = dataclasses.replace(scene, notes=scene.notes + (framing.note,))
     check_motion(spec.moving, spec.spawn_per_frame, spec.travel, label)
 
     if spec.decals:
@@ -240,6 +262,11 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     def decals(seed, n=spec.decals):
         return scatter_decals(scene, n, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
                               layers=spec.layers, seed=seed, visible=visible, sampler=sampler)
+    for kind, n in (("decals", spec.decals), ("lights", spec.lights)):
+        own = len(getattr(scene, kind))
+        if n and own:  # said, so that a count given for a level with its own items is not a surprise
+            scene = dataclasses.replace(scene, notes=_noted(
+                scene.notes, f"{kind}:", f"{kind}: {label(kind, n)} generated, replacing the scene's own {own}"))
     if spec.decals:
         scene = with_decals(scene, decals(spec.seed))
     if spec.lights:

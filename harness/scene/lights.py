@@ -17,6 +17,10 @@ _LIGHT_FIELDS = {
     "position": (np.float64, (3,)),
     "color": (np.float32, (3,)),
     "intensity": (np.float32, ()),
+    # A light's own cut-off radius, where it has one (a glTF KHR_lights_punctual `range`); 0: the
+    # radius follows from the intensity, sqrt(I / tau). Authored lights keep their intensity in
+    # the file's units, so their reach cannot be derived from it.
+    "range": (np.float32, ()),
 }
 
 
@@ -25,8 +29,11 @@ class Lights:
     position: np.ndarray  # (M,3) float64
     color: np.ndarray  # (M,3) float32
     intensity: np.ndarray  # (M,) float32
+    range: np.ndarray | None = None  # (M,) float32; None: all 0 (radius from the intensity)
 
     def __post_init__(self) -> None:
+        if self.range is None:
+            self.range = np.zeros(np.shape(self.intensity)[:1], np.float32)
         for nm, (dt, _) in _LIGHT_FIELDS.items():
             setattr(self, nm, coerce(f"lights.{nm}", getattr(self, nm), dt))
 
@@ -50,16 +57,21 @@ class Lights:
         return Lights(**{nm: getattr(self, nm)[idx] for nm in _LIGHT_FIELDS})
 
     def radius(self, tau: float) -> np.ndarray:
-        """(M,) float32 influence radius where I/d^2 falls to tau: sqrt(I/tau)."""
+        """(M,) float32 influence radius: the light's own range where it has one, else where
+        I/d^2 falls to tau, sqrt(I/tau)."""
         try:
             t = float(tau)
         except (TypeError, ValueError):
             raise SceneError(f"lights.radius tau = {format_value(tau)}: must be a number > 0") from None
         if not (math.isfinite(t) and t > 0):
             raise SceneError(f"lights.radius tau = {format_value(tau)}: must be > 0")
-        r = np.sqrt(self.intensity.astype(np.float64) / t)
+        r = self._radius64(t)
         check_radius(r, self.intensity, tau, "tau =")
         return r.astype(np.float32)
+
+    def _radius64(self, tau: float) -> np.ndarray:
+        with np.errstate(divide="ignore", over="ignore"):
+            return np.where(self.range > 0, self.range.astype(np.float64), np.sqrt(self.intensity.astype(np.float64) / tau))
 
     def validate(self) -> None:
         check_array("lights.position", self.position, (None, 3), np.float64)
@@ -74,6 +86,7 @@ class Lights:
         raise_at("lights.color", c, c < 0, "must be >= 0")
         i = self.intensity
         raise_at("lights.intensity", i, i < 0, "must be >= 0")
+        raise_at("lights.range", self.range, self.range < 0, "must be >= 0 (0: radius from the intensity)")
 
 
 def check_radius(radius: np.ndarray, intensity: np.ndarray, tau: float, label: str) -> None:
@@ -92,4 +105,4 @@ def check_radius(radius: np.ndarray, intensity: np.ndarray, tau: float, label: s
 def check_tau(lights: Lights, tau: float, label: str) -> None:
     """check_radius for every light of a scene at `tau` (before anything is rendered)."""
     if len(lights) and math.isfinite(tau) and tau > 0:
-        check_radius(np.sqrt(lights.intensity.astype(np.float64) / tau), lights.intensity, tau, label)
+        check_radius(lights._radius64(tau), lights.intensity, tau, label)

@@ -2,33 +2,66 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from .builtin import BUILTIN_SCENES, builtin_scene
+from .catalog import REPOSITORY, found_scenes
 from .mesh import MESH_SUFFIXES, load_mesh_scene
 from .model import Scene
 from .toml_scene import load_toml_scene
-from .up_axis import UpError, check_up
+from .up_axis import ROTATIONS, UpError, check_up
 from .validation import SceneError
 
-# The repository root: shared scene data lives beside it (../shared/scenes/...).
-REPOSITORY = Path(__file__).resolve().parents[2]
+__all__ = ["REPOSITORY", "load_scene", "resolve_scene_path", "scene_file"]
 
 
 def resolve_scene_path(spec: str) -> Path:
     """A scene file's path; `../shared/...` names the shared data beside the repository
-    wherever the command runs from."""
+    wherever the command runs from, and a found scene's name (harness.scene.catalog) its file."""
     p = Path(spec)
     if not p.exists() and spec.startswith("../shared/"):
         q = (REPOSITORY / spec).resolve()
         if q.exists():
             return q
+    if not p.exists() and not p.suffix and spec not in BUILTIN_SCENES:
+        found = found_scenes().get(spec)
+        if found is not None:
+            return found
     return p
 
 
+def scene_file(spec: str) -> Path | None:
+    """The mesh file a scene spec loads, or None (a built-in or a .toml scene)."""
+    if str(spec) in BUILTIN_SCENES:
+        return None
+    p = resolve_scene_path(str(spec))
+    return p if p.suffix.lower() in MESH_SUFFIXES and p.is_file() else None
+
+
+def _with_gltf_extras(scene: Scene, path: Path, up: str) -> Scene:
+    """A glTF's cameras (its named viewpoints, the first the default) and a line on its lights."""
+    from .gltf_cameras import gltf_cameras, turned_camera
+    from .gltf_document import gltf_json
+    from .gltf_lights import describe, punctual_lights
+    doc = gltf_json(path)
+    R = ROTATIONS["y" if up == "auto" else up]  # the turn load_mesh_scene gave the geometry
+    cams = {k: turned_camera(c, R) for k, c in gltf_cameras(path, doc, scene.camera).items()}
+    notes = list(scene.notes)
+    line = describe(path, punctual_lights(path, doc))
+    if line:
+        notes.append(line)
+    if not cams:
+        return dataclasses.replace(scene, notes=tuple(notes))
+    first = next(iter(cams))
+    notes.append(f"camera: {first} (the file's first of {len(cams)}: {', '.join(cams)})")
+    return dataclasses.replace(scene, camera=cams[first], camera_authored=True, cameras=cams, notes=tuple(notes))
+
+
 def load_scene(spec: str, seed: int = 0, width: int = 320, height: int = 180, up: str = "auto") -> Scene:
-    """A builtin name, a mesh file (.glb/.gltf/.obj) or a .toml scene file. `up`: the up axis of
-    a mesh file (harness.scene.up_axis); a built-in scene has none to choose."""
+    """A builtin name, a found scene's name (harness.scene.catalog), a mesh file
+    (.glb/.gltf/.obj) or a .toml scene file. `up`: the up axis of a mesh file
+    (harness.scene.up_axis); a built-in scene has none to choose."""
     spec_s = str(spec)
     check_up(up)
     if spec_s in BUILTIN_SCENES:
@@ -40,6 +73,8 @@ def load_scene(spec: str, seed: int = 0, width: int = 320, height: int = 180, up
     if suf == ".toml":
         return load_toml_scene(p, seed=seed, width=width, height=height, up=up)
     if suf in MESH_SUFFIXES:
-        return load_mesh_scene(p, width=width, height=height, up=up)
-    raise SceneError(f"scene = {spec_s!r}: not a builtin ({', '.join(BUILTIN_SCENES)}) "
-                     f"nor a {'/'.join(MESH_SUFFIXES)}/.toml file")
+        scene = load_mesh_scene(p, width=width, height=height, up=up)
+        return _with_gltf_extras(scene, p, up) if suf in (".glb", ".gltf") else scene
+    found = ", ".join(found_scenes()) or "none found"
+    raise SceneError(f"scene = {spec_s!r}: not a builtin ({', '.join(BUILTIN_SCENES)}), nor a scene found beside "
+                     f"the repository ({found}), nor a {'/'.join(MESH_SUFFIXES)}/.toml file")

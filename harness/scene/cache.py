@@ -1,0 +1,137 @@
+"""What framing a loaded level computes (the automatic viewpoint, the measured scale, the up
+axis taken), kept on disk so a second run of the same level skips it.
+
+Choosing a viewpoint renders some eighty candidate views and calibrating the scale a few more:
+seconds on a CPU device, every run, for the same answer. An entry is keyed on the file's
+content (SHA-256), the options the answer depends on (up axis, placement mode, --camera, the
+image's aspect ratio) and the source of the code that computes it, so an edited file, another
+option or a changed algorithm is a miss, never a stale answer. Like the SPIR-V cache
+(harness.gpu.shaders): a directory outside the repository ($DECALBENCH_SCENE_CACHE, default
+~/.cache/decalbench/scenes), one JSON file per entry, written atomically.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .camera import Camera
+
+# The modules whose code decides the cached values: a change to any of them is a new key.
+_CODE = ("placement.py", "scene/mesh.py", "scene/up_axis.py", "scene/gltf_cameras.py", "scene/cache.py")
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("DECALBENCH_SCENE_CACHE", Path.home() / ".cache" / "decalbench" / "scenes"))
+
+
+@functools.lru_cache(maxsize=32)
+def _file_hash(path: str, size: int, mtime_ns: int) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_hash(path: Path) -> str:
+    st = Path(path).stat()
+    return _file_hash(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=1)
+def _code_hash() -> str:
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for rel in _CODE:
+        h.update((root / rel).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def framing_key(path: Path, up: str, mode: str, camera: str, aspect: float) -> str:
+    parts = {"file": file_hash(path), "up": up, "placement": mode, "camera": camera,
+             "aspect": round(float(aspect), 6), "code": _code_hash()}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:32]
+
+
+def _entry(key: str) -> Path:
+    return cache_dir() / f"{key}.json"
+
+
+def read(key: str) -> dict | None:
+    """The stored entry, or None (missing, or unreadable: recomputed and written again)."""
+    try:
+        return json.loads(_entry(key).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def write(key: str, entry: dict) -> None:
+    """Atomic: a concurrent run never reads half an entry. A cache that cannot be written is not
+    an error: the run has its answer, the next one computes it again."""
+    path = _entry(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(entry, sort_keys=True))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
+def camera_entry(cam: Camera) -> dict:
+    return {"position": cam.position.tolist(), "target": cam.target.tolist(), "up": cam.up.tolist(),
+            "fov_y_deg": float(cam.fov_y_deg), "near": float(cam.near), "far": float(cam.far)}
+
+
+def camera_from(entry: dict, template: Camera) -> Camera:
+    """A cached camera at the template's resolution."""
+    import dataclasses
+    return dataclasses.replace(template, position=np.array(entry["position"]), target=np.array(entry["target"]),
+                               up=np.array(entry["up"]), fov_y_deg=entry["fov_y_deg"], near=entry["near"],
+                               far=entry["far"])
+
+
+def file_entry(path: Path) -> dict | None:
+    """What was last recorded about a file whatever the options (for `decalbench scenes`)."""
+    return read(f"file-{file_hash(path)[:32]}")
+
+
+def record_file(path: Path, **facts) -> None:
+    write(f"file-{file_hash(path)[:32]}", facts)
+
+
+class Framing:
+    """The cache around one run's viewpoint and scale (harness.run.build_scene): what a previous
+    run computed for the same file and options (`cached`), and what this run computed or took
+    (`computed`), stored when something new was computed. `note` says when it was all cached."""
+
+    def __init__(self, spec: str, scene, *, up: str, mode: str, camera: str):
+        from .loader import scene_file
+        self.path = scene_file(spec)
+        self.key = None if self.path is None else framing_key(self.path, up, mode, camera, scene.camera.aspect)
+        self.cached = read(self.key) if self.key else None
+        self.computed: dict = {}
+        self.note = None
+
+    def camera(self, template: Camera) -> Camera:
+        return camera_from(self.cached["camera"], template)
+
+    def store(self, scene) -> None:
+        if self.key is None or not self.computed:
+            return
+        if self.cached and all(k in self.cached for k in self.computed):
+            self.note = f"framing: {' and '.join(self.computed)} from the scene cache ({cache_dir()})"
+            return
+        entry = dict(self.cached or {})
+        if "camera" in self.computed:
+            entry["camera"] = camera_entry(self.computed["camera"])
+        if "scale" in self.computed:
+            entry["scale"] = float(self.computed["scale"])
+        write(self.key, entry)
+        up = next((n[len("up: "):] for n in scene.notes if n.startswith("up: ")), None)
+        record_file(self.path, **({"scale": entry["scale"]} if "scale" in entry else {}), **({"up": up} if up else {}))

@@ -1,0 +1,81 @@
+"""Cameras authored in a glTF file: the scene's named viewpoints, the first its default.
+
+A camera node's world transform places the camera; glTF cameras look down their local -z with
++y up (glTF 2.0, 3.10.1). Only perspective cameras are modelled: the suite's projection is a
+pinhole one. The render resolution sets the aspect ratio (the file's `aspectRatio` is not used:
+the image is the size asked for), and a camera without `zfar` (glTF's infinite projection) gets
+the far plane of the automatic camera, which spans the scene.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .camera import MAX_FOV_DEG, MIN_FOV_DEG, Camera
+from .gltf_document import world_matrices
+from .validation import SceneError, format_value
+
+
+def _camera_name(doc: dict, node_index: int, camera_index: int, taken: set) -> str:
+    """The node's name, else the camera's, else camera<k>; a repeated name gets .1, .2, ..."""
+    node = doc["nodes"][node_index]
+    cam = doc["cameras"][camera_index]
+    name = node.get("name") or (cam.get("name") if isinstance(cam, dict) else None) or f"camera{len(taken)}"
+    base, k = str(name), 1
+    while name in taken:
+        name, k = f"{base}.{k}", k + 1
+    return name
+
+
+def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
+    """{name: Camera} for every node with a camera, in node order (empty where there are none).
+    `template` gives the resolution and the far plane where the file has no zfar."""
+    nodes = doc.get("nodes", [])
+    placed = [(i, n["camera"]) for i, n in enumerate(nodes) if "camera" in n]
+    if not placed:
+        return {}
+    worlds = world_matrices(doc, path)
+    out: dict[str, Camera] = {}
+    for node, ci in placed:
+        name = _camera_name(doc, node, ci, set(out))
+        cam = doc["cameras"][ci]
+        where = f"{path}: camera {name!r} (node {node}, camera {ci})"
+        if not isinstance(cam, dict):
+            raise SceneError(f"{where}: must be an object")
+        kind = cam.get("type")
+        if kind != "perspective":
+            raise SceneError(f"{where}: type {kind!r}: only perspective cameras are modelled "
+                             "(give it a perspective projection, or choose another with --camera)")
+        per = cam.get("perspective")
+        if not isinstance(per, dict):
+            raise SceneError(f"{where}: perspective = {format_value(per)}: must be an object (yfov, znear)")
+        yfov, znear, zfar = per.get("yfov"), per.get("znear"), per.get("zfar")
+        for key, v in (("yfov", yfov), ("znear", znear)):
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
+                raise SceneError(f"{where}: perspective.{key} = {format_value(v)}: must be a number > 0")
+        fov = math.degrees(yfov)
+        if not MIN_FOV_DEG <= fov <= MAX_FOV_DEG:
+            raise SceneError(f"{where}: perspective.yfov = {yfov:g} rad ({fov:.3g} degrees): must be in "
+                             f"[{MIN_FOV_DEG:g}, {MAX_FOV_DEG:g}] degrees")
+        if zfar is not None and not (isinstance(zfar, (int, float)) and not isinstance(zfar, bool)
+                                     and math.isfinite(zfar) and zfar > znear):
+            raise SceneError(f"{where}: perspective.zfar = {format_value(zfar)}: must be a number > znear ({znear:g})")
+        m = worlds[node]
+        # the rotation part only: a scaled camera node looks the same way
+        fwd, up = -m[:3, 2], m[:3, 1]
+        if not (np.linalg.norm(fwd) > 0 and np.linalg.norm(up) > 0):
+            raise SceneError(f"{where}: its node's transform has a zero scale: the view direction is undefined")
+        pos = m[:3, 3]
+        fwd = fwd / np.linalg.norm(fwd)
+        out[name] = dataclasses.replace(template, position=pos.copy(), target=pos + fwd,
+                                        up=up / np.linalg.norm(up), fov_y_deg=fov, near=float(znear),
+                                        far=float(zfar) if zfar is not None else max(template.far, 2 * float(znear)))
+    return out
+
+
+def turned_camera(cam: Camera, R: np.ndarray) -> Camera:
+    """`cam` rotated with the geometry by the proper rotation R (harness.scene.up_axis)."""
+    return dataclasses.replace(cam, position=R @ cam.position, target=R @ cam.target, up=R @ cam.up)

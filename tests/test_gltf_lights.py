@@ -56,9 +56,10 @@ def test_point_lights_load_with_their_transforms(tmp_path):
     assert len(li) == 2
     assert np.allclose(li.position[0], [1.0, 0.5, -2.0]) and np.allclose(li.position[1], [2.0, 1.0, 0.0])
     assert np.allclose(li.color[0], [1.0, 0.5, 0.25]) and np.allclose(li.color[1], [1.0, 1.0, 1.0])
-    # the range is the cut-off radius: r = sqrt(I / tau)
-    assert np.isclose(li.radius(PAPER_TAU)[0], 2.0, rtol=1e-6)
-    assert np.isclose(li.intensity[1], 0.2)
+    # the file's intensity is kept (candela); the range is the light's own cut-off radius
+    assert np.isclose(li.intensity[0], 3.0) and np.isclose(li.radius(PAPER_TAU)[0], 2.0, rtol=1e-6)
+    # without a range: the suite's radius sqrt(I / tau)
+    assert np.isclose(li.intensity[1], 0.2) and np.isclose(li.radius(PAPER_TAU)[1], (0.2 / PAPER_TAU) ** 0.5, rtol=1e-6)
 
 
 def test_authored_lights_are_kept_unless_lights_are_asked_for(ctx, tmp_path):

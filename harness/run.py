@@ -231,9 +231,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         from harness.scene.cache import Framing
         framing = Framing(spec.scene, scene, up=spec.up, mode=mode, camera=spec.camera)
         if not scene.camera_authored:
-            if framing.cached and "camera" in framing.cached:
-                cam = framing.camera(scene.camera)
-            else:
+            cam = framing.camera(scene.camera)
+            if cam is None:
                 cam, _ = choose_viewpoint(ctx, scene)
             framing.computed["camera"] = cam
             scene = dataclasses.replace(scene, camera=cam, camera_authored=True,
@@ -245,9 +244,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         sampler = view.pixel_sampler(scene.camera) if mode == "pixels" else None
         if scene.scale is None:
             from harness.placement import calibrated_scale
-            if framing.cached and "scale" in framing.cached:
-                scale = float(framing.cached["scale"])
-            else:
+            scale = framing.scale()
+            if scale is None:
                 scale = calibrated_scale(ctx, scene, visible, scene_scale(scene, visible), mode)
             framing.computed["scale"] = scale
         framing.store(scene)

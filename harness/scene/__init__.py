@@ -17,6 +17,9 @@ Modules
 * ``up_axis``: a loaded mesh's up axis (glTF's, chosen, or detected for OBJ) and its turn to +y.
 * ``gltf_lights``, ``gltf_authored``: a glTF's own point lights (KHR_lights_punctual) and its
   decals and lights authored as named nodes (DECAL..., POINT_LIGHT...).
+* ``gltf_cameras``: a glTF's perspective cameras, the scene's named viewpoints.
+* ``catalog``: scenes by name (built-in, and found beside the repository) for `decalbench scenes`.
+* ``cache``: the on-disk cache of a level's automatic viewpoint and measured scale.
 * ``toml_scene``: TOML scene files (format in its docstring).
 * ``loader``: load_scene, the entry point for all of the above.
 

@@ -65,7 +65,8 @@ def _entry(key: str) -> Path:
 def read(key: str) -> dict | None:
     """The stored entry, or None (missing, or unreadable: recomputed and written again)."""
     try:
-        return json.loads(_entry(key).read_text())
+        entry = json.loads(_entry(key).read_text())
+        return entry if isinstance(entry, dict) else None
     except (OSError, ValueError):
         return None
 
@@ -118,8 +119,23 @@ class Framing:
         self.computed: dict = {}
         self.note = None
 
-    def camera(self, template: Camera) -> Camera:
-        return camera_from(self.cached["camera"], template)
+    def camera(self, template: Camera) -> Camera | None:
+        """The cached camera, or None where there is none or it is malformed (a hand-edited or
+        truncated entry is a miss, computed again)."""
+        if not self.cached or "camera" not in self.cached:
+            return None
+        try:
+            cam = camera_from(self.cached["camera"], template)
+            cam.validate()
+        except Exception:
+            self.cached = None
+            return None
+        return cam
+
+    def scale(self) -> float | None:
+        v = (self.cached or {}).get("scale")
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+        return float(v) if ok else None
 
     def store(self, scene) -> None:
         if self.key is None or not self.computed:

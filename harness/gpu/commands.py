@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import vulkan as vk
 
-from .binding import call, lib
+import numpy as np
+
+from .binding import call, ffi, lib
 from .resources import Buffer, Image, Resource
 
 _ALL = lib.VK_PIPELINE_STAGE_ALL_COMMANDS_BIT
@@ -95,6 +97,14 @@ class Commands(Resource):
         sets = [g.handle for g in groups]
         if sets:
             vk.vkCmdBindDescriptorSets(self.handle, pipeline.bind_point, pipeline.layout, 0, len(sets), sets, 0, None)
+
+    def push(self, pipeline, data: np.ndarray):
+        """Push constants for the bound `pipeline` (its layout's one range, every stage): the bytes
+        are copied into the command buffer now, so one recording can push different values
+        between dispatches."""
+        arr = np.ascontiguousarray(data)
+        vk.vkCmdPushConstants(self.handle, pipeline.layout, lib.VK_SHADER_STAGE_ALL, 0, arr.nbytes,
+                              ffi.from_buffer(arr))
 
     def dispatch(self, x: int, y: int = 1, z: int = 1):
         if x and y and z:

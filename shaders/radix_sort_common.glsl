@@ -1,0 +1,29 @@
+// LSD radix sort of uint32 keys with a uint32 payload (the permutation), 4 bits a pass, as in
+// Satish, Harris and Garland 2009 ("Designing efficient sorting algorithms for manycore GPUs"):
+//   radix_histogram.comp  per tile (one workgroup, SORT_WG keys): how many keys have each digit
+//   radix_scan.comp       one workgroup: exclusive scan of the histograms in (digit, tile) order,
+//                         so hist[d * tiles + t] becomes where tile t's digit-d keys start
+//   radix_scatter.comp    per tile: a stable local sort by the digit (four 1-bit splits in shared
+//                         memory), then each key goes to its digit's start + its rank in the tile
+// Every step keeps index order among equal digits, so the sort is stable: equal keys keep the
+// order of their indices. The host (techniques/gpu_sort.py) records the passes once and
+// ping-pongs between two key/value buffer pairs.
+#define RADIX_BITS 4
+#define RADIX 16
+#define SORT_WG 256
+layout(local_size_x = SORT_WG) in;
+
+// Host side: techniques.layout.SORT_PARAMS.
+layout(push_constant) uniform SortParams {
+    uvec4 params;  // x: shift of this pass's digit, y: number of keys, z: tiles (workgroups of
+                   // the histogram and scatter passes), w: 1 = the values in are the indices
+                   // (the first pass: the permutation starts as the identity, never uploaded)
+} pc;
+
+layout(std430, set = 0, binding = 0) readonly buffer KeysIn { uint keys_in[]; };
+layout(std430, set = 0, binding = 1) readonly buffer ValuesIn { uint values_in[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer KeysOut { uint keys_out[]; };
+layout(std430, set = 0, binding = 3) writeonly buffer ValuesOut { uint values_out[]; };
+layout(std430, set = 0, binding = 4) buffer Histograms { uint hist[]; };
+
+uint digit_of(uint key) { return (key >> pc.params.x) & uint(RADIX - 1); }

@@ -11,7 +11,7 @@ import pytest
 from harness import gpu
 from harness.gpu.reflect import Member, reflect
 from harness.gpu.shaders import SHADER_DIR
-from techniques import layout
+from techniques import gpu_sort, layout
 from techniques.frame import shading_source
 
 BASE = {"BLEND_MODE": 0, "FALLOFF": 1, "COUNTERS": 1, "DECAL_LAYERS": 4}
@@ -40,6 +40,8 @@ def modules() -> dict:
         for kind in (0, 1):
             defs = {**BASE, "ITEM_KIND": kind, "STAGE": 2, "ITEM_MAPPED": 1}
             out[f"{build} kind {kind}"] = reflect(gpu.compile_file(build, defs))
+    for name in gpu_sort.SHADERS:
+        out[name] = reflect(gpu.compile_file(name))
     return out
 
 
@@ -83,6 +85,8 @@ def test_a_changed_field_is_caught(modules):
 def test_frame_bindings_match_glsl(modules):
     seen = {}
     for where, m in modules.items():
+        if where in gpu_sort.SHADERS:  # a frame-free utility: its set 0 is its own five buffers
+            continue
         for (s, b), (kind, name) in m.bindings.items():
             if s == 0:
                 seen.setdefault(b, set()).add((kind, name, where))

@@ -19,11 +19,11 @@ import numpy as np
 
 from harness import gpu
 
-from .layout import SORT_PARAMS
+from .layout import GATHER_PARAMS, SORT_PARAMS
 
 RADIX_BITS = 4
 TILE = 256  # SORT_WG of the shaders: keys per workgroup
-SHADERS = ("radix_histogram.comp", "radix_scan.comp", "radix_scatter.comp")
+SHADERS = ("radix_histogram.comp", "radix_scan.comp", "radix_scatter.comp", "gather_records.comp")
 
 
 class GpuRadixSort:
@@ -53,7 +53,7 @@ class GpuRadixSort:
         self._groups = [own(gpu.BindGroup(self._layout, {0: src[0], 1: src[1], 2: dst[0], 3: dst[1], 4: self._hist}))
                         for src, dst in ((a, b), (b, a))]
         self._pipelines = [own(gpu.ComputePipeline(ctx, gpu.compile_file(name), [self._layout],
-                                                   push_bytes=SORT_PARAMS.itemsize)) for name in SHADERS]
+                                                   push_bytes=SORT_PARAMS.itemsize)) for name in SHADERS[:3]]
         self._push = []
         for p in range(self.passes):
             params = np.zeros(1, SORT_PARAMS)
@@ -102,3 +102,27 @@ class GpuRadixSort:
         for res in reversed(self._owned):
             res.release()
         self._owned = []
+
+
+class GpuGather:
+    """dst[k] = src[perm[k]] for `count` records of `words` uint32s (shaders/gather_records.comp):
+    reorders records by a permutation the sort left on the device."""
+
+    def __init__(self, ctx, perm, src, dst, count: int, words: int):
+        self.count = int(count)
+        self._layout = gpu.SetLayout(ctx, [(0, "storage_buffer"), (1, "storage_buffer"), (2, "storage_buffer")])
+        self._group = gpu.BindGroup(self._layout, {0: perm, 1: src, 2: dst})
+        self._pipeline = gpu.ComputePipeline(ctx, gpu.compile_file("gather_records.comp"), [self._layout],
+                                             push_bytes=GATHER_PARAMS.itemsize)
+        self._params = np.zeros(1, GATHER_PARAMS)
+        self._params["params"] = (self.count, words, 0, 0)
+
+    def record(self, cmd):
+        if self.count:
+            cmd.bind(self._pipeline, [self._group])
+            cmd.push(self._pipeline, self._params)
+            cmd.dispatch((self.count + 63) // 64)
+
+    def release(self):
+        for res in (self._pipeline, self._group, self._layout):
+            res.release()

@@ -60,6 +60,7 @@ IG_DIMS = _struct(_vec4("dims", U4))  # shaders/implicit_grid_common.glsl
 ZB_DIMS = _struct(_vec4("grid", U4), _vec4("sizes", U4), _vec4("fwd_near"), _vec4("far_"))  # zbinning_common
 CLUSTER_GRID = _struct(_vec4("fwd_near"), _vec4("slicing"), _vec4("dims", U4), _vec4("cap", U4))  # clustered_common
 SORT_PARAMS = _struct(_vec4("params", U4))  # the radix sort's push constants: shaders/radix_sort_common.glsl
+GATHER_PARAMS = _struct(_vec4("params", U4))  # push constants of shaders/gather_records.comp
 
 # The uints before the per-row word ranges of a bitmask technique's state buffer. Field f sits
 # at the uint the shaders' #define <PREFIX>_<F> names, and the ranges start at <PREFIX>_RANGES =
@@ -70,7 +71,8 @@ ZB_STATE_HEADER = _struct(("keys", U4, 4), ("depth", F4, 4))
 # GLSL struct name -> its dtype: what tests/test_layout.py compares with the SPIR-V.
 GLSL_STRUCTS = {"FrameUniforms": FRAME_UNIFORMS, "Vertex": VERTEX, "Material": MATERIAL, "Decal": DECAL,
                 "DecalMaterial": DECAL_MATERIAL, "Light": LIGHT, "IgDims": IG_DIMS, "ZbDims": ZB_DIMS,
-                "ClusterGrid": CLUSTER_GRID, "SortParams": SORT_PARAMS}
+                "ClusterGrid": CLUSTER_GRID, "SortParams": SORT_PARAMS,
+                "GatherParams": GATHER_PARAMS}
 # #define prefix and GLSL file of each state header.
 STATE_HEADERS = {"IG": (IG_STATE_HEADER, "implicit_grid_common.glsl"),
                  "ZB": (ZB_STATE_HEADER, "zbinning_common.glsl")}

@@ -36,10 +36,11 @@ from __future__ import annotations
 import numpy as np
 
 from harness.gpu.accel import (IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instance_records, instance_tlas,
-                               morton_order)
+                               morton_codes, morton_order)
 
 from . import register
 from .base import Param, Technique, TechniqueError
+from .gpu_sort import GpuGather, GpuRadixSort
 from .layout import DECAL_AXES
 
 # Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
@@ -120,9 +121,14 @@ class _RayQueryBase(Technique):
         self.tlas.record_build(cmd)  # one instance: its bounds follow the refit BLAS
 
 
+def _centre_codes(aabbs: np.ndarray) -> np.ndarray:
+    """The 30-bit Morton codes of the boxes' centres (what lavapipe's builder needs sorted)."""
+    return morton_codes(0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64)))
+
+
 def _centre_order(aabbs: np.ndarray) -> np.ndarray:
-    """The Morton order of the boxes' centres (what lavapipe's builder needs to make a good tree)."""
-    return morton_order(0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64)))
+    """The Morton order of the boxes' centres (stable: the GPU sort of _centre_codes gives the same)."""
+    return np.argsort(_centre_codes(aabbs), kind="stable")
 
 
 class _NullBlas:
@@ -143,12 +149,20 @@ class RayQueryDecals(_RayQueryBase):
                          low=1, high=64),
               "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight; never "
                                        "below 1, so boxes stay conservative), for what-if checks", low=1, high=1e3),
+              "sort": Param("host", "layout aabb, update rebuild: where a moving frame's boxes are put in Morton "
+                                    "order: host (numpy argsort, sorted boxes uploaded) or gpu (codes and boxes "
+                                    "uploaded as they are; a radix sort and a gather on the GPU, pass 'sort')",
+                            choices=("host", "gpu")),
               **UPDATE_PARAMS}
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
         ctx = self.ctx
         d = frame.packed_decals
+        self.gpu_sort = self.p["sort"] == "gpu"
+        if self.gpu_sort and (self.p["layout"] != "aabb" or self.refits):
+            raise TechniqueError("decals/ray-query sort 'gpu' sorts the boxes of full builds: it needs layout 'aabb' "
+                                 "and update 'rebuild'")
         n = len(d)
         self.n = n
         self.stats_buf = self._own(ctx.buffer(16))
@@ -158,8 +172,11 @@ class RayQueryDecals(_RayQueryBase):
             self.map = self._own(ctx.buffer(16))
             return
         if self.p["layout"] == "aabb":
-            self.blas, self.tlas, prim_map = self._aabb_structures(self._aabbs(frame.scene))
+            aabbs = self._aabbs(frame.scene)
+            self.blas, self.tlas, prim_map = self._aabb_structures(aabbs)
             self.map = self._own(ctx.array_buffer(prim_map))
+            if self.gpu_sort:
+                self._gpu_sort_setup(aabbs)
         else:
             limit = min(MAX_CUSTOM_INDEX + 1, int(ctx.info.limits.get("max_instance_count") or MAX_CUSTOM_INDEX + 1))
             if n > limit:
@@ -174,6 +191,24 @@ class RayQueryDecals(_RayQueryBase):
             if self.refits:
                 self.tlas.build_now()
             self.map = self._own(ctx.buffer(16))
+
+    def _gpu_sort_setup(self, aabbs: np.ndarray):
+        """Sort 'gpu': the frame's boxes in packed order and their codes live on the device; every
+        frame the "sort" pass orders the codes (the permutation is the primitive -> decal map) and
+        gathers the boxes into the BLAS input in that order. Filled from the set-up frame, so a
+        static scene's frames sort (the same result) as well."""
+        n = self.n
+        self.sorter = self._own(GpuRadixSort(self.ctx, n, key_bits=30))
+        self.unsorted = self._own(self.ctx.buffer(aabbs.nbytes, host_visible=False))
+        self.gather = self._own(GpuGather(self.ctx, self.sorter.values, self.unsorted, self.blas.input, n,
+                                          aabbs.shape[1]))
+        self.unsorted.write(aabbs)
+        self.sorter.keys.write(_centre_codes(aabbs).astype(np.uint32))
+
+    def _record_gpu_sort(self, cmd):
+        self.sorter.record(cmd)  # ends with a barrier
+        self.gather.record(cmd)
+        cmd.copy_buffer(self.sorter.values, self.map, self.n * 4)  # barriers around it
 
     def _aabbs(self, scene) -> np.ndarray:
         """Layout aabb: the padded, camera-relative AABBs in packed (blend) order."""
@@ -199,6 +234,9 @@ class RayQueryDecals(_RayQueryBase):
         if self.n == 0:
             return []
         rebuilds = self.frame_variant(frame) == VARIANT_BUILD
+        if self.gpu_sort:
+            aabbs = self._aabbs(scene)
+            return [(self.unsorted, aabbs), (self.sorter.keys, _centre_codes(aabbs).astype(np.uint32))]
         if self.p["layout"] == "aabb":
             aabbs = self._aabbs(scene)
             if rebuilds:
@@ -226,6 +264,8 @@ class RayQueryDecals(_RayQueryBase):
     def passes_before_shading(self):
         if self.n == 0:
             return []
+        if self.gpu_sort:
+            return [("sort", self._record_gpu_sort), ("build", self._record_build_both)]
         if self.p["layout"] == "aabb":
             return self._update_pass(self._record_build_both, self._record_refit_both)
         return self._update_pass(self._record_build_tlas, self._record_refit_tlas)

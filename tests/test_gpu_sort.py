@@ -118,3 +118,47 @@ def test_releases_what_it_made(ctx):
     before = ctx.live_resources
     GpuRadixSort(ctx, 300).release()
     assert ctx.live_resources == before
+
+
+@pytest.fixture(scope="module")
+def moving(ctx):
+    from harness.run import SceneSpec, build_scene
+    return build_scene(SceneSpec(decals=400, lights=50, width=96, height=64, moving=0.5, spawn_per_frame=4,
+                                 travel=2.0), ctx)
+
+
+def test_ray_query_rebuild_sorted_on_the_gpu_equals_the_host_sort(ctx, moving):
+    """ray-query decals (aabb, rebuild) with the boxes put in Morton order by the GPU sort (pass
+    frame/decals/sort) against the host's argsort: the same primitive map, counters and image on
+    frames 1, 9 and 119 of a moving scene."""
+    import techniques
+    from techniques.frame import FrameConfig, Renderer
+    assert not techniques.get("decals", "ray-query").why_not(ctx.info), "lavapipe has ray queries"
+    out = {}
+    for sort in ("host", "gpu"):
+        cfg = FrameConfig(decals="ray-query", lights="brute-force", blend="layered-wboit", falloff="windowed",
+                          decal_params={"sort": sort})
+        with Renderer(ctx, moving, cfg) as r:
+            for f in (1, 9, 119):
+                r.seek(f)
+                times = r.render(1)[0]
+                assert ("frame/decals/sort" in times) == (sort == "gpu")
+                t = r.techniques["decals"]
+                out[(sort, f)] = (r.image(), r.counter_totals(), t.map.read(np.uint32, t.n))
+    for f in (1, 9, 119):
+        (hi, hc, hm), (gi, gc, gm) = out[("host", f)], out[("gpu", f)]
+        np.testing.assert_array_equal(gm, hm)
+        for k in ("decal_candidates", "decal_overlaps", "light_candidates", "light_overlaps"):
+            assert gc[k] == hc[k], (f, k)
+        assert hc["decal_overlaps"] > 0
+        assert np.abs(gi - hi).max() < 1e-5
+    # the frames differ (the check compares moving frames, not one frame three times)
+    assert not np.array_equal(out[("host", 1)][2], out[("host", 119)][2])
+
+
+def test_gpu_sort_wants_full_aabb_builds(ctx, moving):
+    from techniques.base import TechniqueError
+    from techniques.frame import FrameConfig, Renderer
+    for params in ({"sort": "gpu", "update": "refit"}, {"sort": "gpu", "layout": "instances"}):
+        with pytest.raises(TechniqueError, match="sort 'gpu'"):
+            Renderer(ctx, moving, FrameConfig(decals="ray-query", lights="brute-force", decal_params=params))

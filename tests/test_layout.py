@@ -85,7 +85,7 @@ def test_a_changed_field_is_caught(modules):
 def test_frame_bindings_match_glsl(modules):
     seen = {}
     for where, m in modules.items():
-        if where in gpu_sort.SHADERS:  # a frame-free utility: its set 0 is its own five buffers
+        if where in gpu_sort.SHADERS:  # frame-free utilities: their set 0 is their own buffers
             continue
         for (s, b), (kind, name) in m.bindings.items():
             if s == 0:

@@ -26,6 +26,9 @@ boxes by Morton code again (and uploads the new primitive -> decal map): lavapip
 keeps input order, so a tree built in an old frame's order degrades as items move (measured with
 2000 decals, 20 re-placed a frame, 160x90: the shading pass went from 9.0 to 69.7 ms over 200
 frames, x7.7). A refit keeps the order of the last build, as it must (same primitives, same tree).
+Decal param `sort = gpu` (layout aabb, update rebuild) does a moving frame's Morton sort on the
+GPU instead (pass "sort": techniques/gpu_sort.py's radix sort of the host's codes, a gather of
+the boxes into the BLAS input, the permutation copied into the map); same order, same results.
 
 `ordered` blending is supported through a per-pixel k-buffer (param `k`) of the k topmost true
 hits, sorted by packed index (= (layer, weight, index) order); pixels with more hits drop the

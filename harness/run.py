@@ -237,12 +237,28 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     if spec.decals:
         check_decal_size(spec.decal_size, scale, label)
 
+    recipe = scene.placement  # the scene's own placement (harness.raycast), for the counts asked for
+    if spec.decals and "decals" in recipe and ctx is None:
+        raise SceneError(f"{scene.name}: its decals are placed by casting rays from the camera: that needs a device")
+    rays = []  # one ray-cast view for every scatter of this scene
+
     def decals(seed, n=spec.decals):
+        if "decals" in recipe:
+            from harness.raycast import RaycastSampler, raycast_decals
+            rays.append(rays[0] if rays else RaycastSampler(ctx, scene))
+            r = recipe["decals"]
+            return raycast_decals(ctx, scene, n, r["extents"], seed=seed if r.get("seed") is None else r["seed"],
+                                  sampler=rays[0])
         return scatter_decals(scene, n, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
                               layers=spec.layers, seed=seed, visible=visible, sampler=sampler)
     if spec.decals:
         scene = with_decals(scene, decals(spec.seed))
-    if spec.lights:
+    if spec.lights and "lights" in recipe:
+        from harness.scene.scatter import box_lights
+        r = recipe["lights"]
+        scene = with_lights(scene, box_lights(spec.lights, *r["box"], intensity=r["intensity"],
+                                              seed=spec.seed if r.get("seed") is None else r["seed"]))
+    elif spec.lights:
         scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height * scale,
                                                   intensity=spec.light_intensity * scale * scale, seed=spec.seed,
                                                   visible=visible, sampler=sampler))

@@ -42,6 +42,10 @@ class Scene:
     cameras: dict = dataclasses.field(default_factory=dict)
     # What loading decided for the user to know, one line each (e.g. a mesh's up axis and why).
     notes: tuple[str, ...] = ()
+    # How generated decals and lights are placed when a count is asked for (--decals N): a
+    # scene's own recipe (TOML [decals] placement / [lights] box; harness.raycast), e.g.
+    # {"decals": {"placement": "raycast", "extents": [..]}, "lights": {"box": [lo, hi], ...}}.
+    placement: dict = dataclasses.field(default_factory=dict)
     # How the decals and lights move from frame to frame (harness.scene.motion); None: static.
     # Set last (with_motion), after the decals and lights: it keeps frame 0's arrays.
     motion: object | None = None

@@ -191,3 +191,22 @@ def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float =
     inten = intensity * (1.0 + intensity_jitter * rng.uniform(-1.0, 1.0, n))
     return Lights(position=p + height * nr, color=col.astype(np.float32),
                   intensity=inten.astype(np.float32))
+
+
+def box_lights(n: int, low, high, intensity: float = 0.05, seed: int = 0) -> Lights:
+    """n point lights uniformly at random in the axis-aligned box [low, high] (world units),
+    saturated random hues, all of one intensity. Seeded like scatter_lights (default_rng([seed,
+    1])): the same seed, box and count give the same lights; positions are drawn first, so the n
+    positions of a smaller count are the first n of a larger one."""
+    lo, hi = np.asarray(low, np.float64).reshape(3), np.asarray(high, np.float64).reshape(3)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        raise SceneError(f"lights.box = {format_value([lo, hi])}: needs [low, high] with high > low on every axis")
+    if not (intensity >= 0 and math.isfinite(intensity)):
+        raise SceneError(f"lights.intensity = {format_value(intensity)}: must be >= 0")
+    n = int(n)
+    if n < 0:
+        raise SceneError(f"count = {n}: must be >= 0")
+    rng = np.random.default_rng([int(seed), 1])
+    p = lo + rng.random((n, 3)) * (hi - lo)
+    col = _hsv_to_rgb(rng.random(n), rng.uniform(0.6, 1.0, n), np.ones(n))
+    return Lights(position=p, color=col.astype(np.float32), intensity=np.full(n, intensity, np.float32))

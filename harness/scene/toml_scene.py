@@ -23,6 +23,14 @@ or ``normal``, ``spin_deg`` and ``rotation_deg``.
 ``[lights]`` likewise: generated, ``count`` with ``height``, ``intensity``, ``intensity_jitter``,
 ``seed``, ``visible_only``; or explicit, ``position`` (N x 3) with ``color`` and ``intensity``.
 
+Placement recipes (harness.raycast), used for the counts a run asks for (``--decals N``,
+``--lights N``, a sweep's count axis) instead of the default surface scatter:
+``[decals] placement = "raycast"`` with ``extents`` (3 numbers, the box's full size in world
+units; local z is the projection depth): decals on the hits of camera rays, oriented to the hit
+triangle; it needs a device, so such a table has no ``count``. ``[lights] box = [[x0, y0, z0],
+[x1, y1, z1]]`` with ``intensity`` and ``seed``: lights uniformly in the box (with a ``count``,
+the file's own lights too).
+
 Unknown keys and values of the wrong type or shape raise SceneError naming the file, the key and
 the value; the finished scene is validated before it is returned.
 """
@@ -52,6 +60,8 @@ _TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "cameras", "decals", "lig
 _CAMERA_KEYS = {"position", "target", "up", "fov_y_deg", "near", "far"}
 _DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", "layers", "seed",
                    "visible_only"}
+_DECAL_RAYCAST_KEYS = {"placement", "extents", "seed"}
+_LIGHT_BOX_KEYS = {"box", "count", "intensity", "seed"}
 _DECAL_EXPLICIT_KEYS = {"center", "half_extents", "normal", "spin_deg", "rotation_deg", "rotation",
                         "layer", "weight", "material", "opacity"}
 _LIGHT_GEN_KEYS = {"count", "height", "intensity", "intensity_jitter", "seed", "visible_only"}
@@ -258,8 +268,19 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
 
     # decals
     dt = t.table(doc, "decals")
+    recipe: dict[str, Any] = {}
     if dt:
-        if "center" in dt:
+        if "placement" in dt:
+            t.check_keys(dt, _DECAL_RAYCAST_KEYS, "decals")
+            from harness.raycast import PLACEMENTS
+            if dt["placement"] not in PLACEMENTS:
+                raise t.err("decals.placement", dt["placement"], f"must be one of {', '.join(PLACEMENTS)}")
+            ext = t.array(dt, "extents", "decals", [(3,)])
+            if ext is None or not np.all(ext > 0):
+                raise t.err("decals.extents", dt.get("extents"), "needs 3 positive numbers (the box's full size)")
+            recipe["decals"] = {"placement": dt["placement"], "extents": ext.tolist(),
+                                "seed": t.num(dt, "seed", "decals", None, integer=True)}
+        elif "center" in dt:
             t.check_keys(dt, _DECAL_EXPLICIT_KEYS, "decals")
             scene = with_decals(scene, _explicit_decals(t, dt))
         else:
@@ -288,7 +309,23 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     # lights
     lt = t.table(doc, "lights")
     if lt:
-        if "position" in lt:
+        if "box" in lt:
+            from .scatter import box_lights
+            t.check_keys(lt, _LIGHT_BOX_KEYS, "lights")
+            box = t.array(lt, "box", "lights", [(2, 3)])
+            if not np.all(box[1] > box[0]):
+                raise t.err("lights.box", lt["box"], "needs [low, high] with high > low on every axis")
+            rec = {"box": box.tolist(), "intensity": float(t.num(lt, "intensity", "lights", 0.05)),
+                   "seed": t.num(lt, "seed", "lights", None, integer=True)}
+            recipe["lights"] = rec
+            count = t.num(lt, "count", "lights", 0, integer=True)
+            if count < 0:
+                raise t.err("lights.count", count, "must be >= 0")
+            if count:
+                check_scatter_memory(f"{path}: lights.count = {count}", lights=count)
+                scene = with_lights(scene, box_lights(count, box[0], box[1], rec["intensity"],
+                                                      seed if rec["seed"] is None else rec["seed"]))
+        elif "position" in lt:
             t.check_keys(lt, _LIGHT_EXPLICIT_KEYS, "lights")
             pos = t.array(lt, "position", "lights", [(None, 3)])
             n = len(pos)
@@ -317,6 +354,8 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             except SceneError as e:
                 raise _in_file(path, e) from None
             scene = with_lights(scene, lights)
+    if recipe:
+        scene = dataclasses.replace(scene, placement=recipe)
     try:
         scene.validate()
     except SceneError as e:

@@ -256,7 +256,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     if spec.lights and "lights" in recipe:
         from harness.scene.scatter import box_lights
         r = recipe["lights"]
-        scene = with_lights(scene, box_lights(spec.lights, *r["box"], intensity=r["intensity"],
+        # the run's intensity (its knob, as in every row's light_radius), not the file's own
+        scene = with_lights(scene, box_lights(spec.lights, *r["box"], intensity=spec.light_intensity * scale * scale,
                                               seed=spec.seed if r.get("seed") is None else r["seed"]))
     elif spec.lights:
         scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height * scale,

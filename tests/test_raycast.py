@@ -83,7 +83,7 @@ def test_raycast_decals_on_sponza(ctx):
 def test_box_lights_in_the_box_and_deterministic(tmp_path):
     sc = load_scene(str(_arena_toml(tmp_path)))
     rec = sc.placement["lights"]
-    assert rec["box"] == BOX and rec["intensity"] == 0.01
+    assert rec["box"] == BOX
     a = box_lights(5000, *BOX, intensity=0.01, seed=0)
     lo, hi = np.array(BOX)
     assert np.all((a.position >= lo) & (a.position <= hi))
@@ -96,7 +96,8 @@ def test_box_lights_in_the_box_and_deterministic(tmp_path):
 
 
 def test_box_lights_through_build_scene(tmp_path):
-    sc = build_scene(SceneSpec(scene=str(_arena_toml(tmp_path)), lights=1000, width=W, height=H))
+    sc = build_scene(SceneSpec(scene=str(_arena_toml(tmp_path)), lights=1000, light_intensity=0.01, width=W,
+                               height=H))
     assert np.all((sc.lights.position >= BOX[0]) & (sc.lights.position <= BOX[1]))
     assert np.allclose(sc.lights.intensity, 0.01)
 

@@ -28,8 +28,8 @@ Placement recipes (harness.raycast), used for the counts a run asks for (``--dec
 ``[decals] placement = "raycast"`` with ``extents`` (3 numbers, the box's full size in world
 units; local z is the projection depth): decals on the hits of camera rays, oriented to the hit
 triangle; it needs a device, so such a table has no ``count``. ``[lights] box = [[x0, y0, z0],
-[x1, y1, z1]]`` with ``intensity`` and ``seed``: lights uniformly in the box (with a ``count``,
-the file's own lights too).
+[x1, y1, z1]]`` with ``seed``: lights uniformly in the box, of the run's intensity (with a
+``count``, the file's own lights too, of the file's ``intensity``).
 
 Unknown keys and values of the wrong type or shape raise SceneError naming the file, the key and
 the value; the finished scene is validated before it is returned.

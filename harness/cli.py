@@ -315,13 +315,14 @@ def main(argv=None) -> int:
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     p.set_defaults(fn=cmd_compare)
-    from harness import dynamic_report, paper, plots, refit_decay, regress, slurm, sweep
+    from harness import dynamic_report, ikkala, paper, plots, refit_decay, regress, slurm, sweep
     from harness.sweep import merge
     sweep.add_cli(sub)
     merge.add_cli(sub)
     slurm.add_cli(sub)
     plots.add_cli(sub)
     paper.add_cli(sub)
+    ikkala.add_cli(sub)
     regress.add_cli(sub)
     refit_decay.add_cli(sub)
     dynamic_report.add_cli(sub)

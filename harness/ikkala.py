@@ -104,6 +104,8 @@ def comparison(df, kind: str, device: str) -> str:
          f"| TLAS build / grid build | ~{p['tlas_over_grid_build']} (decal TLAS, tens of thousands) | "
          f"{_ratio(tlas, s_b)} (sorted grid), {_ratio(tlas, u_b)} (unsorted) |",
          "",
+         *([f"On {device} (a CPU driver) the ratios say nothing about a GPU: here the TLAS build pass takes "
+            f"{_ms(tlas)} ms against the grid's {_ms(s_b)} ms.", ""] if "llvmpipe" in device else []),
          f"Render = our `{shade}` pass (the per-pixel lookup and shading; the G-buffer pass is apart), build = "
          f"`{b}`, total = `{TOTAL}` (every pass of the frame, G-buffer included), medians."]
     return "\n".join(L)
@@ -119,7 +121,9 @@ def write_report(out: Path, quick: bool) -> Path:
              "Converted to geometry-only glTF (scaled to metres, normals recomputed, UVs and materials removed) by "
              "the decalbench project. The plots here show timings, not images of the scene.", "",
              "The implicit grid has no switch for its coarse level (always on): the paper's \"without hierarchy\" "
-             "rows have no counterpart here.", ""]
+             "rows have no counterpart here.", "",
+             "Decals take the scene's extents (0.45 x 0.3 x 0.06 m, scenes/sponza.toml), not the rows' `decal_size` "
+             "column (the knob's default, unused by a ray-cast recipe); lights take the rows' `light_intensity`.", ""]
     for kind in KINDS:
         f = out / kind / "results.csv"
         if not f.exists():

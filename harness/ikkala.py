@@ -86,9 +86,9 @@ def comparison(df, kind: str, device: str) -> str:
     tlas = _pass(df, kind, "ray-query", n, b)
     p = PAPER
     L = [f"| row | device | {kind} | build (ms) | render (ms) | total (ms) |", "|---|---|---|---|---|---|",
-         f"| paper: sorted, with hierarchy | {p['device']} | {p['items']} | {p['sorted_hier']['build']:.3g} "
+         f"| paper: sorted, with hierarchy | {p['device']} | {p['items']} lights | {p['sorted_hier']['build']:.3g} "
          f"| {p['sorted_hier']['render']} | {p['sorted_hier']['total']} |",
-         f"| paper: unsorted, without hierarchy | {p['device']} | {p['items']} | — | {p['unsorted_flat']['render']} "
+         f"| paper: unsorted, without hierarchy | {p['device']} | {p['items']} lights | — | {p['unsorted_flat']['render']} "
          f"| {p['unsorted_flat']['total']} |",
          f"| ours: Morton-sorted, with coarse level | {device} | {n} | {_ms(s_b)} | {_ms(s_sh)} | {_ms(s_tot)} |",
          f"| ours: unsorted, with coarse level | {device} | {n} | {_ms(u_b)} | {_ms(u_sh)} | {_ms(u_tot)} |",

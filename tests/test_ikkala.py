@@ -23,7 +23,7 @@ def _rows():
 
 def test_comparison_ratios_and_devices():
     text = comparison(_rows(), "lights", "Some GPU")
-    assert PAPER["device"] in text and "| Some GPU | 65536 |" in text
+    assert PAPER["device"] + " | 65536 lights |" in text and "| Some GPU | 65536 |" in text
     assert "| sorted / unsorted, render | 0.353" in text and "| 0.25 (both" in text      # 20 / 80
     assert "| sorted / unsorted, total | 0.36 | 0.4 |" in text                              # 48 / 120
     assert "~2.9 (decal TLAS, tens of thousands) | 3 (sorted grid), 1.5 (unsorted)" in text  # 12/4, 12/8

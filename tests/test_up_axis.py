@@ -86,10 +86,11 @@ def test_a_gltf_stays_y_up_and_turns_with_its_lights_when_asked(tmp_path):
     # A floor quad at y = 0 (flat, so detection would have no say) and a light at (1, 0.5, -2).
     path = _gltf(tmp_path / "lit.gltf", [{"type": "point", "intensity": 1.0}], [_light_node(0, [1.0, 0.5, -2.0])])
     sc = load_scene(str(path))
-    assert sc.notes == ("up: +y (glTF's convention)",)
+    assert sc.notes[0] == "up: +y (glTF's convention)"
+    assert [n for n in sc.notes[1:] if not n.startswith("lights: 1 from lit.gltf")] == []
     np.testing.assert_allclose(sc.lights.position[0], [1.0, 0.5, -2.0])
     turned = load_scene(str(path), up="z")
-    assert turned.notes == ("up: +z, turned to +y (as asked)",)
+    assert turned.notes[0] == "up: +z, turned to +y (as asked)"
     np.testing.assert_allclose(turned.lights.position[0], [1.0, -2.0, -0.5])  # (x, y, z) -> (x, z, -y)
     np.testing.assert_allclose(turned.geometry.face_normals()[:, 2], -1.0)  # the floor (+y) is a wall now
 

@@ -31,7 +31,7 @@ for part in "$@"; do
     tests) within bash "$root/scripts/run_offline.sh" pytest -q -rfEs --timeout 300 tests > "$res/tests.log" 2>&1
            tail -5 "$res/tests.log" ;;
     paper) within bash "$root/scripts/run_offline.sh" decalbench paper --out "$res/paper" \
-             --rounds "${PAPER_ROUNDS:-2}" --frames "${PAPER_FRAMES:-10}" \
+             --rounds "${PAPER_ROUNDS:-3}" --frames "${PAPER_FRAMES:-10}" --max-rounds "${PAPER_MAX_ROUNDS:-3}" \
              --no-progress 2>&1 | tee -a "$res/paper.log" | grep -v "^point " | tail -20 ;;
     layouts) within bash "$root/scripts/run_offline.sh" decalbench sweep gpu-layouts.toml --out "$res/layouts" \
                --rounds "${SWEEP_ROUNDS:-2}" \

@@ -49,24 +49,13 @@ def remove_temporaries(folder: Path) -> list[str]:
 
 def atomic_write(path: Path, data: str | bytes):
     """Replace `path` with `data` whole: written beside it, flushed to disk, renamed over it."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        _remove(tmp)
-        raise WriteError(path, exc) from None
-    except BaseException:
-        _remove(tmp)
-        raise
+    raw = data.encode() if isinstance(data, str) else data
+    atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(raw))
 
 
 def atomic_write_with(path: Path, write):
-    """Like atomic_write, for writers that take a path (pandas' to_csv, savefig)."""
+    """Replace `path` with what `write(tmp)` writes to a file beside it (pandas' to_csv, savefig):
+    flushed to disk, renamed over it; nothing left behind if it fails."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:

@@ -16,9 +16,9 @@ camera-relative position of the visible surface (occlusion included: it is the d
     items, some smaller than a pixel; the built-in scenes' default) or `pixels` (uniform over the
     covered pixels, i.e. by solid angle: every item lands on a surface point it covers; the
     default for loaded meshes).
-  - viewpoint: for a mesh with no authored camera, candidate positions inside its bounds (off
-    the plane of a flat mesh), eight directions and the centre each, are rendered small; the view seeing the most surface over
-    the widest range of depths (covered fraction x (p90 - p10 distance)) wins.
+  - viewpoint: for a mesh with no authored camera (harness.viewpoint), a level (open space
+    enclosed by surfaces facing it) is seen from inside its largest open space, an object (a
+    closed solid, a quad, an open shell) from outside, framed whole.
 """
 from __future__ import annotations
 
@@ -40,7 +40,6 @@ CALIBRATION_DECALS = 512
 # A point is behind the visible surface when it is farther than the farthest surface around its
 # pixel by more than this many pixel footprints.
 PIXEL_TOLERANCE = 2.0
-VIEWPOINT_RESOLUTION = (64, 36)
 
 
 @dataclass
@@ -165,33 +164,8 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
 
 
 def choose_viewpoint(ctx, scene):
-    """A camera for a mesh with none authored: among candidates inside the bounds, the one whose
-    low-resolution view covers the most with the widest range of depths (p10 to p90: a view down
-    the level rather than at a wall). Returns (camera, score)."""
-    cam0 = scene.camera
-    lo, hi = scene.geometry.positions.min(0), scene.geometry.positions.max(0)
-    ext = hi - lo
-    w, h = VIEWPOINT_RESOLUTION
-    candidates = [cam0]
-    diag = max(float(np.linalg.norm(ext)), 1e-6)
-    centre = (lo + hi) / 2
-    # eye height: a third of the level's height, but off the plane of a flat mesh
-    height = lo[1] + max(0.35 * ext[1], 0.15 * diag)
-    for fx in (0.25, 0.5, 0.75):
-        for fz in (0.25, 0.5, 0.75):
-            pos = np.array([lo[0] + ext[0] * fx, height, lo[2] + ext[2] * fz])
-            candidates.append(replace(cam0, position=pos, target=centre + np.array([0.0, -1e-3 * diag, 0.0])))
-            for k in range(8):
-                a = 2 * math.pi * k / 8
-                tgt = pos + np.array([math.cos(a), -0.15, math.sin(a)]) * diag * 0.1
-                candidates.append(replace(cam0, position=pos, target=tgt))
-    best, best_score = cam0, -1.0
-    for cam in candidates:
-        small = replace(scene, camera=cam.with_resolution(w, h))
-        v = View.render(ctx, small)
-        d = v.distances
-        depth_range = float(np.subtract(*np.percentile(d, [90, 10]))) if d.size else 0.0
-        score = v.covered_fraction * depth_range
-        if score > best_score:
-            best, best_score = cam, score
-    return best.with_resolution(cam0.width, cam0.height), best_score
+    """A camera for a mesh with none authored, and the line saying which kind of scene it took it
+    for (harness.viewpoint: a level from inside its largest open space, an object from outside).
+    Returns (camera, line)."""
+    from harness.viewpoint import choose_viewpoint as choose
+    return choose(ctx, scene)

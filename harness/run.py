@@ -231,12 +231,13 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         from harness.scene.cache import Framing
         framing = Framing(spec.scene, scene, up=spec.up, mode=mode, camera=spec.camera)
         if not scene.camera_authored:
-            cam = framing.camera(scene.camera)
-            if cam is None:
-                cam, _ = choose_viewpoint(ctx, scene)
+            cam, line = framing.camera(scene.camera), framing.viewpoint()
+            if cam is None or line is None:
+                cam, line = choose_viewpoint(ctx, scene)
             framing.computed["camera"] = cam
-            scene = dataclasses.replace(scene, camera=cam, camera_authored=True,
-                                        notes=_noted(scene.notes, "camera:", "camera: automatic viewpoint"))
+            framing.viewpoint_line = line
+            notes = _noted(scene.notes, "camera:", "camera: automatic viewpoint")
+            scene = dataclasses.replace(scene, camera=cam, camera_authored=True, notes=_noted(notes, "viewpoint:", line))
         view = View.render(ctx, scene)
         if not view.covered.any():
             raise SceneError(f"{scene.name}: the camera sees no surface (an empty view): give the scene a camera")

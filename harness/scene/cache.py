@@ -22,7 +22,7 @@ import numpy as np
 from .camera import Camera
 
 # The modules whose code decides the cached values: a change to any of them is a new key.
-_CODE = ("placement.py", "scene/mesh.py", "scene/up_axis.py", "scene/gltf_cameras.py", "scene/cache.py")
+_CODE = ("placement.py", "viewpoint.py", "scene/mesh.py", "scene/up_axis.py", "scene/gltf_cameras.py", "scene/cache.py")
 
 
 def cache_dir() -> Path:
@@ -117,6 +117,7 @@ class Framing:
         self.key = None if self.path is None else framing_key(self.path, up, mode, camera, scene.camera.aspect)
         self.cached = read(self.key) if self.key else None
         self.computed: dict = {}
+        self.viewpoint_line: str | None = None  # what `render` says about an automatic viewpoint
         self.note = None
 
     def camera(self, template: Camera) -> Camera | None:
@@ -131,6 +132,11 @@ class Framing:
             self.cached = None
             return None
         return cam
+
+    def viewpoint(self) -> str | None:
+        """The cached line about the automatic viewpoint (which kind of scene, and why)."""
+        v = (self.cached or {}).get("viewpoint")
+        return v if isinstance(v, str) and v.startswith("viewpoint: ") else None
 
     def scale(self) -> float | None:
         v = (self.cached or {}).get("scale")
@@ -148,6 +154,8 @@ class Framing:
             entry["camera"] = camera_entry(self.computed["camera"])
         if "scale" in self.computed:
             entry["scale"] = float(self.computed["scale"])
+        if self.viewpoint_line:
+            entry["viewpoint"] = self.viewpoint_line
         write(self.key, entry)
         up = next((n[len("up: "):] for n in scene.notes if n.startswith("up: ")), None)
         record_file(self.path, **({"scale": entry["scale"]} if "scale" in entry else {}), **({"up": up} if up else {}))

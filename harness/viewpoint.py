@@ -42,7 +42,7 @@ class Openness:
     """What the voxel grid says about a scene's bounds."""
     kind: str                  # "level" | "object"
     open_fraction: float       # open space / the empty cells not inside a solid
-    enclosed_at_centre: int    # directions with an enclosing surface from the bounds' centre cell
+    enclosed_at_centre: int    # directions with an enclosing surface from the bounds' centre cell (-1: none empty)
     back_at_centre: int        # directions whose first surface faces away (inside a solid)
     stand: np.ndarray | None   # a level's largest open space (its middle), world
     clearance: float           # its distance to the nearest surface or bound, world units
@@ -51,7 +51,9 @@ class Openness:
         share = f"{100 * self.open_fraction:.0f} % of the empty space outside its solids is enclosed"
         if self.kind == "level":
             return f"a level ({share} by surfaces facing it in {ENCLOSED_DIRECTIONS} or more of 6 directions)"
-        if self.back_at_centre:
+        if self.enclosed_at_centre < 0:
+            why = "a flat mesh: its bounds hold no empty space to stand in"
+        elif self.back_at_centre >= 3:
             why = f"the camera inside would see the back of its surface in {self.back_at_centre} of 6 directions"
         else:
             why = f"the camera inside sees no enclosing surface in {6 - self.enclosed_at_centre} of 6 directions"
@@ -168,7 +170,7 @@ def openness(geometry, grid: int = GRID) -> Openness:
         cand = np.argwhere(score == best)
         pick = cand[np.argmin(np.linalg.norm(cand - np.array(c), axis=1))]
         stand, clear = origin + (pick + 0.5) * cell, best * cell
-    return Openness(kind, frac, int((hits[:, c[0], c[1], c[2]] == 1).sum()),
+    return Openness(kind, frac, int((hits[:, c[0], c[1], c[2]] == 1).sum()) if len(free) else -1,
                     int((hits[:, c[0], c[1], c[2]] == 2).sum()), stand, clear)
 
 
@@ -195,20 +197,42 @@ def level_camera(ctx, scene, stand, diag):
     return best
 
 
+def _framed(cam, centre, direction, corners, far_dist, r):
+    """The camera on the ray from `centre` along `direction` nearest it that still holds every
+    corner of the bounds inside 1 / MARGIN of the image: the bounding sphere alone leaves a long
+    flat object small in the middle of the frame."""
+    def at(t):
+        return replace(cam, position=centre + t * direction, near=max(1e-4 * r, 0.5 * (t - r)) if t > r else 1e-4 * r,
+                       far=2 * (t + r))
+
+    def fits(t):
+        v = at(t).to_view(corners)
+        if np.any(v[:, 2] <= 0):
+            return False
+        ty = math.tan(math.radians(cam.fov_y_deg) / 2)
+        return bool(np.all(np.abs(v[:, 0]) <= v[:, 2] * ty * cam.aspect / MARGIN) and
+                    np.all(np.abs(v[:, 1]) <= v[:, 2] * ty / MARGIN))
+    lo, hi = 0.0, far_dist
+    for _ in range(40):
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+    return at(hi)
+
+
 def object_camera(ctx, scene):
     cam0, g = scene.camera, scene.geometry
     lo, hi = g.positions.min(0).astype(np.float64), g.positions.max(0).astype(np.float64)
     centre, r = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
     half_y = math.radians(cam0.fov_y_deg) / 2
     half = min(half_y, math.atan(math.tan(half_y) * cam0.aspect))
-    dist = MARGIN * r / math.sin(half)
+    dist = MARGIN * r / math.sin(half)  # the bounding sphere fits: the farthest framing needed
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     el = math.radians(ELEVATION_DEG)
     best, best_cover = None, -1.0
     for k in range(4):
         az = math.radians(45 + 90 * k)
         d = np.array([math.cos(el) * math.cos(az), math.sin(el), math.cos(el) * math.sin(az)])
-        cam = replace(cam0, position=centre + dist * d, target=centre, near=max(1e-3 * r, 0.5 * (dist - r)),
-                      far=2 * (dist + r))
+        cam = _framed(replace(cam0, target=centre), centre, d, corners, dist, r)
         cover = _render_small(ctx, scene, cam).covered_fraction
         if cover > best_cover + 1e-9:
             best, best_cover = cam, cover

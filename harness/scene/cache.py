@@ -1,7 +1,7 @@
 """What framing a loaded level computes (the automatic viewpoint, the measured scale, the up
 axis taken), kept on disk so a second run of the same level skips it.
 
-Choosing a viewpoint renders some eighty candidate views and calibrating the scale a few more:
+Choosing a viewpoint voxelizes the level and renders a few candidate views, calibrating the scale a few more:
 seconds on a CPU device, every run, for the same answer. An entry is keyed on the file's
 content (SHA-256), the options the answer depends on (up axis, placement mode, --camera, the
 image's aspect ratio) and the source of the code that computes it, so an edited file, another

@@ -9,7 +9,9 @@ command buffer (one recorded per slot) starts with the upload pass, frame/upload
 the slot into the device buffers, then the techniques' own passes update what they build from
 them (clusters, grids, bitmasks are built every frame on the GPU anyway; acceleration structures
 are rebuilt or refit). No allocation on the device after set-up; the host's time per frame is
-reported beside the GPU's (host/update).
+reported beside the GPU's (host/update). With FrameConfig.motion = "gpu" the packed arrays are
+moved by a compute pass instead (techniques/gpu_motion.py) and the ring carries only what the
+techniques derive on the host.
 """
 from __future__ import annotations
 
@@ -28,9 +30,20 @@ def _aligned(n: int) -> int:
     return (n + ALIGN - 1) // ALIGN * ALIGN
 
 
+def frame_updates(renderer):
+    """The frame updates of a moving scene, as FrameConfig.motion asks: host or GPU."""
+    if renderer.cfg.motion == "gpu":
+        from .gpu_motion import GpuMotion
+        return GpuMotion(renderer)
+    return FrameUpdates(renderer)
+
+
 class FrameUpdates:
-    def __init__(self, renderer):
-        self.r = renderer
+    """items: the packed decals and lights go through the ring too (False: only the techniques'
+    dynamic_arrays, when the GPU moves the items)."""
+
+    def __init__(self, renderer, items: bool = True):
+        self.r, self.items = renderer, items
         first = self._arrays(scene_at(renderer.scene, 0), 0)
         self.regions, self.offsets, off = [], [], 0
         for buf, arr in first:
@@ -44,16 +57,19 @@ class FrameUpdates:
         r = self.r
         decals, _ = pack_decals(scene, r.decal_order)
         lights = pack_lights(scene, r.cfg.tau)
-        out = [(r.decals, decals), (r.lights, lights)]
+        out = [(r.decals, decals), (r.lights, lights)] if self.items else []
         for t in r.techniques.values():
             out += t.dynamic_arrays(scene, decals, lights, frame)
         return out
 
-    def record_upload(self, cmd, slot: int):
+    def record(self, cmd, slot: int, ts):
+        """The upload pass of ring slot `slot` (frame/upload)."""
         base = slot * self.slot_bytes
         for (buf, nbytes), off in zip(self.regions, self.offsets):
             if nbytes:
                 cmd.copy_buffer(self.ring, buf, nbytes, src_offset=base + off)
+        cmd.barrier()
+        cmd.timestamp(ts, "frame/upload")
 
     def prepare(self, frame: int) -> int:
         """The host's work for frame `frame`: its data into a ring slot; returns the slot."""

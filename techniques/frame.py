@@ -81,8 +81,8 @@ class Renderer:
             self._build_pipelines()
             self.updates = None
             if scene.motion is not None:
-                from .dynamic import FrameUpdates
-                self.updates = FrameUpdates(self)
+                from .dynamic import frame_updates
+                self.updates = frame_updates(self)
             self.frame_index = 0  # the last frame rendered; 0: the set-up's (the scene as placed)
             self._record()
         except BaseException:
@@ -309,9 +309,7 @@ class Renderer:
             cmd.begin_statistics(self.statistics)
         cmd.timestamp(ts, "frame/begin")
         if slot is not None:
-            self.updates.record_upload(cmd, slot)
-            cmd.barrier()
-            cmd.timestamp(ts, "frame/upload")
+            self.updates.record(cmd, slot, ts)  # frame/upload, and frame/motion with motion = "gpu"
         if self.cfg.counters:
             cmd.fill(self.counters, 0)
         for t in self.techniques.values():

@@ -14,6 +14,7 @@ from .base import TechniqueError
 from .constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, PAPER_TAU, SHADING_PATHS
 
 SHADING_STAGES = ("auto", "compute", "raygen")
+MOTION_PATHS = ("host", "gpu")
 MAX_REFLECTION_BOUNCES = 8
 
 
@@ -33,6 +34,7 @@ class FrameConfig:
     reflection_roughness: float = 0.1   # surfaces with roughness below this reflect
     reflection_bounces: int = 2         # reflection rays per pixel at most
     shading_stage: str = "auto"         # "auto" | "compute" | "raygen" (deferred / visibility-buffer)
+    motion: str = "host"                # moving scenes: "host" (numpy, uploaded) | "gpu" (a compute pass)
 
 
 def check_frame(ctx, cfg: FrameConfig) -> tuple[dict, str]:
@@ -57,6 +59,8 @@ def check_frame(ctx, cfg: FrameConfig) -> tuple[dict, str]:
             raise TechniqueError(f"reflection_roughness = {rr!r}: must be a number in (0, 1]")
         if isinstance(rb, bool) or not isinstance(rb, (int, np.integer)) or not 1 <= rb <= MAX_REFLECTION_BOUNCES:
             raise TechniqueError(f"reflection_bounces = {rb!r}: must be an integer in [1, {MAX_REFLECTION_BOUNCES}]")
+    if cfg.motion not in MOTION_PATHS:
+        raise TechniqueError(f"motion {cfg.motion!r}: must be one of {', '.join(MOTION_PATHS)}")
     if cfg.shading_stage not in SHADING_STAGES:
         raise TechniqueError(f"shading_stage {cfg.shading_stage!r}: must be one of {', '.join(SHADING_STAGES)}")
     classes = {kind: get(kind, name or "none") for kind, name in (("decals", cfg.decals), ("lights", cfg.lights))}

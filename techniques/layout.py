@@ -61,6 +61,11 @@ ZB_DIMS = _struct(_vec4("grid", U4), _vec4("sizes", U4), _vec4("fwd_near"), _vec
 CLUSTER_GRID = _struct(_vec4("fwd_near"), _vec4("slicing"), _vec4("dims", U4), _vec4("cap", U4))  # clustered_common
 SORT_PARAMS = _struct(_vec4("params", U4))  # the radix sort's push constants: shaders/radix_sort_common.glsl
 GATHER_PARAMS = _struct(_vec4("params", U4))  # push constants of shaders/gather_records.comp
+# The motion pass (shaders/motion.comp, techniques/gpu_motion.py): its push constants, the one
+# record the host writes per frame, and one record per moving item written once at set-up.
+MOTION_PARAMS = _struct(_vec4("params", U4))
+MOTION_FRAME = _struct(_vec4("circle"))
+MOTION_ITEM = _struct(_vec4("base_hi"), _vec4("base_lo"), _vec4("x"), _vec4("y"))
 
 # The uints before the per-row word ranges of a bitmask technique's state buffer. Field f sits
 # at the uint the shaders' #define <PREFIX>_<F> names, and the ranges start at <PREFIX>_RANGES =
@@ -72,7 +77,8 @@ ZB_STATE_HEADER = _struct(("keys", U4, 4), ("depth", F4, 4))
 GLSL_STRUCTS = {"FrameUniforms": FRAME_UNIFORMS, "Vertex": VERTEX, "Material": MATERIAL, "Decal": DECAL,
                 "DecalMaterial": DECAL_MATERIAL, "Light": LIGHT, "IgDims": IG_DIMS, "ZbDims": ZB_DIMS,
                 "ClusterGrid": CLUSTER_GRID, "SortParams": SORT_PARAMS,
-                "GatherParams": GATHER_PARAMS}
+                "GatherParams": GATHER_PARAMS, "MotionParams": MOTION_PARAMS, "MotionFrame": MOTION_FRAME,
+                "MotionItem": MOTION_ITEM}
 # #define prefix and GLSL file of each state header.
 STATE_HEADERS = {"IG": (IG_STATE_HEADER, "implicit_grid_common.glsl"),
                  "ZB": (ZB_STATE_HEADER, "zbinning_common.glsl")}

@@ -1,0 +1,77 @@
+"""The motion pass (techniques/gpu_motion.py, shaders/motion.comp) against the host's motion:
+the same frames, the same work counters, the same images."""
+import numpy as np
+import pytest
+
+from harness.run import SceneSpec, build_scene
+from harness.scene.motion import scene_at
+from techniques.base import TechniqueError
+from techniques.frame import FrameConfig, Renderer
+from techniques.gpu_motion import decal_items, light_items
+
+W, H = 96, 64
+FRAMES = (1, 9, 119)
+COUNTERS = ("decal_candidates", "decal_overlaps", "light_candidates", "light_overlaps")
+
+
+@pytest.fixture(scope="module")
+def moving(ctx):
+    """Floor: 300 decals, 200 lights, half of them moving (travel 2), nothing re-placed."""
+    return build_scene(SceneSpec(decals=300, lights=200, width=W, height=H, moving=0.5, travel=2.0), ctx)
+
+
+def _frames(ctx, scene, cfg):
+    out = {}
+    with Renderer(ctx, scene, cfg) as r:
+        for f in FRAMES:
+            r.seek(f)
+            times = r.render(1)[0]
+            out[f] = (r.counter_totals(), r.image(), r.decals.read(np.float32).reshape(-1, 20),
+                      r.lights.read(np.float32).reshape(-1, 8), times)
+    return out
+
+
+@pytest.mark.parametrize("cfg", [dict(decals="clustered", lights="clustered", blend="ordered"),
+                                 dict(decals="z-binning", lights="implicit-grid", blend="layered-wboit"),
+                                 dict(decals="brute-force", lights="brute-force")],
+                         ids=lambda c: f"{c['decals']}+{c['lights']}")
+def test_gpu_motion_renders_the_host_frames(ctx, moving, cfg):
+    host = _frames(ctx, moving, FrameConfig(**cfg))
+    dev = _frames(ctx, moving, FrameConfig(**cfg, motion="gpu"))
+    for f in FRAMES:
+        (hc, hi, hd, hl, ht), (gc, gi, gd, gl, gt) = host[f], dev[f]
+        for k in COUNTERS:
+            assert hc[k] == gc[k], (f, k)
+        assert np.abs(hi - gi).max() < 1e-5, f
+        # the packed arrays themselves: positions within a float32 ulp or two of the host's
+        assert np.abs(hd - gd).max() < 1e-5 and np.abs(hl - gl).max() < 1e-5, f
+        assert "frame/motion" in gt and "frame/motion" not in ht and "frame/upload" not in gt
+        assert gt["host/update"] < ht["host/update"]
+    # the frames moved: decals and lights are elsewhere on frame 9 than on frame 1
+    assert np.abs(dev[1][2] - dev[9][2]).max() > 1e-3 and np.abs(dev[1][3] - dev[9][3]).max() > 1e-3
+    assert dev[1][0]["decal_overlaps"] != dev[9][0]["decal_overlaps"]
+
+
+def test_items_are_the_moving_ones_in_packed_order(moving):
+    from techniques.packing import pack_decals
+    _, order = pack_decals(moving)
+    d, li = decal_items(moving, order), light_items(moving)
+    m = moving.motion
+    assert len(d) == m.decal_moves.sum() and len(li) == m.light_moves.sum()
+    slots = d["y"][:, 3].view(np.uint32)
+    assert np.array_equal(m.decal_moves[order[slots]], np.ones(len(d), bool))
+    # hi + lo is the float64 camera-relative centre to far better than float32
+    base = d["base_hi"][:, :3].astype(np.float64) + d["base_lo"][:, :3]
+    want = m.decals.center[order[slots]] - moving.camera.position
+    assert np.abs(base - want).max() < 1e-12 * max(1.0, np.abs(want).max())
+
+
+def test_gpu_motion_refuses_replacement(ctx):
+    sc = build_scene(SceneSpec(decals=50, width=W, height=H, moving=0.5, spawn_per_frame=2), ctx)
+    with pytest.raises(TechniqueError, match="spawn_per_frame = 2.*motion = 'host'"):
+        Renderer(ctx, sc, FrameConfig(decals="clustered", motion="gpu"))
+
+
+def test_unknown_motion_is_refused(ctx, moving):
+    with pytest.raises(TechniqueError, match="motion 'cpu'"):
+        Renderer(ctx, moving, FrameConfig(motion="cpu"))

@@ -11,7 +11,7 @@ import pytest
 from harness import gpu
 from harness.gpu.reflect import Member, reflect
 from harness.gpu.shaders import SHADER_DIR
-from techniques import gpu_sort, layout
+from techniques import gpu_motion, gpu_sort, layout
 from techniques.frame import shading_source
 
 BASE = {"BLEND_MODE": 0, "FALLOFF": 1, "COUNTERS": 1, "DECAL_LAYERS": 4}
@@ -42,6 +42,8 @@ def modules() -> dict:
             out[f"{build} kind {kind}"] = reflect(gpu.compile_file(build, defs))
     for name in gpu_sort.SHADERS:
         out[name] = reflect(gpu.compile_file(name))
+    for kind in (0, 1):
+        out[f"{gpu_motion.SHADER} kind {kind}"] = reflect(gpu.compile_file(gpu_motion.SHADER, {"ITEM_KIND": kind}))
     return out
 
 
@@ -85,7 +87,8 @@ def test_a_changed_field_is_caught(modules):
 def test_frame_bindings_match_glsl(modules):
     seen = {}
     for where, m in modules.items():
-        if where in gpu_sort.SHADERS:  # frame-free utilities: their set 0 is their own buffers
+        # frame-free utilities: their set 0 is their own buffers
+        if where in gpu_sort.SHADERS or where.startswith(gpu_motion.SHADER):
             continue
         for (s, b), (kind, name) in m.bindings.items():
             if s == 0:

@@ -1,0 +1,44 @@
+"""host/update and frame/motion per frame, motion = "host" against "gpu", on a floor scene with
+every decal moving (docs/dynamic.md, "Motion on the GPU").
+
+    PYTHONPATH=. python scripts/bench_gpu_motion.py [--decals 10000,100000] [--frames 5] [--technique clustered]
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from harness.gpu import Context
+from harness.run import SceneSpec, build_scene
+from techniques.frame import FrameConfig, Renderer
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--decals", default="10000,100000")
+    ap.add_argument("--lights", type=int, default=0)
+    ap.add_argument("--frames", type=int, default=5)
+    ap.add_argument("--technique", default="clustered")
+    ap.add_argument("--resolution", default="160x90")
+    a = ap.parse_args()
+    w, h = map(int, a.resolution.split("x"))
+    ctx = Context()
+    print("| decals | motion | host/update ms | frame/upload ms | frame/motion ms | frame/total ms |")
+    print("|---|---|---|---|---|---|")
+    for n in map(int, a.decals.split(",")):
+        scene = build_scene(SceneSpec(decals=n, lights=a.lights, width=w, height=h, moving=1.0), ctx)
+        for mode in ("host", "gpu"):
+            cfg = FrameConfig(decals=a.technique, lights=a.technique if a.lights else "none", motion=mode,
+                              counters=False)
+            with Renderer(ctx, scene, cfg) as r:
+                r.render(1)  # warm-up: the first dispatch of each pipeline
+                t = r.render(a.frames)
+            med = {k: float(np.median([x.get(k, 0.0) for x in t]))
+                   for k in ("host/update", "frame/upload", "frame/motion", "frame/total")}
+            print(f"| {n} | {mode} | {med['host/update']:.3f} | {med['frame/upload']:.3f} | "
+                  f"{med['frame/motion']:.3f} | {med['frame/total']:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -75,3 +75,18 @@ def test_gpu_motion_refuses_replacement(ctx):
 def test_unknown_motion_is_refused(ctx, moving):
     with pytest.raises(TechniqueError, match="motion 'cpu'"):
         Renderer(ctx, moving, FrameConfig(motion="cpu"))
+
+
+def test_host_derived_arrays_keep_the_host_path(ctx, moving):
+    """ray-query's AABBs still come from the host through the ring (frame/upload before
+    frame/motion); the packed arrays from the motion pass: the same frame as the host's."""
+    import techniques
+    assert not techniques.get("decals", "ray-query").why_not(ctx.info), "lavapipe has ray queries"
+    cfg = dict(decals="ray-query", lights="ray-query", blend="layered-wboit")
+    host = _frames(ctx, moving, FrameConfig(**cfg))
+    dev = _frames(ctx, moving, FrameConfig(**cfg, motion="gpu"))
+    for f in FRAMES:
+        for k in COUNTERS:
+            assert host[f][0][k] == dev[f][0][k], (f, k)
+        assert np.abs(host[f][1] - dev[f][1]).max() < 1e-5
+        assert {"frame/upload", "frame/motion"} <= set(dev[f][4])

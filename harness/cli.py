@@ -157,7 +157,7 @@ def cmd_render(a) -> int:
         res = render(ctx, scene, frames=a.frames, decals=a.decal_technique, lights=a.light_technique,
                      blend=a.blend, falloff=a.falloff, tau=a.tau, shading=a.shading, depth_format=a.depth_format,
                      reflections=a.reflections, reflection_roughness=a.reflection_roughness,
-                     reflection_bounces=a.reflection_bounces,
+                     reflection_bounces=a.reflection_bounces, motion=a.motion,
                      decal_params=params.get(("decals", a.decal_technique)),
                      light_params=params.get(("lights", a.light_technique)))
         out = Path(a.output)
@@ -308,7 +308,7 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_scenes)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     _scene_args(p)
-    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))
+    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format", "motion"))
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
                    help="also render the reference and write |difference| and FLIP error maps here")

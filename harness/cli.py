@@ -308,7 +308,11 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_scenes)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     _scene_args(p)
-    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format", "motion"))
+    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))
+    # a render option only, not a sweep knob: sweeps time the host path
+    p.add_argument("--motion", choices=("host", "gpu"), default="host",
+                   help="where a moving scene's items move: host (numpy, uploaded every frame) | gpu (a compute "
+                        "pass, frame/motion) (default host)")
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
                    help="also render the reference and write |difference| and FLIP error maps here")

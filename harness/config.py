@@ -165,8 +165,6 @@ KNOBS: tuple[Knob, ...] = (
          one_of(DEPTH_FORMATS)),
     Knob("shading", as_str, _frame_default("shading"), "shading path: " + " | ".join(SHADING_PATHS),
          one_of(SHADING_PATHS)),
-    Knob("motion", as_str, _frame_default("motion"), "where a moving scene's items move: host (numpy, uploaded "
-         "every frame) | gpu (a compute pass, frame/motion)", one_of(("host", "gpu"))),
 )
 KNOB = {k.name: k for k in KNOBS}
 WORKLOAD = ("scene", "resolution", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",

@@ -110,14 +110,11 @@ def compare(ctx, scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = 
     def run_row(row, cls, **cfg):
         other_kind = "lights" if row["kind"] == "decals" else "decals"
         other_cls = techniques.get(other_kind, row["other"])
-        for c in (cls, other_cls):
-            if row["shading"] not in c.shading_paths:
-                return {**row, "status": f"unsupported: {c.kind}/{c.name} has no shading path {row['shading']} "
-                                         f"(supports {', '.join(c.shading_paths)})"}
-            reason = c.why_not(ctx.info)
-            if reason:
-                return {**row, "status": f"unsupported: {c.kind}/{c.name}: {reason}"}
         cfg = dict(common, shading=row["shading"], **cfg)
+        for c in (cls, other_cls):
+            reason = c.supports(cfg, ctx.info)
+            if reason:
+                return {**row, "status": f"unsupported: {reason}"}
         cfg.setdefault(f"{other_kind.removesuffix('s')}_params", technique_params.get((other_kind, row["other"])))
         try:
             res = render(ctx, scene, protocol=protocol, **cfg)
@@ -134,7 +131,7 @@ def compare(ctx, scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = 
         for cls in techniques.all_techniques():
             if cls.kind != "decals" or cls.name == "none":
                 continue
-            for mode in (m for m in BLEND_MODES if m in cls.blend_modes):
+            for mode in (m for m in BLEND_MODES if m in cls.modes):
                 for path in shading:
                     row = {"kind": "decals", "technique": cls.name, "mode": mode, "shading": path,
                            "other": partner["decals"], "decals": cls.name, "lights": partner["decals"]}
@@ -147,9 +144,6 @@ def compare(ctx, scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = 
             for path in shading:
                 row = {"kind": "lights", "technique": cls.name, "mode": falloff, "shading": path,
                        "other": partner["lights"], "decals": partner["lights"], "lights": cls.name}
-                if falloff not in cls.falloffs:
-                    rows.append({**row, "status": f"unsupported: falloff {falloff} (supports {', '.join(cls.falloffs)})"})
-                    continue
                 rows.append(run_row(row, cls, decals=row["decals"], lights=cls.name,
                                     light_params=technique_params.get(("lights", cls.name))))
     return rows

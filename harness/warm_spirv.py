@@ -20,9 +20,8 @@ def main() -> int:
         dec = [techniques.get("decals", n) for n in techniques.names("decals")]
         lig = [techniques.get("lights", n) for n in techniques.names("lights")]
         for d, l, blend, falloff, counters in itertools.product(dec, lig, BLEND_MODES, FALLOFFS, (True, False)):
-            if blend not in d.blend_modes or falloff not in l.falloffs:
-                continue
-            if d.why_not(ctx.info) or l.why_not(ctx.info):
+            cfg = {"blend": blend, "falloff": falloff}
+            if d.supports(cfg, ctx.info) or l.supports(cfg, ctx.info):
                 continue
             try:
                 render(ctx, scene, frames=1, warmup=0, decals=d.name, lights=l.name, blend=blend,

@@ -17,6 +17,36 @@ class TechniqueError(ValueError):
     """A technique was asked for something it cannot do (unknown name, unsupported mode)."""
 
 
+class Refusal(str):
+    """Why a technique cannot run a configuration. `device` tells the two causes apart: the device
+    lacks a feature (the same configuration runs elsewhere: gpu.UnsupportedError) or the
+    technique never runs that mode or path (TechniqueError)."""
+    device: bool = False
+
+    @classmethod
+    def of_device(cls, text: str) -> "Refusal":
+        r = cls(text)
+        r.device = True
+        return r
+
+
+class _per_class:
+    """A read-only attribute computed from the class, so it works on the class and its instances
+    (the registry hands out classes; the renderer holds instances)."""
+    def __init__(self, f):
+        self.f = f
+
+    def __get__(self, obj, owner):
+        return self.f(owner)
+
+
+def _setting(config, key: str, default=None):
+    """A setting of a configuration given as a mapping (a sweep point) or an object (FrameConfig)."""
+    if isinstance(config, dict):
+        return config.get(key, default)
+    return getattr(config, key, default)
+
+
 @dataclass(frozen=True)
 class Param:
     """A technique parameter: its default, what it means, and the values it may take (the type
@@ -131,6 +161,32 @@ class Technique:
             reason = info.why_not(f)
             if reason:
                 return reason
+        return None
+
+    # The configuration key of this kind's mode, and the modes this technique supports.
+    mode_key = _per_class(lambda cls: "blend" if cls.kind == "decals" else "falloff")
+    modes = _per_class(lambda cls: cls.blend_modes if cls.kind == "decals" else cls.falloffs)
+
+    @classmethod
+    def supports(cls, config, device_info=None) -> Refusal | None:
+        """None when this technique can run `config` on the device, else why not, naming the
+        technique. config: a mapping or object with the frame's `blend`, `falloff` and `shading`
+        (a missing one is not checked, except shading: deferred); device_info: the context's info
+        (None: the device is not asked). The one place that decides it: the renderer, sweeps,
+        compare and the hard cases all ask here."""
+        who = f"{cls.kind} technique {cls.name!r}"
+        if device_info is not None:
+            reason = cls.why_not(device_info)
+            if reason:
+                return Refusal.of_device(f"{who} cannot run here: {reason}")
+        mode = _setting(config, cls.mode_key)
+        if mode is not None and mode not in cls.modes:
+            what = "blend mode" if cls.kind == "decals" else "falloff"
+            return Refusal(f"{who} does not support {what} {mode!r} (supports: {', '.join(cls.modes)})")
+        shading = _setting(config, "shading", "deferred")
+        if shading not in cls.shading_paths:
+            return Refusal(f"{who} does not support shading path {shading!r} "
+                           f"(supports: {', '.join(cls.shading_paths)})")
         return None
 
     # -- what the shading pass needs -------------------------------------------------------------

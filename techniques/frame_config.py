@@ -87,18 +87,9 @@ def check_frame(ctx, cfg: FrameConfig) -> tuple[dict, str]:
         name = name or "none"
         cls = classes[kind]
         cls.checked_params(getattr(cfg, f"{kind[:-1]}_params"))
-        reason = cls.why_not(ctx.info)
+        reason = cls.supports(cfg, ctx.info)
         if reason:
-            raise gpu.UnsupportedError(f"{kind} technique {name!r} cannot run here: {reason}")
-        if kind == "decals" and cfg.blend not in cls.blend_modes:
-            raise TechniqueError(f"decals technique {name!r} does not support blend mode {cfg.blend!r} "
-                                 f"(supports: {', '.join(cls.blend_modes)})")
-        if kind == "lights" and cfg.falloff not in cls.falloffs:
-            raise TechniqueError(f"lights technique {name!r} does not support falloff {cfg.falloff!r} "
-                                 f"(supports: {', '.join(cls.falloffs)})")
-        if cfg.shading not in cls.shading_paths:
-            raise TechniqueError(f"{kind} technique {name!r} does not support shading path {cfg.shading!r} "
-                                 f"(supports: {', '.join(cls.shading_paths)})")
+            raise (gpu.UnsupportedError if reason.device else TechniqueError)(reason)
         if (stage == "raygen" and "ray_query" in cls.requires
                 and not any(c.shading_stage == "raygen" for c in classes.values())):
             why = ("shading_stage 'raygen'" if cfg.shading_stage == "raygen" else

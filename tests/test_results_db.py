@@ -433,7 +433,7 @@ def test_sweep_names_what_cannot_run_and_ends_with_a_summary(ctx, tmp_path):
     logs = []
     _sweep(ctx, tmp_path, spec=spec, logs=logs)
     text = "\n".join(map(str, logs))
-    assert "2 unsupported: decals technique 'deferred-decals' does not support blend 'layered-wboit'" in text
+    assert "2 unsupported: decals technique 'deferred-decals' does not support blend mode 'layered-wboit' (supports: ordered)" in text
     assert "deferred-decals/layered-wboit 3d@" in text  # the points are named, not only counted
     assert "summary: 6 ok, 2 unsupported" in text
     fastest = text.split("fastest per workload")[1].splitlines()[1:]

@@ -32,11 +32,7 @@ def techniques_for(kind: str, info, mode: str, extra: dict) -> list[tuple[str, d
             continue
         try:
             cls = techniques.get(kind, name)
-            reason = cls.why_not(info)
-            if reason is None:
-                supported = cls.blend_modes if kind == "decals" else cls.falloffs
-                if mode not in supported:
-                    reason = f"does not support {mode}"
+            reason = cls.supports({cls.mode_key: mode}, info)
         except Exception as e:  # a module landing while we run: say so, do not hide it
             reason = f"cannot load: {type(e).__name__}: {e}"
         for params in [None] + list(extra.get(name, [])):
@@ -51,10 +47,11 @@ def _label(name, params):
 
 
 def _render(ctx, scene, kind, name, mode, params):
+    import techniques
     from techniques.frame import FrameConfig, Renderer
     cfg = dict(decals="none", lights="none")
     cfg[kind] = name
-    cfg["blend" if kind == "decals" else "falloff"] = mode
+    cfg[techniques.get(kind, name).mode_key] = mode
     cfg["decal_params" if kind == "decals" else "light_params"] = params
     with Renderer(ctx, scene, FrameConfig(**cfg)) as r:
         r.render(1)

@@ -35,19 +35,9 @@ def why_not(p: dict, info, protocol: dict) -> str | None:
             cls = techniques.get(kind, p[key])
         except ValueError as exc:
             return f"unsupported: {exc}"
-        reason = cls.why_not(info)
+        reason = cls.supports(p, info)
         if reason:
-            return f"unsupported: {kind} technique {p[key]!r}: {reason}"
-        if kind == "decals" and p["blend"] not in cls.blend_modes:
-            return (f"unsupported: decals technique {p[key]!r} does not support blend {p['blend']!r} "
-                    f"(supports {', '.join(cls.blend_modes)})")
-        if kind == "lights" and p["falloff"] not in cls.falloffs:
-            return (f"unsupported: lights technique {p[key]!r} does not support falloff {p['falloff']!r} "
-                    f"(supports {', '.join(cls.falloffs)})")
-        shading = p.get("shading", "deferred")
-        if shading not in cls.shading_paths:
-            return (f"unsupported: {kind} technique {p[key]!r} does not support shading path {shading!r} "
-                    f"(supports {', '.join(cls.shading_paths)})")
+            return f"unsupported: {reason}"
     mw = protocol.get("max_work")
     if mw is not None:
         work = brute_force_work(p, p["decal_technique"], p["light_technique"])

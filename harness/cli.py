@@ -10,56 +10,7 @@ import numpy as np
 
 from harness import gpu
 from harness.scene import SceneError
-
-
-SCENE_KNOBS = ("scene", "up", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
-               "light_height", "tau", "falloff", "resolution", "placement", "camera", "seed",
-               "moving", "spawn_per_frame", "travel")
-
-
-class _Checked(argparse.Action):
-    """A flag parsed and checked by a harness.config Knob as it is parsed; a bad value raises
-    ConfigError, which main() prints as one line."""
-
-    def __init__(self, *args, knob, **kw):
-        self.knob = knob
-        super().__init__(*args, **kw)
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, self.knob.from_text(values, option_string))
-
-
-def add_checked(p: argparse.ArgumentParser, flag: str, convert, check, default=None, help: str = ""):
-    """A flag checked by `check` (a harness.config check, e.g. config.at_least(1))."""
-    from harness import config
-    knob = config.Knob(flag.lstrip("-").replace("-", "_"), convert, default, help, check, flag=flag)
-    p.add_argument(flag, action=_Checked, knob=knob, default=default, help=help)
-
-
-def _scene_args(p: argparse.ArgumentParser):
-    from harness import config
-    config.add_arguments(p, SCENE_KNOBS)
-    add_checked(p, "--frames", config.as_int, config.at_least(1), 5, "measured frames (after one warm-up frame)")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
-    p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
-                   help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable; "
-                        "`decalbench techniques` lists them)")
-    p.add_argument("--reflections", action="store_true",
-                   help="ray-traced reflections (ray queries, or a ray-tracing pipeline where there are none)")
-    from techniques.frame_config import MAX_REFLECTION_BOUNCES
-    add_checked(p, "--reflection-roughness", config.as_float,
-                lambda v: None if 0 < v <= 1 else "must be in (0, 1]", 0.1, "surfaces below this roughness reflect")
-    add_checked(p, "--reflection-bounces", config.as_int, config.in_range(1, MAX_REFLECTION_BOUNCES), 2,
-                "reflection rays per pixel at most")
-
-
-def _spec(a):
-    from harness.run import SceneSpec, parse_resolution
-    w, h = parse_resolution(a.resolution)
-    return SceneSpec(scene=a.scene, up=a.up, decals=a.decals, decal_size=a.decal_size, rotation_deg=a.rotation_deg,
-                     layers=a.layers, lights=a.lights, light_height=a.light_height,
-                     light_intensity=a.light_intensity, width=w, height=h, seed=a.seed, placement=a.placement,
-                     camera=a.camera, moving=a.moving, spawn_per_frame=a.spawn_per_frame, travel=a.travel)
+from harness.scene_args import add_scene_args, scene_spec
 
 
 def cmd_doctor(a) -> int:
@@ -83,9 +34,8 @@ def cmd_doctor(a) -> int:
         print("\nTechniques:")
         for cls in techniques.all_techniques():
             reason = cls.why_not(info)
-            modes = cls.blend_modes if cls.kind == "decals" else cls.falloffs
             status = "runs here" if reason is None else f"cannot run: {reason}"
-            print(f"  {cls.kind:6s} {cls.name:22s} {status}; modes {', '.join(modes)}; "
+            print(f"  {cls.kind:6s} {cls.name:22s} {status}; modes {', '.join(cls.modes)}; "
                   f"shading paths {', '.join(cls.shading_paths)}")
         if a.calibrate:
             from harness.calibrate import calibrate, format_calibration
@@ -145,7 +95,7 @@ def cmd_render(a) -> int:
             outputs[key] = f"{flag} {path}"
     with gpu.Context(device=a.device) as ctx:
         t0 = time.perf_counter()
-        scene = build_scene(_spec(a), ctx)
+        scene = build_scene(scene_spec(a), ctx)
         _check_tau(scene, a.tau)
         t_scene = time.perf_counter() - t0
         params = parse_params(a.param)
@@ -223,9 +173,8 @@ def cmd_techniques(a) -> int:
     """Every registered technique with what it supports and its parameters."""
     import techniques
     for cls in techniques.all_techniques():
-        modes = cls.blend_modes if cls.kind == "decals" else cls.falloffs
         print(f"{cls.kind}/{cls.name}: {cls.description or '(no description)'}")
-        print(f"  modes {', '.join(modes)}; shading paths {', '.join(cls.shading_paths)}; "
+        print(f"  modes {', '.join(cls.modes)}; shading paths {', '.join(cls.shading_paths)}; "
               f"needs {', '.join(cls.requires) or 'nothing special'}")
         for k, prm in cls.params.items():
             allowed = (f"one of {', '.join(map(str, prm.choices))}" if prm.choices else prm._range().strip())
@@ -262,7 +211,7 @@ def cmd_compare(a) -> int:
         save_png(folder / cmp.image_name(row), image)
 
     with gpu.Context(device=a.device) as ctx:
-        scene = build_scene(_spec(a), ctx)
+        scene = build_scene(scene_spec(a), ctx)
         _check_tau(scene, a.tau)
         cmp.other_techniques(a.other, scene)  # a wrong --other fails before the first render
         rows = cmp.compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
@@ -291,7 +240,7 @@ def cmd_compare(a) -> int:
 
 def main(argv=None) -> int:
     from harness import config
-    from harness.entry import exit_status, install_stop_handlers
+    from harness.stops import exit_status, install_stop_handlers
     install_stop_handlers()
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -307,7 +256,7 @@ def main(argv=None) -> int:
                                       "the repository, with triangles, scale, up axis and cameras")
     p.set_defaults(fn=cmd_scenes)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
-    _scene_args(p)
+    add_scene_args(p)
     config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
@@ -315,7 +264,7 @@ def main(argv=None) -> int:
     p.add_argument("-o", "--output", default="out/render.png")
     p.set_defaults(fn=cmd_render)
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
-    _scene_args(p)
+    add_scene_args(p)
     p.add_argument("--json", default=None, help="also write the full rows as JSON (strict: null for inf/NaN)")
     p.add_argument("--csv", default=None, help="also write the full rows as CSV")
     p.add_argument("--images", default=None, metavar="DIR", help="write each row's image into DIR as PNG")

@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 from harness.scene.up_axis import UP_CHOICES
+from harness.scene.validation import SceneError
 from techniques.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, SHADING_PATHS
 
 
@@ -72,9 +73,18 @@ def one_of(choices):
     return lambda v: None if v in choices else f"must be one of {', '.join(choices)}"
 
 
+def parse_resolution(text: str) -> tuple[int, int]:
+    """(width, height) of WIDTHxHEIGHT: the one parser, for flags and sweep points alike."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise SceneError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 320x180") from None
+    if w < 1 or h < 1 or w > 16384 or h > 16384:
+        raise SceneError(f"--resolution {text!r}: width and height must be in 1..16384")
+    return w, h
+
+
 def resolution_check(v):
-    from harness.run import parse_resolution  # the one parser (render and sweeps alike)
-    from harness.scene import SceneError
     try:
         parse_resolution(v)
     except SceneError:

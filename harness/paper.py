@@ -376,7 +376,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness import config
-    from harness.cli import add_checked
+    from harness.scene_args import add_checked
     add_checked(p, "--frames", config.as_int, config.at_least(1),
                 help="override the measured frames per point and round")
     add_checked(p, "--rounds", config.as_int, config.at_least(1), help="override the number of interleaved rounds")

@@ -23,7 +23,6 @@ import numpy as np
 # 540 rows: 518,400 distinct rays at 16:9, more than the largest count the experiment places.
 RAY_RASTER_HEIGHT = 540
 RAYCAST_DECAL_KEYS = ("extents",)
-PLACEMENTS = ("raycast",)
 
 
 def pixel_rays(camera) -> tuple[np.ndarray, np.ndarray]:

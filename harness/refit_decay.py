@@ -82,7 +82,7 @@ def cmd_refit_decay(a) -> int:
     import pandas as pd
 
     from harness import gpu
-    from harness.cli import _spec
+    from harness.scene_args import scene_spec
     from harness.run import check_output_path, parse_params
     out = check_output_path(a.out, "--out", folder=True)
     try:
@@ -102,7 +102,7 @@ def cmd_refit_decay(a) -> int:
     if other:  # only ray-query of --kind runs here: a parameter for anything else would be ignored
         raise ValueError(f"--param {', '.join(other)}: refit-decay runs {a.kind}.ray-query only")
     params = given.get((a.kind, "ray-query"), {})
-    spec = _spec(a)
+    spec = scene_spec(a)
     if not (spec.moving or spec.spawn_per_frame):
         raise ValueError("refit-decay needs a moving scene: give --moving FRACTION and/or --spawn-per-frame N")
     if not (spec.decals if a.kind == "decals" else spec.lights) and not spec.scene.endswith((".gltf", ".glb", ".toml")):
@@ -110,9 +110,9 @@ def cmd_refit_decay(a) -> int:
     with gpu.Context(device=a.device) as ctx:
         from harness.run import build_scene
         from techniques import get
-        reason = get(a.kind, "ray-query").why_not(ctx.info)
+        reason = get(a.kind, "ray-query").supports({}, ctx.info)
         if reason:
-            raise gpu.UnsupportedError(f"{a.kind} technique 'ray-query' cannot run here: {reason}")
+            raise gpu.UnsupportedError(reason)
         scene = build_scene(spec, ctx)
         items = scene.decals if a.kind == "decals" else scene.lights
         if not len(items):
@@ -147,10 +147,10 @@ def cmd_refit_decay(a) -> int:
 
 
 def add_cli(sub):
-    from harness.cli import _scene_args
+    from harness.scene_args import add_scene_args
     p = sub.add_parser("refit-decay", help="a refit acceleration structure over many frames of motion, "
                                            "against rebuilds (every K frames or every frame)")
-    _scene_args(p)
+    add_scene_args(p)
     p.add_argument("--kind", choices=("decals", "lights"), default="decals")
     p.add_argument("--rebuild-every", default="0,100",
                    help="comma list of K for refit with a full rebuild every K frames (0: refit only)")

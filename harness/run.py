@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.config import parse_resolution  # noqa: F401 (callers import it from here too)
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
@@ -35,16 +36,6 @@ class SceneSpec:
     moving: float = 0.0      # fraction of the decals and lights that move each frame (harness.scene.motion)
     spawn_per_frame: int = 0  # decals re-placed each frame
     travel: float = 1.0      # radius of a moving item's circle, in its half sizes
-
-
-def parse_resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise SceneError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 320x180") from None
-    if w < 1 or h < 1 or w > 16384 or h > 16384:
-        raise SceneError(f"--resolution {text!r}: width and height must be in 1..16384")
-    return w, h
 
 
 def check_output_path(path, flag: str, folder: bool = False) -> Path:
@@ -229,7 +220,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         from harness.placement import View, choose_viewpoint, scene_scale, visibility_test
         mode = spec.placement if spec.placement != "auto" else ("pixels" if auto_framed else "area")
         from harness.scene.cache import Framing
-        framing = Framing(spec.scene, scene, up=spec.up, mode=mode, camera=spec.camera)
+        from harness.scene.loader import scene_file
+        framing = Framing(scene_file(spec.scene), scene, up=spec.up, mode=mode, camera=spec.camera)
         if not scene.camera_authored:
             cam = framing.camera(scene.camera)
             if cam is None:

@@ -3,12 +3,9 @@ lights; what a decal or light looks like lives in the shared shader includes."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from .frame import FrameConfig
 
 from .constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
 
@@ -101,7 +98,7 @@ class FrameInputs:
     techniques, read by them (and nothing else of the renderer)."""
     ctx: Any                      # harness.gpu.Context
     scene: Any                    # harness.scene.Scene
-    cfg: "FrameConfig"
+    cfg: Any                      # techniques.frame_config.FrameConfig (which imports this module)
     width: int
     height: int
     packed_decals: np.ndarray     # (n,) layout.DECAL records in blend order

@@ -1,13 +1,5 @@
-"""Constants every layer shares (the harness imports them from here; the shaders get them as
-defines or uniforms). Defined once."""
-
-BLEND_MODES = ("ordered", "layered-wboit")
-FALLOFFS = ("paper", "windowed", "physical")
-SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
-DEPTH_FORMATS = ("d32", "d24s8", "d16")
-# The light cut-off threshold: a light's radius is r = sqrt(I / tau). The poster's value.
-PAPER_TAU = 5 / 256
-# d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite.
-D2_CLAMP = 1e-4
-# shade_main.glsl sky_color() at sky brightness 1.
-SKY = (0.55, 0.65, 0.8)
+"""Constants every layer shares, defined once in harness.constants (below harness.scene, which
+needs them too, and below the techniques); re-exported here for the techniques and the shaders'
+defines."""
+from harness.constants import (BLEND_MODES, D2_CLAMP, DEPTH_FORMATS, FALLOFFS, PAPER_TAU,  # noqa: F401
+                               SHADING_PATHS, SKY)

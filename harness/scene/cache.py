@@ -111,9 +111,10 @@ class Framing:
     run computed for the same file and options (`cached`), and what this run computed or took
     (`computed`), stored when something new was computed. `note` says when it was all cached."""
 
-    def __init__(self, spec: str, scene, *, up: str, mode: str, camera: str):
-        from .loader import scene_file
-        self.path = scene_file(spec)
+    def __init__(self, path: Path | None, scene, *, up: str, mode: str, camera: str):
+        """path: the mesh file the scene was loaded from (harness.scene.loader.scene_file), None
+        for a built-in or .toml scene (nothing cached)."""
+        self.path = path
         self.key = None if self.path is None else framing_key(self.path, up, mode, camera, scene.camera.aspect)
         self.cached = read(self.key) if self.key else None
         self.computed: dict = {}

@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from techniques.constants import PAPER_TAU
+from harness.constants import PAPER_TAU
 
 from .decals import MAX_LAYERS, MIN_HALF_EXTENT, Decals
 from .gltf_document import world_matrices

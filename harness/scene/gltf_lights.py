@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from techniques.constants import PAPER_TAU
+from harness.constants import PAPER_TAU
 
 from .gltf_document import LIGHTS_EXTENSION as EXTENSION
 from .gltf_document import gltf_json, world_matrices

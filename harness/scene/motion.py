@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from techniques.constants import PAPER_TAU
+from harness.constants import PAPER_TAU
 
 from .decals import Decals
 from .lights import Lights

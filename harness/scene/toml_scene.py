@@ -61,6 +61,8 @@ _CAMERA_KEYS = {"position", "target", "up", "fov_y_deg", "near", "far"}
 _DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", "layers", "seed",
                    "visible_only"}
 _DECAL_RAYCAST_KEYS = {"placement", "extents", "seed"}
+# [decals] placement values: cast from the camera by harness.raycast, which is above the scene package.
+DECAL_PLACEMENTS = ("raycast",)
 _LIGHT_BOX_KEYS = {"box", "count", "intensity", "seed"}
 _DECAL_EXPLICIT_KEYS = {"center", "half_extents", "normal", "spin_deg", "rotation_deg", "rotation",
                         "layer", "weight", "material", "opacity"}
@@ -272,9 +274,8 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     if dt:
         if "placement" in dt:
             t.check_keys(dt, _DECAL_RAYCAST_KEYS, "decals")
-            from harness.raycast import PLACEMENTS
-            if dt["placement"] not in PLACEMENTS:
-                raise t.err("decals.placement", dt["placement"], f"must be one of {', '.join(PLACEMENTS)}")
+            if dt["placement"] not in DECAL_PLACEMENTS:
+                raise t.err("decals.placement", dt["placement"], f"must be one of {', '.join(DECAL_PLACEMENTS)}")
             ext = t.array(dt, "extents", "decals", [(3,)])
             if ext is None or not np.all(ext > 0):
                 raise t.err("decals.extents", dt.get("extents"), "needs 3 positive numbers (the box's full size)")

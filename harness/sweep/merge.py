@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .shards import in_shard, shard_text, spec_hash
+from .run_json import read_run_json
 from .spec import Spec, SweepError, parse_spec
 from harness.files import atomic_write, json_default, remove_temporaries, rewrite_jsonl
 from .lock import FolderLock, check_not_in_use
@@ -41,12 +42,11 @@ def folder_meta(run: dict) -> dict:
 
 
 def read_part(path: Path, out: Path) -> Part:
-    from .runner import _read_run_json
     if not path.is_dir():
         raise SweepError(f"{path}: not a folder (merge takes sweep output folders)")
     if not (path / "run.json").exists():
         raise SweepError(f"{path}: no run.json: not a sweep folder")
-    run = _read_run_json(path / "run.json")
+    run = read_run_json(path / "run.json")
     if not isinstance(run.get("spec"), dict):
         raise SweepError(f"{path / 'run.json'}: no spec: not a sweep folder")
     data = {k: v for k, v in run["spec"].items() if k != "source"}
@@ -133,8 +133,7 @@ def check_parts(parts: list[Part]):
 def check_merge_target(out: Path):
     """OUT is new, empty or a merged folder: never a folder of measurements that a merge would
     overwrite."""
-    from .runner import _read_run_json
-    run = _read_run_json(out / "run.json")
+    run = read_run_json(out / "run.json")
     if (run and not run.get("merged")) or (not run and (out / "samples.csv").exists()):
         raise SweepError(f"{out}: holds a sweep's own measurements: merge into a new folder (or a merged one)")
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import shards as _shards
 from . import summary
+from .run_json import read_run_json
 from .points import _frame_config, git_commit, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
@@ -62,7 +63,7 @@ def run_sweep(spec: Spec, out: str | os.PathLike, ctx=None, device: str | None =
 def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plots, log, shard=None) -> Path:
     from harness import gpu
     from harness.measure import References
-    prev = _read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
+    prev = read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
     _shards.check_folder_shard(out, prev, shard)
     _check_same_sweep(out, prev, spec)
     remove_temporaries(out)  # a killed run's half-written files (we hold the lock)
@@ -248,31 +249,10 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     state.set_info(pid, warm)
 
 
-def _read_run_json(path: Path) -> dict:
-    """The run.json of an output folder ({} when there is none). Anything but a JSON object is
-    not this tool's file: it is neither read nor overwritten."""
-    if not path.exists():
-        return {}
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        what = f"invalid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
-    except UnicodeDecodeError:
-        what = "not text"
-    except OSError as exc:
-        what = f"unreadable: {exc.strerror}"
-    else:
-        if isinstance(doc, dict):
-            return doc
-        what = f"a JSON {type(doc).__name__}"
-    raise SweepError(f"{path}: not a JSON object ({what}): is this a sweep folder? move the file away "
-                     f"or use another --out")
-
-
 def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None,
                     extra: dict | None = None):
     path = out / "run.json"
-    old = _read_run_json(path)
+    old = read_run_json(path)
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"],
            "host": meta.get("host", "")}
@@ -316,7 +296,8 @@ def cmd_sweep(a) -> int:
     check_output_path(out, "--out", folder=True)
     t0 = time.perf_counter()
     if a.devices:
-        path = _shards.sweep_on_devices(a, spec, out, make_plots=not a.no_plots)
+        from .devices import sweep_on_devices
+        path = sweep_on_devices(a, spec, out, make_plots=not a.no_plots)
     else:
         path = run_sweep(spec, out, device=a.device, progress=not a.no_progress, max_tasks=a.max_tasks,
                          make_plots=not a.no_plots, shard=shard)

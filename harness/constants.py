@@ -1,0 +1,13 @@
+"""Constants every layer shares (harness.scene, the techniques, the harness; the shaders get
+them as defines or uniforms). Defined once, here at the bottom so every layer can import them."""
+
+BLEND_MODES = ("ordered", "layered-wboit")
+FALLOFFS = ("paper", "windowed", "physical")
+SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
+DEPTH_FORMATS = ("d32", "d24s8", "d16")
+# The light cut-off threshold: a light's radius is r = sqrt(I / tau). The poster's value.
+PAPER_TAU = 5 / 256
+# d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite.
+D2_CLAMP = 1e-4
+# shade_main.glsl sky_color() at sky brightness 1.
+SKY = (0.55, 0.65, 0.8)

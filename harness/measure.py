@@ -215,6 +215,7 @@ def code_version(cfg: dict, shader_keys) -> str:
     import inspect
 
     import techniques
+    from harness import constants
     from techniques import base
     h = hashlib.sha256()
     for k in sorted(shader_keys):
@@ -223,6 +224,7 @@ def code_version(cfg: dict, shader_keys) -> str:
             for kind in ("decals", "lights")}
     plugins = {Path(inspect.getsourcefile(c)) for c in techniques.all_techniques()}
     framework = [p for p in Path(base.__file__).parent.glob("*.py") if p not in plugins]
+    framework.append(Path(constants.__file__))  # techniques.constants re-exports them from there
     for p in sorted(mods | set(framework)):
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     return h.hexdigest()[:12]

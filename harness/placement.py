@@ -16,7 +16,7 @@ camera-relative position of the visible surface (occlusion included: it is the d
     items, some smaller than a pixel; the built-in scenes' default) or `pixels` (uniform over the
     covered pixels, i.e. by solid angle: every item lands on a surface point it covers; the
     default for loaded meshes).
-  - viewpoint: for a mesh with no authored camera (harness.viewpoint), a level (open space
+  - viewpoint (harness.viewpoint): for a mesh with no authored camera, a level (open space
     enclosed by surfaces facing it) is seen from inside its largest open space, an object (a
     closed solid, a quad, an open shell) from outside, framed whole.
 """
@@ -163,9 +163,3 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
     return scale
 
 
-def choose_viewpoint(ctx, scene):
-    """A camera for a mesh with none authored, and the line saying which kind of scene it took it
-    for (harness.viewpoint: a level from inside its largest open space, an object from outside).
-    Returns (camera, line)."""
-    from harness.viewpoint import choose_viewpoint as choose
-    return choose(ctx, scene)

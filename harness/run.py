@@ -217,7 +217,8 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         raise SceneError("placement 'pixels' samples the pixels of a rendered view: it needs a device")
     framing = None  # the scene cache's entry for a mesh file (harness.scene.cache)
     if ctx is not None and (spec.decals or spec.lights or not scene.camera_authored):
-        from harness.placement import View, choose_viewpoint, scene_scale, visibility_test
+        from harness.placement import View, scene_scale, visibility_test
+        from harness.viewpoint import choose_viewpoint
         mode = spec.placement if spec.placement != "auto" else ("pixels" if auto_framed else "area")
         from harness.scene.cache import Framing
         from harness.scene.loader import scene_file

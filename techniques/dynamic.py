@@ -30,14 +30,6 @@ def _aligned(n: int) -> int:
     return (n + ALIGN - 1) // ALIGN * ALIGN
 
 
-def frame_updates(renderer):
-    """The frame updates of a moving scene, as FrameConfig.motion asks: host or GPU."""
-    if renderer.cfg.motion == "gpu":
-        from .gpu_motion import GpuMotion
-        return GpuMotion(renderer)
-    return FrameUpdates(renderer)
-
-
 class FrameUpdates:
     """items: the packed decals and lights go through the ring too (False: only the techniques'
     dynamic_arrays, when the GPU moves the items)."""

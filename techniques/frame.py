@@ -81,8 +81,13 @@ class Renderer:
             self._build_pipelines()
             self.updates = None
             if scene.motion is not None:
-                from .dynamic import frame_updates
-                self.updates = frame_updates(self)
+                # the frame updates of a moving scene, as cfg.motion asks: the host's or the GPU's pass
+                if cfg.motion == "gpu":
+                    from .gpu_motion import GpuMotion
+                    self.updates = GpuMotion(self)
+                else:
+                    from .dynamic import FrameUpdates
+                    self.updates = FrameUpdates(self)
             self.frame_index = 0  # the last frame rendered; 0: the set-up's (the scene as placed)
             self._record()
         except BaseException:

@@ -133,6 +133,7 @@ def test_the_shared_scenes_are_names(monkeypatch):
 
 def test_a_second_build_takes_viewpoint_and_scale_from_the_cache(ctx, tmp_path, monkeypatch):
     import harness.placement as placement
+    import harness.viewpoint as viewpoint
     monkeypatch.setenv("DECALBENCH_SCENE_CACHE", str(tmp_path / "cache"))
     path = _room(tmp_path / "bare.gltf", cameras=False, lights=False)
     spec = SceneSpec(scene=str(path), decals=8, width=64, height=36)
@@ -141,7 +142,7 @@ def test_a_second_build_takes_viewpoint_and_scale_from_the_cache(ctx, tmp_path, 
 
     def recomputed(*a, **k):
         raise AssertionError("computed again although cached")
-    monkeypatch.setattr(placement, "choose_viewpoint", recomputed)
+    monkeypatch.setattr(viewpoint, "choose_viewpoint", recomputed)
     monkeypatch.setattr(placement, "calibrated_scale", recomputed)
     second = build_scene(spec, ctx)
     np.testing.assert_allclose(second.camera.position, first.camera.position)

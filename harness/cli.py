@@ -215,7 +215,7 @@ def cmd_compare(a) -> int:
         _check_tau(scene, a.tau)
         cmp.other_techniques(a.other, scene)  # a wrong --other fails before the first render
         rows = cmp.compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
-                           reflections=a.reflections, technique_params=params, other=a.other,
+                           reflections=a.reflections, technique_params=params, other=a.other, motion=a.motion,
                            on_image=on_image if a.images else None)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
                   f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights\nother kind: "
@@ -257,11 +257,7 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_scenes)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     add_scene_args(p)
-    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format"))
-    # a render option only, not a sweep knob: sweeps time the host path
-    p.add_argument("--motion", choices=("host", "gpu"), default="host",
-                   help="where a moving scene's items move: host (numpy, uploaded every frame) | gpu (a compute "
-                        "pass, frame/motion) (default host)")
+    config.add_arguments(p, ("decal_technique", "light_technique", "blend", "shading", "depth_format", "motion"))
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
                    help="also render the reference and write |difference| and FLIP error maps here")
@@ -277,6 +273,7 @@ def main(argv=None) -> int:
                         "light rows no decals, so each row times only its own kind)")
     p.add_argument("--shading", default="deferred",
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
+    config.add_arguments(p, ("motion",))
     p.set_defaults(fn=cmd_compare)
     from harness import dynamic_report, ikkala, paper, plots, refit_decay, regress, slurm, sweep
     from harness.sweep import merge

@@ -90,7 +90,7 @@ def time_stats(samples: list[dict], kind: str) -> dict:
 
 def compare(ctx, scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = "windowed",
             technique_params: dict | None = None, shading=("deferred",), reflections: bool = False,
-            other: str = "none", on_image=None) -> list[dict]:
+            other: str = "none", on_image=None, motion: str = "host") -> list[dict]:
     """Every technique that can run here against the reference: one row per technique x mode x
     shading path (harness.measure: times, counters, error against brute force in the same mode,
     with the same technique of the other kind, and against the exact reference).
@@ -103,7 +103,7 @@ def compare(ctx, scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = 
     technique_params = technique_params or {}
     partner = other_techniques(other, scene)
     refs = References(ctx, size=16)
-    common = dict(falloff=falloff, tau=tau, reflections=reflections)
+    common = dict(falloff=falloff, tau=tau, reflections=reflections, motion=motion)
     protocol = Protocol(warmup=1, frames=frames)
     rows = []
 

@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 from harness.scene.up_axis import UP_CHOICES
 from harness.scene.validation import SceneError
-from techniques.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, SHADING_PATHS
+from techniques.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, SHADING_PATHS
 
 
 class ConfigError(ValueError):
@@ -175,6 +175,8 @@ KNOBS: tuple[Knob, ...] = (
          one_of(DEPTH_FORMATS)),
     Knob("shading", as_str, _frame_default("shading"), "shading path: " + " | ".join(SHADING_PATHS),
          one_of(SHADING_PATHS)),
+    Knob("motion", as_str, _frame_default("motion"), "where a moving scene's items move: host (numpy, uploaded "
+         "every frame) | gpu (a compute pass, frame/motion)", one_of(MOTION_PATHS)),
 )
 KNOB = {k.name: k for k in KNOBS}
 WORKLOAD = ("scene", "resolution", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",

@@ -5,6 +5,8 @@ BLEND_MODES = ("ordered", "layered-wboit")
 FALLOFFS = ("paper", "windowed", "physical")
 SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
 DEPTH_FORMATS = ("d32", "d24s8", "d16")
+# Where a moving scene's items move: the host (numpy, uploaded) or a compute pass (frame/motion).
+MOTION_PATHS = ("host", "gpu")
 # The light cut-off threshold: a light's radius is r = sqrt(I / tau). The poster's value.
 PAPER_TAU = 5 / 256
 # d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite.

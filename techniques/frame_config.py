@@ -11,10 +11,9 @@ from harness import gpu
 
 from . import get
 from .base import TechniqueError
-from .constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, PAPER_TAU, SHADING_PATHS
+from .constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, PAPER_TAU, SHADING_PATHS
 
 SHADING_STAGES = ("auto", "compute", "raygen")
-MOTION_PATHS = ("host", "gpu")
 MAX_REFLECTION_BOUNCES = 8
 
 

@@ -90,3 +90,53 @@ def test_host_derived_arrays_keep_the_host_path(ctx, moving):
             assert host[f][0][k] == dev[f][0][k], (f, k)
         assert np.abs(host[f][1] - dev[f][1]).max() < 1e-5
         assert {"frame/upload", "frame/motion"} <= set(dev[f][4])
+
+
+# The point id of a moving clustered point before `motion` was a knob: it must not change, so that
+# existing output folders keep their ids (and resume).
+MOVING_POINT_ID = "f43fdd6f2ab6"
+
+
+def _motion_spec(axes):
+    from harness import sweep
+    return sweep.parse_spec({
+        "name": "motion", "protocol": {"warmup": 0, "frames": 1, "rounds": 1, "error": False},
+        "fixed": {"resolution": "32x18", "decals": 8, "lights": 0, "light_technique": "none",
+                  "decal_technique": "clustered", "moving": 1.0},
+        "axes": axes})
+
+
+def test_motion_is_a_late_axis():
+    from harness.sweep import _frame_config
+    (p,) = _motion_spec({"seed": [0]}).points()
+    assert p["point_id"] == MOVING_POINT_ID and p["motion"] == "host"
+    assert "motion" not in _frame_config(p, counters=False)  # the default stays out of the FrameConfig
+    host, gpu = _motion_spec({"motion": ["host", "gpu"]}).points()
+    assert host["point_id"] == MOVING_POINT_ID and gpu["point_id"] != MOVING_POINT_ID
+    assert _frame_config(gpu, counters=False)["motion"] == "gpu"
+
+
+def test_a_sweep_runs_both_motion_paths(ctx, tmp_path):
+    import pandas as pd
+
+    from harness import sweep
+    spec = _motion_spec({"motion": ["host", "gpu"]})
+    df = pd.read_csv(sweep.run_sweep(spec, tmp_path, ctx=ctx, progress=False, make_plots=False, log=lambda *a: None))
+    ok = df[df["status"] == "ok"]
+    assert set(ok["motion"]) == {"host", "gpu"} and len(ok["point_id"].unique()) == 2
+    passes = {m: set(ok[ok["motion"] == m]["pass"]) for m in ("host", "gpu")}
+    assert "frame/motion" in passes["gpu"] and "frame/motion" not in passes["host"]
+    assert "frame/upload" in passes["host"] and "host/update" in passes["gpu"]
+
+
+def test_motion_flag_of_render_and_compare(tmp_path, capsys):
+    from harness.cli import main as cli
+    base = ["--decals", "8", "--resolution", "32x18", "--frames", "1", "--moving", "1"]
+    assert cli(["render", *base, "--technique", "clustered", "--motion", "gpu", "-o", str(tmp_path / "r.png")]) == 0
+    assert "frame/motion" in capsys.readouterr().out
+    assert cli(["compare", *base]) == 0
+    assert "motion" not in capsys.readouterr().out.split("rest passes:")[1]
+    assert cli(["compare", *base, "--motion", "gpu"]) == 0
+    assert "motion" in capsys.readouterr().out.split("rest passes:")[1]
+    assert cli(["render", *base, "--motion", "cpu"]) == 2
+    assert "--motion 'cpu': must be one of host, gpu" in capsys.readouterr().err

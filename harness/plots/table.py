@@ -172,6 +172,9 @@ def config_labels(df):
         parts += [str(r[c]) for c in extra if r[c]]
         # Accuracy knobs are part of a configuration (a speed-vs-error marker each).
         parts += [f"{c}={_fmt(r[c])}" for c in QUALITY_KEYS if c in df and _varies(df, c)]
+        # the motion path is a configuration too: host and gpu rows of one workload stay apart
+        if "motion" in df and _varies(df, "motion"):
+            parts.append(f"motion={r['motion']}")
         return " ".join(parts) or "default"
     if not len(df):
         return []

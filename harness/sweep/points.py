@@ -54,5 +54,7 @@ def _frame_config(p: dict, counters: bool, **override) -> dict:
         cfg["depth_format"] = p["depth_format"]
     if p.get("shading", "deferred") != "deferred":
         cfg["shading"] = p["shading"]
+    if p.get("motion", "host") != "host":
+        cfg["motion"] = p["motion"]
     cfg.update(override)
     return cfg

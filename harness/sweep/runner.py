@@ -39,6 +39,8 @@ def _label(p: dict) -> str:
         parts.append(p["depth_format"])
     if p.get("moving") or p.get("spawn_per_frame"):
         parts.append(f"moving {p.get('moving', 0):g}" + (f" +{p['spawn_per_frame']}/frame" if p.get("spawn_per_frame") else ""))
+    if p.get("motion", "host") != "host":
+        parts.append(f"motion {p['motion']}")
     return f"{p['resolution']} " + ", ".join(parts)
 
 

@@ -25,7 +25,8 @@ class SweepError(ValueError):
 AXES: dict[str, tuple] = {k.name: (k.convert, k.default, k.check) for k in KNOB.values()}
 # Axes added after results were committed: left out of point_id at their default value, so that
 # existing output folders keep their point ids (and resume).
-LATE_AXES = ("depth_format", "shading", "placement", "camera", "moving", "spawn_per_frame", "travel", "up")
+LATE_AXES = ("depth_format", "shading", "placement", "camera", "moving", "spawn_per_frame", "travel", "up",
+             "motion")
 # Upper bounds of what a count can mean: more rounds or frames than these never finish on any
 # device, and the task list is built before the first measurement.
 MAX_ROUNDS = 1000

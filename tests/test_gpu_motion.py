@@ -140,3 +140,15 @@ def test_motion_flag_of_render_and_compare(tmp_path, capsys):
     assert "motion" in capsys.readouterr().out.split("rest passes:")[1]
     assert cli(["render", *base, "--motion", "cpu"]) == 2
     assert "--motion 'cpu': must be one of host, gpu" in capsys.readouterr().err
+
+
+def test_the_gpu_dynamic_sweep_measures_both_motion_paths():
+    from harness import sweep
+    pts = sweep.load_spec("harness/specs/dynamic-gpu.toml#decals").points()
+    by_tech = {}
+    for p in pts:
+        by_tech.setdefault(p["decal_technique"], set()).add(p["motion"])
+    for tech in ("clustered", "implicit-grid", "z-binning"):
+        assert by_tech[tech] == {"host", "gpu"}, tech
+    for tech in ("ray-query", "ray-tracing-pipeline", "deferred-decals"):
+        assert by_tech[tech] == {"host"}, tech

@@ -4,7 +4,6 @@ a silently wrong scene.
 
 Run as a script (`python tests/test_bad_input.py`) it prints the case matrix: per case whether
 it gave a message, a traceback, was accepted, or ran past a time limit, and the counts."""
-import base64
 import copy
 import json
 import signal
@@ -22,30 +21,16 @@ if str(ROOT) not in sys.path:  # as a script
 from harness.cli import main as cli  # noqa: E402
 from harness.scene import SceneError, load_scene  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "tests"))  # as a script too
+from gltf_files import floor_document  # noqa: E402
+
 # A message is one line; the checks below must give it well within this.
 CASE_SECONDS = 20
 
 
 def gltf_doc(nodes_extra=(), lights=()):
     """A floor quad (4 vertices, 2 triangles) as node 0, then `nodes_extra`, with an embedded buffer."""
-    pos = np.array([[-5, 0, -5], [5, 0, -5], [5, 0, 5], [-5, 0, 5]], np.float32)
-    idx = np.array([0, 2, 1, 0, 3, 2], np.uint16)
-    blob = pos.tobytes() + idx.tobytes()
-    nodes = [{"mesh": 0}] + [copy.deepcopy(n) for n in nodes_extra]
-    return {
-        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(range(len(nodes)))}],
-        "extensionsUsed": ["KHR_lights_punctual"],
-        "extensions": {"KHR_lights_punctual": {"lights": list(lights)}},
-        "nodes": nodes,
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
-        "buffers": [{"byteLength": len(blob),
-                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-                        {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
-                       "min": [-5, 0, -5], "max": [5, 0, 5]},
-                      {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}],
-    }
+    return floor_document([{"mesh": 0}] + [copy.deepcopy(n) for n in nodes_extra], lights=list(lights))
 
 
 POINT = {"type": "point", "intensity": 1.0}

@@ -4,18 +4,18 @@ cameras, authored DECAL / POINT_LIGHT nodes) and OBJ text, valid documents with 
 arbitrary JSON / TOML values, are loaded in-process. The property: the scene loads and
 validates, or the loader raises SceneError / ValueError with a one-line message; never another
 exception, never more than a few seconds for one file."""
-import base64
 import json
 import math
 import time
 from datetime import timedelta
 from pathlib import Path
 
-import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from harness.scene import SceneError, load_scene
+
+from gltf_files import floor_document
 
 # Each example is loaded in-process at 16x9 (nothing is rendered); all three tests together stay
 # well under a minute on two cores.
@@ -49,26 +49,12 @@ def _check(path: Path):
 
 # -- glTF ---------------------------------------------------------------------------------------------
 def _floor_doc() -> dict:
-    pos = np.array([[-5, 0, -5], [5, 0, -5], [5, 0, 5], [-5, 0, 5]], np.float32)
-    idx = np.array([0, 2, 1, 0, 3, 2], np.uint16)
-    blob = pos.tobytes() + idx.tobytes()
-    return {
-        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1, 2]}],
-        "extensionsUsed": ["KHR_lights_punctual"],
-        "extensions": {"KHR_lights_punctual": {"lights": [{"type": "point", "intensity": 1.0, "range": 2.0}]}},
-        "nodes": [{"mesh": 0, "name": "floor"},
-                  {"name": "lamp", "translation": [0.0, 1.0, 0.0], "extensions": {"KHR_lights_punctual": {"light": 0}}},
-                  {"name": "DECAL.1.0", "translation": [0.0, 0.1, 0.0], "scale": [0.5, 0.5, 0.2], "children": []}],
-        "cameras": [{"type": "perspective", "perspective": {"yfov": 1.0, "znear": 0.1, "zfar": 100.0}}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
-        "buffers": [{"byteLength": len(blob),
-                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-                        {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
-                       "min": [-5, 0, -5], "max": [5, 0, 5]},
-                      {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}],
-    }
+    return floor_document(
+        [{"mesh": 0, "name": "floor"},
+         {"name": "lamp", "translation": [0.0, 1.0, 0.0], "extensions": {"KHR_lights_punctual": {"light": 0}}},
+         {"name": "DECAL.1.0", "translation": [0.0, 0.1, 0.0], "scale": [0.5, 0.5, 0.2], "children": []}],
+        lights=[{"type": "point", "intensity": 1.0, "range": 2.0}],
+        cameras=[{"type": "perspective", "perspective": {"yfov": 1.0, "znear": 0.1, "zfar": 100.0}}])
 
 
 # Where a replacement goes: a path of keys / indices into the document.

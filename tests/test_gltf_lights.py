@@ -1,6 +1,5 @@
 """Point lights authored in a glTF file (KHR_lights_punctual) load with their node transforms,
 colours, intensities and ranges; a malformed light is one clear error."""
-import base64
 import json
 import struct
 
@@ -11,26 +10,12 @@ from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 from techniques.constants import PAPER_TAU
 
+from gltf_files import floor_document
+
 
 def _gltf(path, lights, nodes_extra):
     """A floor quad (4 vertices, 2 triangles) and light nodes, as a .gltf with an embedded buffer."""
-    pos = np.array([[-5, 0, -5], [5, 0, -5], [5, 0, 5], [-5, 0, 5]], np.float32)
-    idx = np.array([0, 2, 1, 0, 3, 2], np.uint16)
-    blob = pos.tobytes() + idx.tobytes()
-    doc = {
-        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(range(1 + len(nodes_extra)))}],
-        "extensionsUsed": ["KHR_lights_punctual"],
-        "extensions": {"KHR_lights_punctual": {"lights": lights}},
-        "nodes": [{"mesh": 0}] + nodes_extra,
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
-        "buffers": [{"byteLength": len(blob),
-                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-                        {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
-                       "min": [-5, 0, -5], "max": [5, 0, 5]},
-                      {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}],
-    }
+    doc = floor_document([{"mesh": 0}] + nodes_extra, lights=lights)
     path.write_text(json.dumps(doc))
     return path
 

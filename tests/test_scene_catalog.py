@@ -1,7 +1,6 @@
 """Scenes by name (built-in, and found in the scene folders beside the repository), a glTF's
 cameras as the scene's named viewpoints, KHR_lights_punctual lights with their own intensity
 and range, and the scene cache that spares a second run the viewpoint search."""
-import base64
 import json
 import math
 
@@ -14,43 +13,32 @@ from harness.scene import SceneError, load_scene
 from harness.scene.catalog import REPOSITORY, found_scenes
 from techniques.constants import PAPER_TAU
 
+from gltf_files import floor_document
+
 SHARED = REPOSITORY.parent / "shared" / "scenes"
 
 
 def _room(path, cameras=True, lights=True, orthographic=False):
     """A 10 x 10 floor; a camera node 'view' at (0, 3, 8) pitched down 20 degrees, and an unnamed
     one; three point lights with ranges 6, 8, 10 (intensities 20, 30, 40 cd)."""
-    pos = np.array([[-5, 0, -5], [5, 0, -5], [5, 0, 5], [-5, 0, 5]], np.float32)
-    idx = np.array([0, 2, 1, 0, 3, 2], np.uint16)
-    blob = pos.tobytes() + idx.tobytes()
     a = math.radians(-20)
     nodes = [{"mesh": 0}]
-    doc = {"asset": {"version": "2.0"}, "scene": 0,
-           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
-           "buffers": [{"byteLength": len(blob),
-                        "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
-           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-                           {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
-           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
-                          "min": [-5, 0, -5], "max": [5, 0, 5]},
-                         {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}]}
+    parts = {}  # floor_document's lights and top-level keys
     if cameras:
         persp = {"type": "perspective", "perspective": {"yfov": 0.9, "znear": 0.1, "zfar": 100}}
         ortho = {"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1, "znear": 0.1, "zfar": 10}}
-        doc["cameras"] = [ortho if orthographic else persp, {**persp, "perspective": {"yfov": 0.5, "znear": 0.2}}]
+        parts["cameras"] = [ortho if orthographic else persp, {**persp, "perspective": {"yfov": 0.5, "znear": 0.2}}]
         nodes += [{"name": "view", "camera": 0, "translation": [0, 3, 8],
                    "rotation": [math.sin(a / 2), 0, 0, math.cos(a / 2)]},
                   {"camera": 1, "translation": [4, 2, 0]}]
     if lights:
-        doc["extensionsUsed"] = ["KHR_lights_punctual"]
-        doc["extensions"] = {"KHR_lights_punctual": {"lights": [
+        parts["lights"] = [
             {"type": "point", "color": [1, 0.8, 0.6], "intensity": 20, "range": 6},
             {"type": "point", "intensity": 30, "range": 8},
-            {"type": "point", "intensity": 40, "range": 10}]}}
+            {"type": "point", "intensity": 40, "range": 10}]
         nodes += [{"extensions": {"KHR_lights_punctual": {"light": i}}, "translation": t}
                   for i, t in enumerate([[-2, 1, 0], [2, 1, 0], [0, 1, -3]])]
-    doc["nodes"] = nodes
-    doc["scenes"] = [{"nodes": list(range(len(nodes)))}]
+    doc = floor_document(nodes, **parts)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc))
     return path

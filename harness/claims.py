@@ -322,7 +322,7 @@ def _claim2(tables, samples, seed):
 
 
 def _slope(b, tag, lo_key, hi_key):
-    (s1, c1), (s2, c2) = lo_key, hi_key
+    (_, c1), (_, c2) = lo_key, hi_key
     e = np.log(b.est[(tag, hi_key)] / b.est[(tag, lo_key)]) / np.log(c2 / c1)
     r = np.log(b.rep[(tag, hi_key)] / b.rep[(tag, lo_key)]) / np.log(c2 / c1)
     return float(e), r

@@ -103,7 +103,7 @@ def _fullscreen_ms(ctx, width: int, height: int, iters: int, frames: int) -> flo
 def calibrate(ctx, width: int = 1920, height: int = 1017, frames: int = 30, iters: int = 2000) -> dict:
     """The calibration record (see the module docstring); times in ms, rates as named."""
     from harness.scene import load_scene
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     y = Yardstick(ctx, iters)
     try:
         comp = y.measure(frames)

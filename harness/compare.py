@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from techniques.constants import PAPER_TAU, SHADING_PATHS
+from harness.constants import PAPER_TAU, SHADING_PATHS
 
 # Version of the --json document; bumped when a key changes meaning or goes away.
 SCHEMA_VERSION = 1

@@ -1,7 +1,7 @@
 """The one declared configuration schema: every knob of a run (the workload and the frame
 configuration) with its type, default, allowed values and help. The command-line flags of
 `render` and `compare`, the sweep axes and their validation are generated from it, so a knob is
-declared here once. Defaults of frame knobs come from techniques.frame.FrameConfig.
+declared here once. Defaults of frame knobs come from harness.render.frame.FrameConfig.
 
 Technique parameters are declared by each technique (techniques.base.Param) and reach every
 command the same way: `--param KIND.TECHNIQUE.KEY=VALUE`, or [decal_params.TECH] in a sweep.
@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 from harness.scene.up_axis import UP_CHOICES
 from harness.scene.validation import SceneError
-from techniques.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, SHADING_PATHS
+from harness.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, SHADING_PATHS
 
 
 class ConfigError(ValueError):
@@ -137,7 +137,7 @@ class Knob:
 
 
 def _frame_default(name):
-    from techniques.frame import FrameConfig
+    from harness.render.frame import FrameConfig
     return {f.name: f.default for f in fields(FrameConfig)}[name]
 
 

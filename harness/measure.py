@@ -73,7 +73,7 @@ def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | No
            **cfg) -> RenderResult:
     """Render `scene` with FrameConfig(**cfg) from frame `first_frame` on (warm-up included):
     median pass times, counters, the last image."""
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     config = FrameConfig(**cfg)
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
     with Renderer(ctx, scene, config) as r:
@@ -198,7 +198,7 @@ def visible_work_warnings(scene, rec: dict) -> list[str]:
 def timed(ctx, scene, cfg: dict, protocol: Protocol) -> dict:
     """Timed frames of one configuration, counters off: samples, warm-up and set-up cost."""
     from harness.gpu.shaders import recording_sources
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     t0 = time.perf_counter()
     with recording_sources() as shader_keys, Renderer(ctx, scene, FrameConfig(**dict(cfg, counters=False))) as r:
         build_s = time.perf_counter() - t0
@@ -215,16 +215,16 @@ def code_version(cfg: dict, shader_keys) -> str:
     import inspect
 
     import techniques
-    from harness import constants
-    from techniques import base
+    from harness import constants, layout, render
     h = hashlib.sha256()
     for k in sorted(shader_keys):
         h.update(k.encode())
     mods = {Path(inspect.getsourcefile(techniques.get(kind, cfg.get(kind) or "none")))
             for kind in ("decals", "lights")}
     plugins = {Path(inspect.getsourcefile(c)) for c in techniques.all_techniques()}
-    framework = [p for p in Path(base.__file__).parent.glob("*.py") if p not in plugins]
-    framework.append(Path(constants.__file__))  # techniques.constants re-exports them from there
+    # The renderer, the techniques' shared modules (base, helpers) and what lies below both.
+    framework = [p for p in Path(techniques.__file__).parent.glob("*.py") if p not in plugins]
+    framework += [*Path(render.__file__).parent.glob("*.py"), Path(constants.__file__), Path(layout.__file__)]
     for p in sorted(mods | set(framework)):
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     return h.hexdigest()[:12]

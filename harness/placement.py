@@ -51,7 +51,7 @@ class View:
 
     @classmethod
     def render(cls, ctx, scene) -> "View":
-        from techniques.frame import FrameConfig, Renderer
+        from harness.render.frame import FrameConfig, Renderer
         from harness.scene import Decals, Lights, with_decals, with_lights
         bare = with_lights(with_decals(scene, Decals.empty()), Lights.empty())
         with Renderer(ctx, bare, FrameConfig(decals="none", lights="none", counters=False)) as r:
@@ -139,7 +139,7 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
     (a few hundred, at a low resolution) and their true overlaps counted; the scale is then
     adjusted so that a decal covers as many pixels as on the built-in floor. The footprint
     estimate alone is off where surfaces are small (a decal then hangs over edges)."""
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     from harness.scene import Lights, scatter_decals, with_decals, with_lights
     cam = scene.camera
     w, h = CALIBRATION_WIDTH, max(1, round(CALIBRATION_WIDTH / cam.aspect))

@@ -43,7 +43,7 @@ def render_triangle_ids(ctx, scene, width: int, height: int) -> np.ndarray:
     import dataclasses
 
     from harness.scene import Decals, Lights, with_decals, with_lights
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     bare = with_lights(with_decals(scene, Decals.empty()), Lights.empty())
     bare = dataclasses.replace(bare, camera=scene.camera.with_resolution(width, height))
     with Renderer(ctx, bare, FrameConfig(decals="none", lights="none", counters=False,

@@ -12,7 +12,7 @@ is recomputed here in float64 with numpy, exactly as the shared shader includes 
   the half extents; inside when every |l| <= 1; UV = l.xy * 0.5 + 0.5; bilinear textureLod of the
   RGBA8-quantised texture (as Context.texture_array uploads it), CLAMP_TO_EDGE, texel centres at
   (i + 0.5) / S; angle fade smoothstep(0.2, 0.5, dot(n, z)) when scene.angle_fade; the decals in
-  packed (sorted) order, as techniques.frame.pack_decals uploads them;
+  packed (sorted) order, as harness.render.frame.pack_decals uploads them;
 - blending (blend.glsl): `ordered` "over" per attribute, `layered-wboit` per layer weighted
   averages with coverage 1 - prod(1 - a), layers composited in order; safe normal with the
   geometric normal as fallback;
@@ -32,7 +32,7 @@ import numpy as np
 from harness.metrics import flip_error, tonemap  # noqa: F401  (flip_error re-exported)
 from harness.scene import MAX_LAYERS, Scene
 
-D2_CLAMP = 1e-4          # = techniques.frame.D2_CLAMP (kept here so the harness needs no technique import)
+D2_CLAMP = 1e-4          # = harness.render.frame.D2_CLAMP (kept here so the harness needs no technique import)
 SKY = np.array([0.55, 0.65, 0.8])
 CHUNK_ELEMS = 1 << 21    # pixels x decals (or lights) per vectorised chunk
 
@@ -43,7 +43,7 @@ def read_gbuffer(ctx, scene: Scene) -> dict[str, np.ndarray]:
 
     Rendered with decals 'none' and lights 'none': the shading pass then writes the undecorated
     surface back (albedo, safe-normalised normal, roughness/metalness) and leaves positions alone."""
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     with Renderer(ctx, scene, FrameConfig(decals="none", lights="none", counters=False)) as r:
         r.render(1)
         alb, nrm, mat, pos = (g.read().astype(np.float64) for g in r.gbuffer)
@@ -122,7 +122,7 @@ def brdf_eval(albedo, rough, metal, n, v, l):
 
 # -- decals -----------------------------------------------------------------------------------------
 def packed_decals(scene: Scene) -> dict[str, np.ndarray]:
-    """The decals in blend order (techniques.frame.pack_decals' order), float64, camera-relative."""
+    """The decals in blend order (harness.render.frame.pack_decals' order), float64, camera-relative."""
     d = scene.decals
     order = d.sort_order().astype(np.int64)  # = pack_decals(scene)[1]
     dm = scene.decal_materials

@@ -22,7 +22,7 @@ from pathlib import Path
 
 def run(ctx, scene, kind: str, frames: int, rebuild_every: list[int], count_every: int, params: dict,
         log=print) -> tuple[list[dict], list[dict]]:
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     variants = [("rebuild", 0)] + [("refit", k) for k in rebuild_every]
     rows, counts = [], []
     for update, k in variants:

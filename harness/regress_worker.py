@@ -127,7 +127,7 @@ class Worker:
         from harness.measure import References, evaluate
         from harness.run import build_scene
         from harness.sweep import _frame_config, scene_spec
-        from techniques.frame import FrameConfig, Renderer
+        from harness.render.frame import FrameConfig, Renderer
         t0 = time.perf_counter()
         self.ctx = ctx = gpu.Context(device=device)
         info = ctx.info

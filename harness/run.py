@@ -193,7 +193,7 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
                          decals=spec.decals, lights=spec.lights)
     if ctx is not None:  # before placement: a count no storage buffer of this device holds
-        from techniques.packing import item_limits
+        from harness.render.packing import item_limits
         lim = item_limits(ctx.info.limits)
         for name in ("decals", "lights"):
             n, most = getattr(spec, name), lim[f"max_{name}"]

@@ -44,7 +44,7 @@ def add_scene_args(p: argparse.ArgumentParser):
                         "`decalbench techniques` lists them)")
     p.add_argument("--reflections", action="store_true",
                    help="ray-traced reflections (ray queries, or a ray-tracing pipeline where there are none)")
-    from techniques.frame_config import MAX_REFLECTION_BOUNCES
+    from harness.render.frame_config import MAX_REFLECTION_BOUNCES
     add_checked(p, "--reflection-roughness", config.as_float,
                 lambda v: None if 0 < v <= 1 else "must be in (0, 1]", 0.1, "surfaces below this roughness reflect")
     add_checked(p, "--reflection-bounces", config.as_int, config.in_range(1, MAX_REFLECTION_BOUNCES), 2,

@@ -11,7 +11,7 @@ import numpy as np
 
 from harness.gpu import Context
 from harness.run import SceneSpec, build_scene
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 
 def main():

@@ -9,7 +9,7 @@ import numpy as np
 
 from harness import gpu
 from harness.run import SceneSpec, build_scene
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 from techniques.gpu_sort import GpuRadixSort
 
 

@@ -4,7 +4,7 @@
 // from, without the records going through the host.
 layout(local_size_x = 64) in;
 
-// Host side: techniques.layout.GATHER_PARAMS.
+// Host side: harness.layout.GATHER_PARAMS.
 layout(push_constant) uniform GatherParams {
     uvec4 params;  // x: records, y: uint32 words a record, zw: unused
 } pc;

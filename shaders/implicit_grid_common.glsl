@@ -16,7 +16,7 @@ struct IgDims {
 };
 
 // ig_state[] (uints, filled with ~0 at the start of the build; the host reads the header as
-// techniques.layout.IG_STATE_HEADER):
+// harness.layout.IG_STATE_HEADER):
 #define IG_KEYS 0      // [0..2]: float_key(min lo), [3..5]: float_key(-max hi), per axis
 #define IG_ORIGIN 8    // [8..10]: floatBits of the grid's low corner
 #define IG_SCALE 12    // [12..14]: floatBits of cells per unit

@@ -2,7 +2,7 @@
 // The closed-form motion of harness/scene/motion.py, evaluated per moving item from the frame
 // index: writes the moving items' records of the packed decal (ITEM_KIND 0) or light (1) array
 // in place; the items that do not move keep the records uploaded at set-up. Host side:
-// techniques/gpu_motion.py (why the arithmetic is as it is) and techniques/layout.py (MOTION_*).
+// harness/render/gpu_motion.py (why the arithmetic is as it is) and harness/layout.py (MOTION_*).
 layout(local_size_x = 64) in;
 
 layout(push_constant) uniform MotionParams {

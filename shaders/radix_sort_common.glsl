@@ -13,7 +13,7 @@
 #define SORT_WG 256
 layout(local_size_x = SORT_WG) in;
 
-// Host side: techniques.layout.SORT_PARAMS.
+// Host side: harness.layout.SORT_PARAMS.
 layout(push_constant) uniform SortParams {
     uvec4 params;  // x: shift of this pass's digit, y: number of keys, z: tiles (workgroups of
                    // the histogram and scatter passes), w: 1 = the values in are the indices

@@ -22,7 +22,7 @@ struct ZbDims {
 };
 
 // zb_state[] (uints, filled with ~0 at the start of the build; the host reads the header as
-// techniques.layout.ZB_STATE_HEADER):
+// harness.layout.ZB_STATE_HEADER):
 #define ZB_KEYS 0      // [0]: float_key(min depth), [1]: float_key(-max depth) of the visible items
 #define ZB_DEPTH 4     // [4]: floatBits of the first bin's depth, [5]: of the last bin's end, [6]: bins per unit
 #define ZB_RANGES 8    // [8 + 2 row]: first non-zero word, [8 + 2 row + 1]: ~last non-zero word

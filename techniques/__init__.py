@@ -46,5 +46,5 @@ def _load_all():
         return
     _loaded = True
     for mod in pkgutil.iter_modules(__path__):
-        if mod.name not in ("base", "frame"):
+        if mod.name != "base":
             importlib.import_module(f"{__name__}.{mod.name}")

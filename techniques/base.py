@@ -7,7 +7,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
+from harness.constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
 
 
 class TechniqueError(ValueError):
@@ -98,7 +98,7 @@ class FrameInputs:
     techniques, read by them (and nothing else of the renderer)."""
     ctx: Any                      # harness.gpu.Context
     scene: Any                    # harness.scene.Scene
-    cfg: Any                      # techniques.frame_config.FrameConfig (which imports this module)
+    cfg: Any                      # harness.render.frame_config.FrameConfig (which imports this module)
     width: int
     height: int
     packed_decals: np.ndarray     # (n,) layout.DECAL records in blend order
@@ -208,7 +208,7 @@ class Technique:
         """Counters of the technique's own (e.g. list overflows), read after a frame."""
         return {}
 
-    # -- moving scenes (techniques.dynamic) ------------------------------------------------------
+    # -- moving scenes (harness.render.dynamic) ---------------------------------------------
     # Which recorded form of the frame is being recorded: the renderer sets it before each
     # recording, for every variant the technique lists (e.g. ray-query: rebuild or refit).
     variant: int = 0

@@ -27,7 +27,7 @@ from harness import gpu
 
 from . import register
 from .base import Param, Technique, TechniqueError
-from .layout import CLUSTER_GRID
+from harness.layout import CLUSTER_GRID
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation

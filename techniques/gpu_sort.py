@@ -19,7 +19,7 @@ import numpy as np
 
 from harness import gpu
 
-from .layout import GATHER_PARAMS, SORT_PARAMS
+from harness.layout import GATHER_PARAMS, SORT_PARAMS
 
 RADIX_BITS = 4
 TILE = 256  # SORT_WG of the shaders: keys per workgroup

@@ -14,7 +14,7 @@ no capacity, nothing dropped; what does not fit the device's storage buffer rang
 the parameter to lower.
 
 Order (param `order`): with "blend" (the default) bit i is packed item i, and the packed decals
-already are in (layer, weight, index) blend order (techniques.frame), so walking the set bits from
+already are in (layer, weight, index) blend order (harness.render.frame), so walking the set bits from
 low to high visits decals in blend order and lights in brute force's summation order: `ordered`
 blending is exact, without a per-pixel sort, and the image is bit-identical to brute force's.
 Blend order is random in space, though, so a cell's bits spread over all words and a lookup ANDs
@@ -40,7 +40,7 @@ from harness.gpu.accel import morton_order
 from . import register
 from .base import Param, Technique
 from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
-from .layout import IG_DIMS, IG_STATE_HEADER, words
+from harness.layout import IG_DIMS, IG_STATE_HEADER, words
 
 STATE_HEADER = words(IG_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "morton")

@@ -44,7 +44,7 @@ from harness.gpu.accel import (IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instan
 from . import register
 from .base import Param, Technique, TechniqueError
 from .gpu_sort import GpuGather, GpuRadixSort
-from .layout import DECAL_AXES
+from harness.layout import DECAL_AXES
 
 # Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
 # the padded box is conservative so the true-overlap count equals the brute-force one exactly.

@@ -14,7 +14,7 @@ Order, and why the bins hold masks: Drobot sorts the items by view depth, so tha
 bin are one contiguous index range and a bin needs only its [min, max]; the walk then visits
 items in depth order. `ordered` blending needs (layer, weight, index) order instead. So by default
 (param order = "blend") the bits are packed indices, which the packed decals have in blend order
-(techniques.frame), for tiles and bins alike, and each bin keeps a bitmask of its own beside
+(harness.render.frame), for tiles and bins alike, and each bin keeps a bitmask of its own beside
 Drobot's [min, max] range (here over blend-order indices: the word range that bounds the walk).
 Walking the set bits from low to high visits decals in blend order and lights in brute force's
 summation order: `ordered` is exact without a per-pixel sort (bit-identical to brute force), and
@@ -43,7 +43,7 @@ import numpy as np
 from . import register
 from .base import Param, Technique
 from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
-from .layout import ZB_DIMS, ZB_STATE_HEADER, words
+from harness.layout import ZB_DIMS, ZB_STATE_HEADER, words
 
 STATE_HEADER = words(ZB_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "depth")

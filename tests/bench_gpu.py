@@ -23,7 +23,7 @@ def _gpu_stats(samples: list[dict]) -> dict:
 
 @pytest.mark.parametrize("decals,lights", [(100, 0), (0, 100)])
 def test_bench_brute_force(benchmark, ctx, decals, lights):
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     scene = build_scene(SceneSpec(decals=decals, lights=lights, width=160, height=90))
     samples = []
     with Renderer(ctx, scene, FrameConfig(decals="brute-force", lights="brute-force", counters=False)) as r:

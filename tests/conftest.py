@@ -27,7 +27,7 @@ def _no_validation_errors(request):
 
 def render(ctx, scene, **cfg):
     """Render one frame; returns (linear image, counter totals, renderer-free)."""
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     with Renderer(ctx, scene, FrameConfig(**cfg)) as r:
         r.render(1)
         return r.image(), r.counter_totals(), (r.counter_image() if r.cfg.counters else None)

@@ -26,7 +26,7 @@ from harness import gpu
 from harness.metrics import image_error
 from harness.scene import Decals, Lights, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 from test_shading_paths import mirror_scene
 
 W, H = 128, 72

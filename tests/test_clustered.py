@@ -15,7 +15,7 @@ from conftest import render
 from harness.metrics import image_error
 from harness.scene import Decals, Lights, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 W, H = 128, 72
 TOL = 1 / 255

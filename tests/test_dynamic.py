@@ -1,5 +1,5 @@
 """Moving scenes: the motion model (harness/scene/motion.py), the upload ring and per-frame
-updates of every technique (techniques/dynamic.py), refit against rebuild, and the error of a
+updates of every technique (harness/render/dynamic.py), refit against rebuild, and the error of a
 moving frame against a reference rendered from that frame as a static scene."""
 import numpy as np
 import pytest
@@ -9,7 +9,7 @@ from harness.measure import References, evaluate
 from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError
 from harness.scene.motion import EVAL_FRAME, TURN_FRAMES, decals_at, lights_at, scene_at, with_motion
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 W, H = 96, 64
 

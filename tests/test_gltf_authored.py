@@ -13,7 +13,7 @@ import pytest
 from conftest import render
 from harness.run import SceneSpec, build_scene
 from harness.scene import Camera, SceneError, load_scene
-from techniques.constants import PAPER_TAU
+from harness.constants import PAPER_TAU
 
 # A floor quad (mesh 0, 2 triangles at y = 0) and Blender's default cube (mesh 1, [-1, 1]^3).
 _FLOOR = np.array([[-5, 0, -5], [5, 0, -5], [5, 0, 5], [-5, 0, 5]], np.float32)

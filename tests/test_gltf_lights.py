@@ -8,7 +8,7 @@ import pytest
 
 from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
-from techniques.constants import PAPER_TAU
+from harness.constants import PAPER_TAU
 
 from gltf_files import floor_document
 

@@ -97,7 +97,7 @@ def test_contexts_with_scenes_do_not_leak(tmp_path):
     """50 create/render/release cycles in one process: memory flat, no object left behind
     (the validation layer reports undestroyed objects at vkDestroyDevice as errors)."""
     from harness.scene import builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     scene = builtin_scene("floor", width=32, height=24)
     scene = with_lights(with_decals(scene, scatter_decals(scene, 20, seed=1)), scatter_lights(scene, 20, seed=1))
 

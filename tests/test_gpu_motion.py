@@ -1,4 +1,4 @@
-"""The motion pass (techniques/gpu_motion.py, shaders/motion.comp) against the host's motion:
+"""The motion pass (harness/render/gpu_motion.py, shaders/motion.comp) against the host's motion:
 the same frames, the same work counters, the same images."""
 import numpy as np
 import pytest
@@ -6,8 +6,8 @@ import pytest
 from harness.run import SceneSpec, build_scene
 from harness.scene.motion import scene_at
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
-from techniques.gpu_motion import decal_items, light_items
+from harness.render.frame import FrameConfig, Renderer
+from harness.render.gpu_motion import decal_items, light_items
 
 W, H = 96, 64
 FRAMES = (1, 9, 119)
@@ -53,7 +53,7 @@ def test_gpu_motion_renders_the_host_frames(ctx, moving, cfg):
 
 
 def test_items_are_the_moving_ones_in_packed_order(moving):
-    from techniques.packing import pack_decals
+    from harness.render.packing import pack_decals
     _, order = pack_decals(moving)
     d, li = decal_items(moving, order), light_items(moving)
     m = moving.motion

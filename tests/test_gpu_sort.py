@@ -132,7 +132,7 @@ def test_ray_query_rebuild_sorted_on_the_gpu_equals_the_host_sort(ctx, moving):
     frame/decals/sort) against the host's argsort: the same primitive map, counters and image on
     frames 1, 9 and 119 of a moving scene."""
     import techniques
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     assert not techniques.get("decals", "ray-query").why_not(ctx.info), "lavapipe has ray queries"
     out = {}
     for sort in ("host", "gpu"):
@@ -158,7 +158,7 @@ def test_ray_query_rebuild_sorted_on_the_gpu_equals_the_host_sort(ctx, moving):
 
 def test_gpu_sort_wants_full_aabb_builds(ctx, moving):
     from techniques.base import TechniqueError
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     for params in ({"sort": "gpu", "update": "refit"}, {"sort": "gpu", "layout": "instances"}):
         with pytest.raises(TechniqueError, match="sort 'gpu'"):
             Renderer(ctx, moving, FrameConfig(decals="ray-query", lights="brute-force", decal_params=params))

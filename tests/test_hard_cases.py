@@ -21,7 +21,7 @@ from harness import hardcases as hc
 from harness.metrics import image_error
 from harness.reference64 import flip_error, read_gbuffer, shade64
 from harness.scene import Lights, SceneError, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 TOL = hc.MAX_ABS_TOL
 NPIX = hc.W * hc.H

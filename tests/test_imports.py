@@ -7,7 +7,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("harness", "techniques")
-BELOW_TECHNIQUES = ("harness.scene", "harness.gpu")
+BELOW_TECHNIQUES = ("harness.scene", "harness.gpu", "harness.constants", "harness.layout")
 
 
 def _modules() -> dict[str, Path]:
@@ -96,8 +96,8 @@ def test_the_checks_see_a_cycle_and_the_real_graph():
     graph = import_graph()
     assert "harness.config" in graph["harness.run"]             # from harness.config import ...
     assert "harness.sweep.run_json" in graph["harness.sweep.merge"]  # from .run_json import ...
-    assert "techniques" in graph["techniques.frame_config"]     # from . import get
-    assert "harness.gpu" in graph["techniques.frame_config"]    # from harness import gpu (a package)
+    assert "techniques" in graph["harness.render.frame_config"]     # from . import get
+    assert "harness.gpu" in graph["harness.render.frame_config"]    # from harness import gpu (a package)
 
 
 def test_no_module_imports_itself_back():
@@ -119,3 +119,18 @@ def test_scene_and_gpu_never_reach_the_techniques():
                 chain.append(via[chain[-1]])
             bad.append(" -> ".join(reversed(chain)))
     assert not bad, "harness.scene and harness.gpu sit below the techniques:\n" + "\n".join(bad)
+
+
+def test_the_techniques_never_reach_the_renderer():
+    """The renderer looks techniques up; a technique sees only what lies below both (the
+    constants, the layouts, the GPU and the scene), so a plug-in never depends on the frame."""
+    graph = import_graph()
+    bad = []
+    for mod in (m for m in graph if _in(m, "techniques")):
+        via = reachable(graph, mod)
+        for target in sorted(t for t in via if _in(t, "harness.render")):
+            chain = [target]
+            while chain[-1] != mod:
+                chain.append(via[chain[-1]])
+            bad.append(" -> ".join(reversed(chain)))
+    assert not bad, "harness.render sits above the techniques:\n" + "\n".join(bad)

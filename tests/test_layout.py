@@ -1,4 +1,4 @@
-"""The host layouts (techniques.layout) against the compiled shaders: every struct's members,
+"""The host layouts (harness.layout) against the compiled shaders: every struct's members,
 offsets, sizes and array strides, set 0's bindings and descriptor kinds, and the state headers'
 #defines. Compiles with glslang only (no Vulkan device)."""
 from __future__ import annotations
@@ -11,8 +11,10 @@ import pytest
 from harness import gpu
 from harness.gpu.reflect import Member, reflect
 from harness.gpu.shaders import SHADER_DIR
-from techniques import gpu_motion, gpu_sort, layout
-from techniques.frame import shading_source
+from harness import layout
+from harness.render import gpu_motion
+from techniques import gpu_sort
+from harness.render.frame import shading_source
 
 BASE = {"BLEND_MODE": 0, "FALLOFF": 1, "COUNTERS": 1, "DECAL_LAYERS": 4}
 # Shading passes as the renderer composes them: between them every gather, both descriptor

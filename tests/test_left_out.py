@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-import techniques.frame as frame
+import harness.render.frame as frame
 from harness.scene import builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 W, H = 96, 64
 

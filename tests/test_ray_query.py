@@ -175,7 +175,7 @@ def test_zero_decals_and_lights(ctx, blend):
 
 
 def test_build_passes_are_timed(ctx):
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     s = light_scene("floor", n=4)
     s = with_decals(s, scatter_decals(s, 20, seed=4))
     for layout in LAYOUTS:

@@ -23,7 +23,7 @@ from harness.gpu.rt_pipeline import HitGroup, RayTracingPipeline
 from harness.metrics import image_error
 from harness.scene import MAT_WALL
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 from test_shading_paths import H, W, mirror_scene
 
 MAX_ABS = 1 / 255

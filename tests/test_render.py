@@ -10,7 +10,7 @@ from harness.cli import main as cli
 from harness.scene import (SceneError, builtin_scene, load_scene, scatter_decals, scatter_lights, with_decals,
                            with_lights)
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 ZDM2 = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "zdm2" / "zdm2.glb"
 

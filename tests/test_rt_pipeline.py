@@ -22,7 +22,7 @@ from harness.scene import Decals, builtin_scene, decal_frames, scatter_decals, s
     with_lights
 from techniques import get
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 W, H = 96, 64
 MAX_ABS = 1 / 255

@@ -11,7 +11,7 @@ from harness.cli import main
 from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 from harness.scene.catalog import REPOSITORY, found_scenes
-from techniques.constants import PAPER_TAU
+from harness.constants import PAPER_TAU
 
 from gltf_files import floor_document
 

@@ -27,7 +27,7 @@ from harness.scene import (MAT_FLOOR, MAT_WALL, Camera, DecalMaterials, Decals, 
                            _floor_grid, _scene_common, builtin_scene, scatter_decals, scatter_lights, with_decals,
                            with_lights)
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 W, H = 96, 64
 PATHS = ("deferred", "forward", "visibility-buffer")

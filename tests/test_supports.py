@@ -8,7 +8,7 @@ from harness import compare as cmp
 from harness import sweep
 from harness.run import SceneSpec, build_scene
 from techniques.base import TechniqueError
-from techniques.frame import FrameConfig, Renderer
+from harness.render.frame import FrameConfig, Renderer
 
 
 def test_modes_are_the_kinds_own():

@@ -48,7 +48,7 @@ def _label(name, params):
 
 def _render(ctx, scene, kind, name, mode, params):
     import techniques
-    from techniques.frame import FrameConfig, Renderer
+    from harness.render.frame import FrameConfig, Renderer
     cfg = dict(decals="none", lights="none")
     cfg[kind] = name
     cfg[techniques.get(kind, name).mode_key] = mode
@@ -71,7 +71,7 @@ def run_case(ctx, case: Case, keep_images: bool = False, flip: bool = True) -> l
     for var in case.build():
         base = {"case": case.key, "variant": var.label, "kind": var.kind}
         if var.expect_error is not None:
-            from techniques.frame import FrameConfig, Renderer
+            from harness.render.frame import FrameConfig, Renderer
             import techniques
             for name in techniques.names(var.kind):
                 before = ctx.live_resources

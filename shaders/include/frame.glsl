@@ -1,7 +1,7 @@
 // Frame-wide data shared by every pass (set 0). Positions are camera-relative: the host
 // subtracts the camera position in float64, so precision does not fall off with the distance
 // from the origin (vulkan-stack.md, "Precision"). The host writes these structs and binds set 0
-// through techniques/layout.py; tests/test_layout.py checks the two agree.
+// through harness/layout.py; tests/test_layout.py checks the two agree.
 #ifndef FRAME_GLSL
 #define FRAME_GLSL
 

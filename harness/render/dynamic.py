@@ -10,7 +10,7 @@ the slot into the device buffers, then the techniques' own passes update what th
 them (clusters, grids, bitmasks are built every frame on the GPU anyway; acceleration structures
 are rebuilt or refit). No allocation on the device after set-up; the host's time per frame is
 reported beside the GPU's (host/update). With FrameConfig.motion = "gpu" the packed arrays are
-moved by a compute pass instead (techniques/gpu_motion.py) and the ring carries only what the
+moved by a compute pass instead (harness/render/gpu_motion.py) and the ring carries only what the
 techniques derive on the host.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 
 from harness.scene.motion import scene_at
 
-from .base import TechniqueError
+from techniques.base import TechniqueError
 from .packing import pack_decals, pack_lights
 
 SLOTS = 2

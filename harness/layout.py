@@ -61,7 +61,7 @@ ZB_DIMS = _struct(_vec4("grid", U4), _vec4("sizes", U4), _vec4("fwd_near"), _vec
 CLUSTER_GRID = _struct(_vec4("fwd_near"), _vec4("slicing"), _vec4("dims", U4), _vec4("cap", U4))  # clustered_common
 SORT_PARAMS = _struct(_vec4("params", U4))  # the radix sort's push constants: shaders/radix_sort_common.glsl
 GATHER_PARAMS = _struct(_vec4("params", U4))  # push constants of shaders/gather_records.comp
-# The motion pass (shaders/motion.comp, techniques/gpu_motion.py): its push constants, the one
+# The motion pass (shaders/motion.comp, harness/render/gpu_motion.py): its push constants, the one
 # record the host writes per frame, and one record per moving item written once at set-up.
 MOTION_PARAMS = _struct(_vec4("params", U4))
 MOTION_FRAME = _struct(_vec4("circle"))

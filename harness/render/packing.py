@@ -1,6 +1,6 @@
 """What the frame uploads, packed as the shaders read it: decals in blend order (the Decal
 struct), lights, the triangle soup and the frame uniforms, as records of the dtypes in
-techniques.layout. Positions are
+harness.layout. Positions are
 camera-relative: subtracted in float64 before the cast to float32, so scenes far from the origin
 keep their precision (docs/hard_cases.md)."""
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 
 from harness.scene import Scene
 
-from .constants import D2_CLAMP
-from .layout import DECAL, DECAL_AXES, DECAL_BYTES, FRAME_UNIFORMS, LIGHT, LIGHT_BYTES, TRIANGLE_BYTES, VERTEX
+from harness.constants import D2_CLAMP
+from harness.layout import DECAL, DECAL_AXES, DECAL_BYTES, FRAME_UNIFORMS, LIGHT, LIGHT_BYTES, TRIANGLE_BYTES, VERTEX
 
 
 def item_limits(device_limits: dict) -> dict:

@@ -30,10 +30,10 @@ import numpy as np
 from harness import gpu
 from harness.scene.motion import LIGHT_HALF_SIZE, SPIN_TURNS, TURN_FRAMES, scene_at
 
-from .base import TechniqueError
-from .constants import PAPER_TAU
+from techniques.base import TechniqueError
+from harness.constants import PAPER_TAU
 from .dynamic import SLOTS, FrameUpdates
-from .layout import MOTION_FRAME, MOTION_ITEM, MOTION_PARAMS
+from harness.layout import MOTION_FRAME, MOTION_ITEM, MOTION_PARAMS
 
 SHADER = "motion.comp"
 GROUP = 64  # local_size_x of shaders/motion.comp

@@ -44,10 +44,10 @@ import numpy as np
 from harness import gpu
 from harness.scene import MAX_LAYERS, Scene
 
-from .base import TechniqueError
-from .constants import SKY
+from techniques.base import TechniqueError
+from harness.constants import SKY
 from .frame_config import FrameConfig, check_frame
-from .layout import DECAL_MATERIAL, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
+from harness.layout import DECAL_MATERIAL, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
 from .packing import frame_uniforms, item_limits, pack_decals, pack_geometry, pack_lights
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
@@ -119,7 +119,7 @@ class Renderer:
     def _inputs(self, kind: str, classes: dict):
         """What the technique of `kind` may use (techniques.base.FrameInputs). Raygen techniques
         get their hit group: their index among the raygen techniques in plug order."""
-        from .base import FrameInputs
+        from techniques.base import FrameInputs
         rt = [k for k, c in classes.items() if c.shading_stage == "raygen"]
         return FrameInputs(ctx=self.ctx, scene=self.scene, cfg=self.cfg, width=self.width, height=self.height,
                            packed_decals=self.decals_np, decal_order=self.decal_order, packed_lights=self.lights_np,

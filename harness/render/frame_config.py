@@ -9,9 +9,9 @@ import numpy as np
 
 from harness import gpu
 
-from . import get
-from .base import TechniqueError
-from .constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, PAPER_TAU, SHADING_PATHS
+from techniques import get
+from techniques.base import TechniqueError
+from harness.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, PAPER_TAU, SHADING_PATHS
 
 SHADING_STAGES = ("auto", "compute", "raygen")
 MAX_REFLECTION_BOUNCES = 8

@@ -231,3 +231,26 @@ class Technique:
 
     def release(self):
         pass
+
+
+class StructureTechnique(Technique):
+    """A technique whose work is one structure built on the GPU every frame (a cluster grid, an
+    implicit grid, z-bins): the technique interface forwards to it. The structure has
+    bindings(), passes() and stats(), and may have gather_defines() and record_reset(cmd)."""
+    structure: Any = None
+
+    def bindings(self):
+        return self.structure.bindings()
+
+    def defines(self):
+        return getattr(self.structure, "gather_defines", dict)()
+
+    def record_reset(self, cmd):
+        if hasattr(self.structure, "record_reset"):
+            self.structure.record_reset(cmd)
+
+    def passes_before_shading(self):
+        return self.structure.passes()
+
+    def stats(self):
+        return self.structure.stats()

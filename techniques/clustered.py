@@ -26,7 +26,7 @@ import numpy as np
 from harness import gpu
 
 from . import register
-from .base import Param, Technique, TechniqueError
+from .base import Param, StructureTechnique, Technique, TechniqueError
 from harness.layout import CLUSTER_GRID
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
@@ -113,7 +113,7 @@ class ClusteredGrid:
                 "clusters": int(self.num_clusters)}
 
 
-class _Clustered(Technique):
+class _Clustered(StructureTechnique):
     name = "clustered"
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": False}
@@ -124,19 +124,7 @@ class _Clustered(Technique):
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
-        self.cluster = ClusteredGrid(self, self.kind, self.p["tile"], self.p["slices"], self.p["capacity"])
-
-    def bindings(self):
-        return self.cluster.bindings()
-
-    def record_reset(self, cmd):
-        self.cluster.record_reset(cmd)
-
-    def passes_before_shading(self):
-        return self.cluster.passes()
-
-    def stats(self):
-        return self.cluster.stats()
+        self.structure = ClusteredGrid(self, self.kind, self.p["tile"], self.p["slices"], self.p["capacity"])
 
 
 @register

@@ -38,7 +38,7 @@ import numpy as np
 from harness.gpu.accel import morton_order
 
 from . import register
-from .base import Param, Technique
+from .base import Param, StructureTechnique, Technique
 from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
 from harness.layout import IG_DIMS, IG_STATE_HEADER, words
 
@@ -95,7 +95,7 @@ class ImplicitGrid(BitmaskStructure):
                 "binned_entries": read_count64(self.counts) if self.n else 0}
 
 
-class _ImplicitGrid(Technique):
+class _ImplicitGrid(StructureTechnique):
     name = "implicit-grid"
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": True}  # world-space cells hold every item: any point can look up
@@ -108,19 +108,7 @@ class _ImplicitGrid(Technique):
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
         refuse_unordered(self, "morton")
-        self.grid = ImplicitGrid(self, self.kind, self.p["resolution"], self.p["order"])
-
-    def bindings(self):
-        return self.grid.bindings()
-
-    def defines(self):
-        return self.grid.gather_defines()
-
-    def passes_before_shading(self):
-        return self.grid.passes()
-
-    def stats(self):
-        return self.grid.stats()
+        self.structure = ImplicitGrid(self, self.kind, self.p["resolution"], self.p["order"])
 
 
 @register

@@ -41,7 +41,7 @@ import numpy as np
 
 
 from . import register
-from .base import Param, Technique
+from .base import Param, StructureTechnique, Technique
 from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
 from harness.layout import ZB_DIMS, ZB_STATE_HEADER, words
 
@@ -106,7 +106,7 @@ class ZBins(BitmaskStructure):
                 "bin_entries": read_count64(self.counts, 1) if self.n else 0}
 
 
-class _ZBinning(Technique):
+class _ZBinning(StructureTechnique):
     name = "z-binning"
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": False}  # screen tiles: a reflection hit has no pixel to look up
@@ -120,19 +120,7 @@ class _ZBinning(Technique):
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
         refuse_unordered(self, "depth")
-        self.zbins = ZBins(self, self.kind, self.p["tile"], self.p["bins"], self.p["order"])
-
-    def bindings(self):
-        return self.zbins.bindings()
-
-    def defines(self):
-        return self.zbins.gather_defines()
-
-    def passes_before_shading(self):
-        return self.zbins.passes()
-
-    def stats(self):
-        return self.zbins.stats()
+        self.structure = ZBins(self, self.kind, self.p["tile"], self.p["bins"], self.p["order"])
 
 
 @register

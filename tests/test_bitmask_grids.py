@@ -171,9 +171,9 @@ def test_masks_are_conservative(ctx, tech):
         order = r.decal_order
         stats = t.stats()
         if tech == "implicit-grid":
-            masks, (lo, hi) = t.grid.row_masks(), t.grid.bounds()
+            masks, (lo, hi) = t.structure.row_masks(), t.structure.bounds()
         else:
-            (tiles, bins), (zlo, zhi) = t.zbins.row_masks(), t.zbins.depth_range()
+            (tiles, bins), (zlo, zhi) = t.structure.row_masks(), t.structure.depth_range()
     ys, xs = np.nonzero(pos[..., 3] != 0)
     p = pos[ys, xs, :3].astype(np.float64)
     hit = scene.decals.contains(p + cam.position)[:, order]  # columns in packed (blend) order
@@ -388,7 +388,7 @@ def test_nothing_in_view(ctx):
     scene = with_decals(s, make_decals(behind[None] + np.zeros((3, 1)), np.eye(3), (0.3, 0.3, 0.3)))
     with Renderer(ctx, scene, FrameConfig(decals="z-binning", lights="none")) as r:
         r.render(1)
-        lo, hi = r.techniques["decals"].zbins.depth_range()
+        lo, hi = r.techniques["decals"].structure.depth_range()
         tot = r.counter_totals()
     assert lo > hi and tot["decal_candidates"] == 0 and tot["decals_tile_entries"] == 0
 

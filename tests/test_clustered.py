@@ -110,7 +110,7 @@ def test_lists_sorted_and_conservative(ctx, which):
     cam = scene.camera
     with Renderer(ctx, scene, FrameConfig(decals="clustered", lights="none", decal_params=BIG)) as r:
         r.render(1)
-        g = r.techniques["decals"].cluster
+        g = r.techniques["decals"].structure
         counts = g.cluster_counts().reshape(-1).astype(np.int64)
         lists = g.lists.read(np.uint32).reshape(g.num_clusters, g.capacity).astype(np.int64)
         pos = r.gbuffer[3].read()
@@ -193,12 +193,12 @@ def test_overflow_is_reported(ctx):
     ref, _, _ = render(ctx, scene, decals="brute-force", lights="none")
     with Renderer(ctx, scene, FrameConfig(decals="clustered", lights="none", decal_params=BIG)) as r:
         r.render(1)
-        full = r.techniques["decals"].cluster.cluster_counts().astype(np.int64)
+        full = r.techniques["decals"].structure.cluster_counts().astype(np.int64)
         assert r.counter_totals()["decals_dropped"] == 0
     with Renderer(ctx, scene, FrameConfig(decals="clustered", lights="none", decal_params={"capacity": 2})) as r:
         r.render(1)
         tot = r.counter_totals()
-        counts = r.techniques["decals"].cluster.cluster_counts().astype(np.int64)
+        counts = r.techniques["decals"].structure.cluster_counts().astype(np.int64)
         img = r.image()
     # counts keep counting past capacity: the same as with room to spare
     np.testing.assert_array_equal(counts, full)

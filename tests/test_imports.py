@@ -100,6 +100,17 @@ def test_the_checks_see_a_cycle_and_the_real_graph():
     assert "harness.gpu" in graph["harness.render.frame_config"]    # from harness import gpu (a package)
 
 
+def chains_into(graph: dict[str, set[str]], start: str, package: str) -> list[str]:
+    """"a -> b -> c" for every module of `package` that `start` reaches, by the path found."""
+    via, out = reachable(graph, start), []
+    for target in sorted(t for t in via if _in(t, package)):
+        chain = [target]
+        while chain[-1] != start:
+            chain.append(via[chain[-1]])
+        out.append(" -> ".join(reversed(chain)))
+    return out
+
+
 def test_no_module_imports_itself_back():
     found = cycles(import_graph())
     assert not found, "import cycles (move what both sides need into a module below them):\n" + \
@@ -112,12 +123,7 @@ def test_scene_and_gpu_never_reach_the_techniques():
     for mod in graph:
         if not any(_in(mod, p) for p in BELOW_TECHNIQUES):
             continue
-        via = reachable(graph, mod)
-        for target in sorted(t for t in via if _in(t, "techniques")):
-            chain = [target]
-            while chain[-1] != mod:
-                chain.append(via[chain[-1]])
-            bad.append(" -> ".join(reversed(chain)))
+        bad += chains_into(graph, mod, "techniques")
     assert not bad, "harness.scene and harness.gpu sit below the techniques:\n" + "\n".join(bad)
 
 
@@ -127,10 +133,5 @@ def test_the_techniques_never_reach_the_renderer():
     graph = import_graph()
     bad = []
     for mod in (m for m in graph if _in(m, "techniques")):
-        via = reachable(graph, mod)
-        for target in sorted(t for t in via if _in(t, "harness.render")):
-            chain = [target]
-            while chain[-1] != mod:
-                chain.append(via[chain[-1]])
-            bad.append(" -> ".join(reversed(chain)))
+        bad += chains_into(graph, mod, "harness.render")
     assert not bad, "harness.render sits above the techniques:\n" + "\n".join(bad)

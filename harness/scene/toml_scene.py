@@ -37,6 +37,7 @@ the value; the finished scene is validated before it is returned.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import tomllib
 from pathlib import Path
@@ -154,10 +155,25 @@ class _Toml:
         return v
 
 
-def _in_file(path: Path, exc: SceneError) -> SceneError:
-    """The error with the file named once (the typed reads name it already)."""
-    msg = str(exc)
-    return SceneError(msg if msg.startswith(f"{path}: ") else f"{path}: {msg}")
+@contextlib.contextmanager
+def _in_file(path: Path):
+    """A SceneError raised inside names the file, once (the typed reads name it already)."""
+    try:
+        yield
+    except SceneError as exc:
+        msg = str(exc)
+        raise SceneError(msg if msg.startswith(f"{path}: ") else f"{path}: {msg}") from None
+
+
+def _generated_count(t: "_Toml", table: dict, kind: str, explicit_key: str) -> int:
+    """The checked `count` of a generated [decals] / [lights] table."""
+    count = t.num(table, "count", kind, None, integer=True)
+    if count is None:
+        raise SceneError(f"{t.path}: {kind}: needs 'count' (generated) or '{explicit_key}' (explicit)")
+    if count < 0:
+        raise t.err(f"{kind}.count", count, "must be >= 0")
+    check_scatter_memory(f"{t.path}: {kind}.count = {count}", **{kind: count})
+    return count
 
 
 def _has_bool(v: Any) -> bool:
@@ -286,13 +302,8 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             scene = with_decals(scene, _explicit_decals(t, dt))
         else:
             t.check_keys(dt, _DECAL_GEN_KEYS, "decals")
-            count = t.num(dt, "count", "decals", None, integer=True)
-            if count is None:
-                raise SceneError(f"{path}: decals: needs 'count' (generated) or 'center' (explicit)")
-            if count < 0:
-                raise t.err("decals.count", count, "must be >= 0")
-            check_scatter_memory(f"{path}: decals.count = {count}", decals=count)
-            try:
+            count = _generated_count(t, dt, "decals", "center")
+            with _in_file(path):
                 d = scatter_decals(
                     scene, count,
                     size=float(t.num(dt, "size", "decals", 0.5)),
@@ -303,8 +314,6 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                     seed=t.num(dt, "seed", "decals", seed, integer=True),
                     visible_only=t.boolean(dt, "visible_only", "decals", True),
                 )
-            except SceneError as e:
-                raise _in_file(path, e) from None
             scene = with_decals(scene, d)
 
     # lights
@@ -337,13 +346,8 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             scene = with_lights(scene, lights)
         else:
             t.check_keys(lt, _LIGHT_GEN_KEYS, "lights")
-            count = t.num(lt, "count", "lights", None, integer=True)
-            if count is None:
-                raise SceneError(f"{path}: lights: needs 'count' (generated) or 'position' (explicit)")
-            if count < 0:
-                raise t.err("lights.count", count, "must be >= 0")
-            check_scatter_memory(f"{path}: lights.count = {count}", lights=count)
-            try:
+            count = _generated_count(t, lt, "lights", "position")
+            with _in_file(path):
                 lights = scatter_lights(
                     scene, count,
                     height=float(t.num(lt, "height", "lights", 0.1)),
@@ -352,8 +356,6 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                     seed=t.num(lt, "seed", "lights", seed, integer=True),
                     visible_only=t.boolean(lt, "visible_only", "lights", True),
                 )
-            except SceneError as e:
-                raise _in_file(path, e) from None
             scene = with_lights(scene, lights)
     if recipe:
         scene = dataclasses.replace(scene, placement=recipe)

@@ -4,12 +4,11 @@ inside them, ordered by layer and weight) and DecalMaterials (square texture set
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterable
 
 import numpy as np
 
 from .textures import default_decal_textures
-from .validation import (ORTHONORMAL_TOL, UNIT_TOL, SceneError, check_array, check_finite, check_magnitude, coerce,
+from .validation import (ItemArrays, ORTHONORMAL_TOL, UNIT_TOL, SceneError, check_array, check_finite, check_magnitude, coerce,
                          raise_at)
 
 # Number of decal blend layers: Decals.layer must be below it.
@@ -97,7 +96,8 @@ _DECAL_FIELDS = {
 
 
 @dataclass(eq=False)
-class Decals:
+class Decals(ItemArrays):
+    FIELDS, PREFIX = _DECAL_FIELDS, "decals"
     center: np.ndarray  # (N,3) float64
     rotation: np.ndarray  # (N,3,3) float32, COLUMNS = local x,y,z in world
     half_extents: np.ndarray  # (N,3) float32
@@ -105,30 +105,6 @@ class Decals:
     weight: np.ndarray  # (N,) float32
     material: np.ndarray  # (N,) uint32
     opacity: np.ndarray  # (N,) float32
-
-    def __post_init__(self) -> None:
-        for nm, (dt, _) in _DECAL_FIELDS.items():
-            setattr(self, nm, coerce(f"decals.{nm}", getattr(self, nm), dt))
-
-    def __len__(self) -> int:
-        return int(self.center.shape[0])
-
-    @staticmethod
-    def empty() -> "Decals":
-        return Decals(**{nm: np.zeros((0,) + tail, dt) for nm, (dt, tail) in _DECAL_FIELDS.items()})
-
-    @staticmethod
-    def concat(*parts: "Decals | Iterable[Decals]") -> "Decals":
-        """Decals.concat(a, b, c) or Decals.concat([a, b, c])."""
-        if len(parts) == 1 and not isinstance(parts[0], Decals):
-            parts = tuple(parts[0])
-        if not parts:
-            return Decals.empty()
-        return Decals(**{nm: np.concatenate([getattr(p, nm) for p in parts]) for nm in _DECAL_FIELDS})
-
-    def subset(self, idx: Any) -> "Decals":
-        idx = np.asarray(idx)
-        return Decals(**{nm: getattr(self, nm)[idx] for nm in _DECAL_FIELDS})
 
     def sort_order(self) -> np.ndarray:
         """Indices sorting by (layer, weight, index), all ascending."""
@@ -162,12 +138,8 @@ class Decals:
         return np.all(np.abs(self.to_local(points)) <= 1.0, axis=-1)
 
     def validate(self, num_materials: int) -> None:
-        check_array("decals.center", self.center, (None, 3), np.float64)
-        N = self.center.shape[0]
-        for nm, (dt, tail) in _DECAL_FIELDS.items():
-            check_array(f"decals.{nm}", getattr(self, nm), (N,) + tail, dt)
-        for nm in _DECAL_FIELDS:
-            check_finite(f"decals.{nm}", getattr(self, nm))
+        self.check_fields()
+        N = len(self)
         check_magnitude("decals.center", self.center)
         check_magnitude("decals.half_extents", self.half_extents)
         h = self.half_extents

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Iterable
 
 import numpy as np
 
-from .validation import (MAX_COORDINATE, SceneError, check_array, check_finite, check_magnitude, coerce, format_value,
-                         raise_at)
+from .validation import ItemArrays, MAX_COORDINATE, SceneError, check_magnitude, format_value, raise_at
 
 # field: (dtype, shape of one element); one table drives coercion, empty(), concat(), subset()
 # and validate(), so a new Lights field cannot be forgotten in one of them.
@@ -25,7 +23,8 @@ _LIGHT_FIELDS = {
 
 
 @dataclass(eq=False)
-class Lights:
+class Lights(ItemArrays):
+    FIELDS, PREFIX = _LIGHT_FIELDS, "lights"
     position: np.ndarray  # (M,3) float64
     color: np.ndarray  # (M,3) float32
     intensity: np.ndarray  # (M,) float32
@@ -34,27 +33,7 @@ class Lights:
     def __post_init__(self) -> None:
         if self.range is None:
             self.range = np.zeros(np.shape(self.intensity)[:1], np.float32)
-        for nm, (dt, _) in _LIGHT_FIELDS.items():
-            setattr(self, nm, coerce(f"lights.{nm}", getattr(self, nm), dt))
-
-    def __len__(self) -> int:
-        return int(self.position.shape[0])
-
-    @staticmethod
-    def empty() -> "Lights":
-        return Lights(**{nm: np.zeros((0,) + tail, dt) for nm, (dt, tail) in _LIGHT_FIELDS.items()})
-
-    @staticmethod
-    def concat(*parts: "Lights | Iterable[Lights]") -> "Lights":
-        if len(parts) == 1 and not isinstance(parts[0], Lights):
-            parts = tuple(parts[0])
-        if not parts:
-            return Lights.empty()
-        return Lights(**{nm: np.concatenate([getattr(p, nm) for p in parts]) for nm in _LIGHT_FIELDS})
-
-    def subset(self, idx: Any) -> "Lights":
-        idx = np.asarray(idx)
-        return Lights(**{nm: getattr(self, nm)[idx] for nm in _LIGHT_FIELDS})
+        super().__post_init__()
 
     def radius(self, tau: float) -> np.ndarray:
         """(M,) float32 influence radius: the light's own range where it has one, else where
@@ -74,12 +53,7 @@ class Lights:
             return np.where(self.range > 0, self.range.astype(np.float64), np.sqrt(self.intensity.astype(np.float64) / tau))
 
     def validate(self) -> None:
-        check_array("lights.position", self.position, (None, 3), np.float64)
-        N = self.position.shape[0]
-        for nm, (dt, tail) in _LIGHT_FIELDS.items():
-            check_array(f"lights.{nm}", getattr(self, nm), (N,) + tail, dt)
-        for nm in _LIGHT_FIELDS:
-            check_finite(f"lights.{nm}", getattr(self, nm))
+        self.check_fields()
         check_magnitude("lights.position", self.position)
         check_magnitude("lights.intensity", self.intensity)
         c = self.color

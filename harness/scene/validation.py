@@ -125,3 +125,47 @@ def coerce(name: str, x: Any, dtype) -> np.ndarray:
         raise
     except (TypeError, ValueError, OverflowError) as e:
         raise SceneError(f"{name} = {format_value(x)}: cannot convert to {dtype} ({e})") from None
+
+
+class ItemArrays:
+    """Items as parallel numpy arrays, one row per item (decals, lights): a dataclass subclass
+    declares FIELDS = {name: (dtype, shape of one row)} and PREFIX, the name its errors use.
+    Fields are coerced on construction; the count, the empty set, concatenation, subsets and
+    the shape/finiteness checks are the same for every kind."""
+    FIELDS: dict = {}
+    PREFIX = ""
+
+    def __post_init__(self) -> None:
+        for nm, (dt, _) in self.FIELDS.items():
+            setattr(self, nm, coerce(f"{self.PREFIX}.{nm}", getattr(self, nm), dt))
+
+    def __len__(self) -> int:
+        return int(getattr(self, next(iter(self.FIELDS))).shape[0])
+
+    @classmethod
+    def empty(cls):
+        return cls(**{nm: np.zeros((0,) + tail, dt) for nm, (dt, tail) in cls.FIELDS.items()})
+
+    @classmethod
+    def concat(cls, *parts):
+        """Kind.concat(a, b, c) or Kind.concat([a, b, c])."""
+        if len(parts) == 1 and not isinstance(parts[0], cls):
+            parts = tuple(parts[0])
+        if not parts:
+            return cls.empty()
+        return cls(**{nm: np.concatenate([getattr(p, nm) for p in parts]) for nm in cls.FIELDS})
+
+    def subset(self, idx: Any):
+        idx = np.asarray(idx)
+        return type(self)(**{nm: getattr(self, nm)[idx] for nm in self.FIELDS})
+
+    def check_fields(self) -> None:
+        """Every field of the first one's length, of its dtype and row shape, and finite."""
+        first = next(iter(self.FIELDS))
+        check_array(f"{self.PREFIX}.{first}", getattr(self, first), (None,) + self.FIELDS[first][1],
+                    self.FIELDS[first][0])
+        n = len(self)
+        for nm, (dt, tail) in self.FIELDS.items():
+            check_array(f"{self.PREFIX}.{nm}", getattr(self, nm), (n,) + tail, dt)
+        for nm in self.FIELDS:
+            check_finite(f"{self.PREFIX}.{nm}", getattr(self, nm))

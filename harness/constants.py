@@ -3,6 +3,9 @@ them as defines or uniforms). Defined once, here at the bottom so every layer ca
 
 BLEND_MODES = ("ordered", "layered-wboit")
 FALLOFFS = ("paper", "windowed", "physical")
+# The falloffs with a cut-off radius: physical reaches every point, so a structure that bounds
+# each light (a cluster, a cell, a bin, a box) cannot serve it.
+BOUNDED_FALLOFFS = ("paper", "windowed")
 SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
 DEPTH_FORMATS = ("d32", "d24s8", "d16")
 # Where a moving scene's items move: the host (numpy, uploaded) or a compute pass (frame/motion).

@@ -24,10 +24,11 @@ import math
 import numpy as np
 
 from harness import gpu
+from harness.constants import BOUNDED_FALLOFFS
+from harness.layout import CLUSTER_GRID
 
 from . import register
 from .base import Param, StructureTechnique, Technique, TechniqueError
-from harness.layout import CLUSTER_GRID
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
@@ -133,7 +134,6 @@ class ClusteredDecals(_Clustered):
     description = ("froxel grid (tile x exponential depth slices) of decal boxes binned with atomics each "
                    "frame, lists sorted by index; ordered blending exact")
     gather_shader = "decals/clustered.glsl"
-    blend_modes = ("ordered", "layered-wboit")
 
 
 @register
@@ -141,4 +141,4 @@ class ClusteredLights(_Clustered):
     kind = "lights"
     description = "froxel grid of light cut-off boxes binned with atomics each frame, lists sorted by index"
     gather_shader = "lights/clustered.glsl"
-    falloffs = ("paper", "windowed")  # physical has no cut-off: every light reaches every cluster
+    falloffs = BOUNDED_FALLOFFS

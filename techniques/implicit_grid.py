@@ -35,12 +35,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.constants import BOUNDED_FALLOFFS
 from harness.gpu.accel import morton_order
+from harness.layout import IG_DIMS, IG_STATE_HEADER, words
 
 from . import register
 from .base import Param, StructureTechnique, Technique
 from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
-from harness.layout import IG_DIMS, IG_STATE_HEADER, words
 
 STATE_HEADER = words(IG_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "morton")
@@ -117,7 +118,6 @@ class ImplicitGridDecals(_ImplicitGrid):
     description = ("per-axis 1D bitmask grids over the decals' world AABBs, ANDed at each point, coarse word "
                    "masks skip empty words (Ikkala et al. 2024); walked in blend order, ordered blending exact")
     gather_shader = "decals/implicit_grid.glsl"
-    blend_modes = ("ordered", "layered-wboit")
 
 
 @register
@@ -126,4 +126,4 @@ class ImplicitGridLights(_ImplicitGrid):
     description = ("per-axis 1D bitmask grids over the lights' cut-off cubes, ANDed at each point "
                    "(Ikkala et al. 2024); walked in index order")
     gather_shader = "lights/implicit_grid.glsl"
-    falloffs = ("paper", "windowed")  # physical has no cut-off: every light reaches every cell
+    falloffs = BOUNDED_FALLOFFS

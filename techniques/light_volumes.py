@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness import gpu
+from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
 from .base import Param, Technique, TechniqueError
@@ -65,7 +66,7 @@ class LightVolumes(Technique):
     description = ("deferred light volumes: one instanced draw of convex proxies (icosahedron / box) "
                    "circumscribing each light's cut-off volume, back faces + greater_equal depth, additive blend")
     requires = ("fragment_stores_and_atomics",)
-    falloffs = ("paper", "windowed")   # physical: every light everywhere, no bounded volume
+    falloffs = BOUNDED_FALLOFFS
     shading_paths = ("deferred",)
     capabilities = {"reflections": False}
     gather_shader = "lights/none.glsl"

@@ -39,11 +39,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.constants import BOUNDED_FALLOFFS
+from harness.layout import ZB_DIMS, ZB_STATE_HEADER, words
 
 from . import register
 from .base import Param, StructureTechnique, Technique
 from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
-from harness.layout import ZB_DIMS, ZB_STATE_HEADER, words
 
 STATE_HEADER = words(ZB_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "depth")
@@ -129,7 +130,6 @@ class ZBinningDecals(_ZBinning):
     description = ("screen-tile bitmasks AND view-depth bin bitmasks of the decals (Drobot 2017), binned each "
                    "frame; walked in blend order, ordered blending exact")
     gather_shader = "decals/zbinning.glsl"
-    blend_modes = ("ordered", "layered-wboit")
 
 
 @register
@@ -137,4 +137,4 @@ class ZBinningLights(_ZBinning):
     kind = "lights"
     description = "screen-tile bitmasks AND view-depth bin bitmasks of the light cut-off cubes (Drobot 2017)"
     gather_shader = "lights/zbinning.glsl"
-    falloffs = ("paper", "windowed")  # physical has no cut-off: every light reaches every pixel
+    falloffs = BOUNDED_FALLOFFS

@@ -335,18 +335,12 @@ def _break(scene: Scene, what: str) -> tuple[Scene, dict | None]:
     if what in ("zero_half", "neg_half", "tiny_half"):
         h = d.half_extents.copy(); h[3, 1] = {"zero_half": 0.0, "neg_half": -0.1, "tiny_half": 1e-8}[what]
         return dec(half_extents=h), limits
-    if what == "layer7":
-        a = d.layer.copy(); a[3] = 7
-        return dec(layer=a), limits
-    if what == "weight0":
-        a = d.weight.copy(); a[3] = 0
-        return dec(weight=a), limits
-    if what == "opacity2":
-        a = d.opacity.copy(); a[3] = 2
-        return dec(opacity=a), limits
-    if what == "decal_material":
-        a = d.material.copy(); a[3] = 99
-        return dec(material=a), limits
+    one_bad_value = {"layer7": ("layer", 7), "weight0": ("weight", 0), "opacity2": ("opacity", 2),
+                     "decal_material": ("material", 99)}
+    if what in one_bad_value:
+        field, value = one_bad_value[what]
+        a = getattr(d, field).copy(); a[3] = value
+        return dec(**{field: a}), limits
     if what == "surface_material":
         g = scene.geometry
         a = g.material.copy(); a[3] = 99

@@ -27,4 +27,10 @@ uint cluster_of(ClusterGrid g, uvec2 pix, vec3 p) {
     uint k = uint(cluster_slice(g, dot(p, g.fwd_near.xyz)));
     return (k * g.dims.y + t.y) * g.dims.x + t.x;
 }
+
+// The point's list: x its cluster, y the index of the list's first entry (cluster * capacity).
+uvec2 cluster_list_of(ClusterGrid g, uvec2 pix, vec3 p) {
+    uint c = cluster_of(g, pix, p);
+    return uvec2(c, c * g.cap.x);
+}
 #endif

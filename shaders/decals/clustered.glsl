@@ -8,12 +8,10 @@ layout(std430, set = 1, binding = 1) readonly buffer ClusterCountsDecals { uint 
 layout(std430, set = 1, binding = 2) readonly buffer ClusterListsDecals { uint cl_decal_lists[]; };
 
 void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 pix) {
-    uint cap = cl_decal_grid.grid.cap.x;
-    uint c = cluster_of(cl_decal_grid.grid, pix, p);
-    uint count = min(cl_decal_counts[c], cap);
-    uint base = c * cap;
+    uvec2 list = cluster_list_of(cl_decal_grid.grid, pix, p);
+    uint count = min(cl_decal_counts[list.x], cl_decal_grid.grid.cap.x);
     for (uint j = 0u; j < count; ++j) {
-        uint i = cl_decal_lists[base + j];
+        uint i = cl_decal_lists[list.y + j];
         DecalSample x;
         if (decal_eval(decals[i], p, n, x)) {
             cnt.y++;

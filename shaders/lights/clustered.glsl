@@ -8,12 +8,10 @@ layout(std430, set = 2, binding = 2) readonly buffer ClusterListsLights { uint c
 
 vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix) {
     vec3 sum = vec3(0.0);
-    uint cap = cl_light_grid.grid.cap.x;
-    uint c = cluster_of(cl_light_grid.grid, pix, p);
-    uint count = min(cl_light_counts[c], cap);
-    uint base = c * cap;
+    uvec2 list = cluster_list_of(cl_light_grid.grid, pix, p);
+    uint count = min(cl_light_counts[list.x], cl_light_grid.grid.cap.x);
     for (uint j = 0u; j < count; ++j) {
-        uint i = cl_light_lists[base + j];
+        uint i = cl_light_lists[list.y + j];
         if (light_inside(lights[i], p)) {
             cnt.w++;
             sum += light_eval(lights[i], s, p, v);

@@ -1,14 +1,20 @@
 """brute-force: every decal and every light for every pixel, in order. The reference."""
+from harness.constants import SHADING_PATHS
+
 from . import register
 from .base import Param, Technique
 
 
+class _Everything(Technique):
+    name = "brute-force"
+    shading_paths = SHADING_PATHS
+    capabilities = {"reflections": True}  # needs nothing of the pixel: any point, reflected ones too
+
+
 @register
-class BruteForceDecals(Technique):
-    name, kind = "brute-force", "decals"
+class BruteForceDecals(_Everything):
+    kind = "decals"
     description = "every decal tested at every pixel in (layer, weight, index) order; the reference"
-    shading_paths = ("deferred", "forward", "visibility-buffer")
-    capabilities = {"reflections": True}
     gather_shader = "decals/brute_force.glsl"
     params = {"extra_work": Param(0, "dummy ALU iterations per pixel and decal, for what-if checks of the "
                                      "regression gate (0: none, the shader is unchanged)", low=0, high=1 << 16)}
@@ -19,9 +25,7 @@ class BruteForceDecals(Technique):
 
 
 @register
-class BruteForceLights(Technique):
-    name, kind = "brute-force", "lights"
+class BruteForceLights(_Everything):
+    kind = "lights"
     description = "every light evaluated at every pixel; the reference"
-    shading_paths = ("deferred", "forward", "visibility-buffer")
-    capabilities = {"reflections": True}
     gather_shader = "lights/brute_force.glsl"

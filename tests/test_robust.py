@@ -71,6 +71,14 @@ def _popen_sweep(spec, out, cwd):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _start_slow_sweep(tmp_path):
+    """(spec, results folder, process) of the SLOW sweep started in the background."""
+    spec = tmp_path / "slow.toml"
+    spec.write_text(SLOW)
+    out = tmp_path / "out"
+    return spec, out, _popen_sweep(spec, out, tmp_path)
+
+
 def _one_line(text):
     text = text.strip()
     assert text and "\n" not in text and "Traceback" not in text, text
@@ -104,10 +112,7 @@ def _check_folder(out, frames, rounds):
 
 # -- one results folder, one run -----------------------------------------------------------------------
 def test_second_sweep_into_a_busy_folder_is_refused(tmp_path):
-    spec = tmp_path / "slow.toml"
-    spec.write_text(SLOW)
-    out = tmp_path / "out"
-    a = _popen_sweep(spec, out, tmp_path)
+    spec, out, a = _start_slow_sweep(tmp_path)
     try:
         _wait_for(lambda: (_lock_owner(out) or {}).get("pid") == a.pid or a.poll() is not None)
         r, dt = _run_cli(["sweep", spec, "--out", out, "--no-plots", "--no-progress"], tmp_path)
@@ -124,10 +129,7 @@ def test_second_sweep_into_a_busy_folder_is_refused(tmp_path):
 
 
 def test_stale_lock_of_a_killed_sweep_is_taken_over_and_resumed(tmp_path):
-    spec = tmp_path / "slow.toml"
-    spec.write_text(SLOW)
-    out = tmp_path / "out"
-    a = _popen_sweep(spec, out, tmp_path)
+    spec, out, a = _start_slow_sweep(tmp_path)
     try:
         # killed mid-run: after some (point, round)s were committed
         _wait_for(lambda: (out / "done.jsonl").exists() and len((out / "done.jsonl").read_text().splitlines()) >= 5

@@ -11,6 +11,8 @@
 # Output: .offline/ (git-ignored), well under the 64 MiB a device call carries.
 # On the offline machine, from the repository root:  bash scripts/run_offline.sh decalbench doctor
 #   PACK_TEST_SPIRV=0 skips filling the cache through the test suite (faster, defaults only).
+#   PACK_SRC_ONLY=1 refreshes only src/ (seconds): the SPIR-V cache is keyed on the shader sources,
+#   so what changed since the last full pack is compiled there by the carried glslangValidator.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYVER=${PYVER:-3.12}
@@ -36,6 +38,7 @@ cp "$(command -v glslangValidator)" "$out/bin/"
 rm -rf "$out/src" && mkdir -p "$out/src" && git archive HEAD -- . ":(exclude)results" ":(exclude)docs" | tar -x -C "$out/src"
 mkdir -p "$out/src/results" && git archive HEAD results/baselines | tar -x -C "$out/src"   # the committed results stay here: the call carries the tree already
 git rev-parse HEAD > "$out/src/COMMIT"   # the snapshot has no .git: results name this commit
+if [ "${PACK_SRC_ONLY:-0}" = 1 ]; then du -sh "$out"/*; exit 0; fi
 # SPIR-V compiled from the snapshot's shaders: every default configuration, then every variant
 # the test suite renders (so the GPU test pass needs no compiler, though it carries one).
 rm -rf "$out/spv" && mkdir -p "$out/spv"

@@ -177,7 +177,7 @@ def cmd_techniques(a) -> int:
         print(f"  modes {', '.join(cls.modes)}; shading paths {', '.join(cls.shading_paths)}; "
               f"needs {', '.join(cls.requires) or 'nothing special'}")
         for k, prm in cls.params.items():
-            allowed = (f"one of {', '.join(map(str, prm.choices))}" if prm.choices else prm._range().strip())
+            allowed = prm.allowed_text()
             print(f"  --param {cls.kind}.{cls.name}.{k}={prm.default!r}  {prm.help}"
                   + (f" ({allowed})" if allowed else ""))
     return 0

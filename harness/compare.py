@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.constants import PAPER_TAU, SHADING_PATHS
+from harness.config import KNOB
+from harness.constants import SHADING_PATHS
 
 # Version of the --json document; bumped when a key changes meaning or goes away.
 SCHEMA_VERSION = 1
@@ -88,9 +89,9 @@ def time_stats(samples: list[dict], kind: str) -> dict:
     return out
 
 
-def compare(ctx, scene, frames: int = 3, tau: float = PAPER_TAU, falloff: str = "windowed",
+def compare(ctx, scene, frames: int = 3, tau: float = KNOB["tau"].default, falloff: str = KNOB["falloff"].default,
             technique_params: dict | None = None, shading=("deferred",), reflections: bool = False,
-            other: str = "none", on_image=None, motion: str = "host") -> list[dict]:
+            other: str = "none", on_image=None, motion: str = KNOB["motion"].default) -> list[dict]:
     """Every technique that can run here against the reference: one row per technique x mode x
     shading path (harness.measure: times, counters, error against brute force in the same mode,
     with the same technique of the other kind, and against the exact reference).

@@ -1,76 +1,38 @@
-"""The one declared configuration schema: every knob of a run (the workload and the frame
-configuration) with its type, default, allowed values and help. The command-line flags of
-`render` and `compare`, the sweep axes and their validation are generated from it, so a knob is
-declared here once. Defaults of frame knobs come from harness.render.frame.FrameConfig.
+"""The declared configuration: every knob of a run (the workload and the frame configuration)
+and every key of a sweep's [protocol], each one harness.schema Knob with its type, default,
+allowed values, help, flag and where it goes (a SceneSpec field, a FrameConfig field). The
+command-line flags of `render` and `compare`, the sweep axes and their checks, the defaults of
+harness.run.SceneSpec, harness.render.frame_config.FrameConfig and harness.measure.Protocol,
+the typed sweep point (harness.point.Point) and the spec reference (docs/specs.md) all come from
+here, so a knob is one declaration.
 
-Technique parameters are declared by each technique (techniques.base.Param) and reach every
-command the same way: `--param KIND.TECHNIQUE.KEY=VALUE`, or [decal_params.TECH] in a sweep.
+Technique parameters are declared by each technique (techniques.base.Param, a Knob too) and
+reach every command the same way: `--param KIND.TECHNIQUE.KEY=VALUE`, or [decal_params.TECH]
+in a sweep.
 """
 from __future__ import annotations
 
 import argparse
-import math
-from dataclasses import dataclass, fields
-from typing import Any, Callable
 
+from harness.constants import (BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MAX_REFLECTION_BOUNCES, MOTION_PATHS, PAPER_TAU,
+                               SHADING_PATHS, SHADING_STAGES)
 from harness.scene.up_axis import UP_CHOICES
 from harness.scene.validation import SceneError
-from harness.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, SHADING_PATHS
+from harness.schema import (ConfigError, Knob, add_flag, as_bool, as_float, as_float_or_none, as_int,  # noqa: F401
+                            as_str)
 
 
-class ConfigError(ValueError):
-    """A knob got a value it cannot take; the message names the knob and the value."""
+# -- bounds of a flag declared outside this module (harness.scene_args.add_checked) ---------------
+def at_least(lo, strict=False) -> dict:
+    return {"low": lo, "low_open": strict}
 
 
-# -- converters: typed value in, typed value out (TypeError names what was expected) --------------
-def as_int(v):
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise TypeError("expected an integer")
-    return v
+def in_range(lo, hi) -> dict:
+    return {"low": lo, "high": hi}
 
 
-def as_float(v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise TypeError("expected a number")
-    v = float(v)
-    if not math.isfinite(v):
-        raise TypeError("expected a finite number")
-    return v
-
-
-def as_str(v):
-    if not isinstance(v, str):
-        raise TypeError("expected a string")
-    return v
-
-
-def as_float_or_none(v):
-    if v is None or (isinstance(v, str) and v.lower() == "none"):
-        return None
-    return as_float(v)
-
-
-def as_bool(v):
-    if not isinstance(v, bool):
-        raise TypeError("expected true or false")
-    return v
-
-
-_FROM_TEXT = {as_int: int, as_float: float, as_str: str,
-              as_float_or_none: lambda s: None if s.lower() == "none" else float(s)}
-
-
-# -- checks: value -> message or None -------------------------------------------------------------
-def at_least(lo, strict=False):
-    return lambda v: None if (v > lo if strict else v >= lo) else f"must be {'>' if strict else '>='} {lo:g}"
-
-
-def in_range(lo, hi):
-    return lambda v: None if lo <= v <= hi else f"must be in {lo}..{hi}"
-
-
-def one_of(choices):
-    return lambda v: None if v in choices else f"must be one of {', '.join(choices)}"
+def one_of(choices) -> dict:
+    return {"choices": tuple(choices)}
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -100,105 +62,127 @@ def technique_check(kind):
     return check
 
 
-@dataclass(frozen=True)
-class Knob:
-    name: str                                   # the sweep key and results column
-    convert: Callable[[Any], Any]
-    default: Any
-    help: str
-    check: Callable[[Any], str | None] | None = None
-    flag: str | None = None                     # command-line flag (default --name-with-dashes)
-
-    @property
-    def cli_flag(self) -> str:
-        return self.flag or "--" + self.name.replace("_", "-")
-
-    def validate(self, v, label: str | None = None):
-        """The typed, checked value; ConfigError naming the knob (or `label`) and the value."""
-        label = label or f"{self.name} ="
-        try:
-            v = self.convert(v)
-        except TypeError as exc:
-            raise ConfigError(f"{label} {v!r}: {exc}") from None
-        msg = self.check(v) if self.check and v is not None else None
-        if msg:
-            raise ConfigError(f"{label} {v!r}: {msg}")
-        return v
-
-    def from_text(self, text: str, label: str | None = None):
-        """A command-line value: parsed by the knob's type, then validated."""
-        label = label or self.cli_flag
-        try:
-            v = _FROM_TEXT[self.convert](text)
-        except ValueError:
-            kind = {as_int: "an integer", as_float: "a number", as_float_or_none: "a number or none"}
-            raise ConfigError(f"{label} {text!r}: expected {kind.get(self.convert, 'a value')}") from None
-        return self.validate(v, label)
+def registered(kind):
+    def text():
+        import techniques
+        return "registered: " + ", ".join(techniques.names(kind))
+    return text
 
 
-def _frame_default(name):
-    from harness.render.frame import FrameConfig
-    return {f.name: f.default for f in fields(FrameConfig)}[name]
+# The axis schema: `since` is the version that added a knob. A point of an older version could
+# not set it, so point_id leaves a knob of a later version out while it is at its default: the
+# committed output folders keep their point ids (and resume) as knobs are added.
+#   1 the first sweeps   2 depth_format   3 shading   4 placement   5 camera
+#   6 moving, spawn_per_frame, travel   7 up   8 motion
 
-
-KNOBS: tuple[Knob, ...] = (
-    Knob("scene", as_str, "floor", "built-in scene (floor, arena, mirror-floor), a .glb/.gltf/.obj or a .toml"),
+_KNOBS = (
+    Knob("scene", as_str, "floor", "built-in scene (floor, arena, mirror-floor), a .glb/.gltf/.obj or a .toml",
+         scene=True),
     Knob("up", as_str, "auto", "up axis of a mesh file, turned to +y: auto (glTF +y by its spec; OBJ detected "
          "from its horizontal faces, else +y), " + ", ".join(UP_CHOICES[1:]) + " (a negative one as --up=-z)",
-         one_of(UP_CHOICES)),
-    Knob("resolution", as_str, "320x180", "WIDTHxHEIGHT", resolution_check),
-    Knob("decals", as_int, 0, "number of decals scattered on visible surfaces", at_least(0)),
-    Knob("decal_size", as_float, 0.5, "decal footprint edge length (scene units)", at_least(0, strict=True)),
+         choices=UP_CHOICES, since=7, scene=True),
+    Knob("resolution", as_str, "320x180", "WIDTHxHEIGHT", rule=resolution_check,
+         allowed="WIDTHxHEIGHT, e.g. 320x180 (each 1..16384)", scene=True),
+    Knob("decals", as_int, 0, "number of decals scattered on visible surfaces", low=0, scene=True),
+    Knob("decal_size", as_float, 0.5, "decal footprint edge length (scene units)", low=0, low_open=True, scene=True),
     Knob("rotation_deg", as_float_or_none, None, "tilt every decal by this angle (degrees; none = on the surface)",
-         flag="--rotation"),
-    Knob("layers", as_int, 1, "decals spread over this many blend layers", in_range(1, 4)),
-    Knob("lights", as_int, 0, "number of point lights above visible surfaces", at_least(0)),
-    Knob("light_intensity", as_float, 0.05, "light intensity I (radius sqrt(I / tau))", at_least(0)),
-    Knob("light_height", as_float, 0.1, "light height above the surface (scene units)"),
-    Knob("tau", as_float, _frame_default("tau"), "light cut-off threshold: r = sqrt(I / tau)",
-         at_least(0, strict=True)),
-    Knob("falloff", as_str, _frame_default("falloff"), "light falloff: " + " | ".join(FALLOFFS), one_of(FALLOFFS)),
-    Knob("decal_technique", as_str, "brute-force", "decal technique", technique_check("decals"), flag="--technique"),
-    Knob("light_technique", as_str, "brute-force", "light technique", technique_check("lights")),
-    Knob("blend", as_str, _frame_default("blend"), "decal blending: " + " | ".join(BLEND_MODES), one_of(BLEND_MODES)),
+         flag="--rotation", scene=True),
+    Knob("layers", as_int, 1, "decals spread over this many blend layers", low=1, high=4, scene=True),
+    Knob("lights", as_int, 0, "number of point lights above visible surfaces", low=0, scene=True),
+    Knob("light_intensity", as_float, 0.05, "light intensity I (radius sqrt(I / tau))", low=0, scene=True),
+    Knob("light_height", as_float, 0.1, "light height above the surface (scene units)", scene=True),
+    Knob("tau", as_float, PAPER_TAU, "light cut-off threshold: r = sqrt(I / tau)", low=0, low_open=True,
+         frame="tau"),
+    Knob("falloff", as_str, "windowed", "light falloff: " + " | ".join(FALLOFFS), choices=FALLOFFS, frame="falloff"),
+    Knob("decal_technique", as_str, "brute-force", "decal technique", rule=technique_check("decals"),
+         allowed=registered("decals"), flag="--technique", frame="decals"),
+    Knob("light_technique", as_str, "brute-force", "light technique", rule=technique_check("lights"),
+         allowed=registered("lights"), frame="lights"),
+    Knob("blend", as_str, "ordered", "decal blending: " + " | ".join(BLEND_MODES), choices=BLEND_MODES,
+         frame="blend"),
     Knob("placement", as_str, "auto", "where items land: area (area-weighted on visible surfaces), pixels "
          "(uniform over visible pixels), auto (area for built-in scenes, pixels for loaded meshes)",
-         one_of(("auto", "area", "pixels"))),
+         choices=("auto", "area", "pixels"), since=4, scene=True),
     Knob("camera", as_str, "", "viewpoint: a name of the scene's [cameras.NAME], or px,py,pz:tx,ty,tz[:fov_deg] "
-         "(empty: the scene's own camera)"),
-    Knob("seed", as_int, 0, "seed of the placement", at_least(0)),  # numpy seeds are non-negative
+         "(empty: the scene's own camera)", since=5, scene=True),
+    Knob("seed", as_int, 0, "seed of the placement", low=0, scene=True),  # numpy seeds are non-negative
     Knob("moving", as_float, 0.0, "fraction of the decals and lights that move every frame (a moving scene)",
-         in_range(0.0, 1.0)),
-    Knob("spawn_per_frame", as_int, 0, "decals re-placed every frame, oldest first (a moving scene)", at_least(0)),
-    Knob("travel", as_float, 1.0, "radius of a moving item's circle, in the item's half sizes", at_least(0)),
-    Knob("depth_format", as_str, _frame_default("depth_format"), "depth buffer: " + " | ".join(DEPTH_FORMATS),
-         one_of(DEPTH_FORMATS)),
-    Knob("shading", as_str, _frame_default("shading"), "shading path: " + " | ".join(SHADING_PATHS),
-         one_of(SHADING_PATHS)),
-    Knob("motion", as_str, _frame_default("motion"), "where a moving scene's items move: host (numpy, uploaded "
-         "every frame) | gpu (a compute pass, frame/motion)", one_of(MOTION_PATHS)),
+         low=0, high=1, since=6, scene=True),
+    Knob("spawn_per_frame", as_int, 0, "decals re-placed every frame, oldest first (a moving scene)", low=0,
+         since=6, scene=True),
+    Knob("travel", as_float, 1.0, "radius of a moving item's circle, in the item's half sizes", low=0, since=6,
+         scene=True),
+    Knob("depth_format", as_str, "d32", "depth buffer: " + " | ".join(DEPTH_FORMATS), choices=DEPTH_FORMATS,
+         since=2, frame="depth_format"),
+    Knob("shading", as_str, "deferred", "shading path: " + " | ".join(SHADING_PATHS), choices=SHADING_PATHS,
+         since=3, frame="shading"),
+    Knob("motion", as_str, "host", "where a moving scene's items move: host (numpy, uploaded every frame) | gpu "
+         "(a compute pass, frame/motion)", choices=MOTION_PATHS, since=8, frame="motion"),
 )
-KNOB = {k.name: k for k in KNOBS}
-WORKLOAD = ("scene", "resolution", "decals", "decal_size", "rotation_deg", "layers", "lights", "light_intensity",
-            "light_height", "seed", "moving", "spawn_per_frame", "travel")
+# The knobs by name: the sweep axes (every one), in declaration order. Everything reads this
+# registry, so a knob added to it is a flag, a sweep key and a documented key at once.
+KNOB: dict[str, Knob] = {k.name: k for k in _KNOBS}
+
+# Frame settings that are flags of the commands that render but not sweep axes.
+FRAME_OPTIONS: dict[str, Knob] = {k.name: k for k in (
+    Knob("reflection_roughness", as_float, 0.1, "surfaces below this roughness reflect", low=0, low_open=True,
+         high=1, frame="reflection_roughness"),
+    Knob("reflection_bounces", as_int, 2, "reflection rays per pixel at most", low=1, high=MAX_REFLECTION_BOUNCES,
+         frame="reflection_bounces"),
+    Knob("shading_stage", as_str, "auto", "what the shading pass of deferred / visibility-buffer runs in: "
+         + " | ".join(SHADING_STAGES), choices=SHADING_STAGES, frame="shading_stage"),
+)}
+
+
+def frame_knobs() -> list[Knob]:
+    """Every declared knob that sets a FrameConfig field."""
+    return [k for k in (*KNOB.values(), *FRAME_OPTIONS.values()) if k.frame]
+
+
+def frame_default(field: str):
+    """The declared default of a FrameConfig field."""
+    return next(k.default for k in frame_knobs() if k.frame == field)
+
+
 # What names a configuration (technique + mode) rather than a workload.
 CONFIG_KEYS = ("decal_technique", "blend", "light_technique", "falloff")
 
-
-class _Validated(argparse.Action):
-    """Parses and checks a knob's flag; a bad value raises ConfigError (one line, by the CLI)."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, KNOB[self.dest].from_text(values, option_string))
+# -- the sweep protocol: how each point is measured ([protocol] of a spec; harness.measure.Protocol)
+# Upper bounds of what a count can mean: more rounds or frames than these never finish on any
+# device, and the task list is built before the first measurement.
+MAX_ROUNDS = 1000
+MAX_FRAMES = 10000
+PROTOCOL: dict[str, Knob] = {k.name: k for k in (
+    Knob("warmup", as_int, 1, "frames rendered before each measured batch (the minimum when warmup_tol > 0)",
+         low=0),
+    Knob("frames", as_int, 10, "measured frames (a sweep: per point and round)", low=1, high=MAX_FRAMES),
+    Knob("rounds", as_int, 3, "every point once per round, rounds interleaved so drift hits all points alike",
+         low=1, high=MAX_ROUNDS),
+    Knob("error", as_bool, True, "image error against the brute-force reference (one untimed render per point)"),
+    Knob("counters", as_bool, True, "work counters (candidates, true overlaps, ...) from one untimed render per "
+         "point"),
+    Knob("max_reference_work", as_float, 2e9, "pixels x items above which the reference render is skipped (the "
+         "row says so)", low=0),
+    Knob("max_work", as_float_or_none, None, "brute-force points above this many pixels x items are skipped (a "
+         "status row); none: no limit", low=0),
+    # Warm-up until steady (harness/timing.py): `warmup` is then the minimum number of frames;
+    # warmup_tol = 0 keeps the fixed count (CPU devices, tests).
+    Knob("warmup_tol", as_float, 0.0, "warm up until 4 frames agree within this fraction (0: the fixed count "
+         "`warmup`)", low=0, high=1, high_open=True),
+    Knob("warmup_ms", as_float, 0.0, "... and at least this much GPU time has passed", low=0),
+    Knob("warmup_max_s", as_float, 2.0, "... giving up after this many seconds (recorded as warmup_unconverged)",
+         low=0, low_open=True),
+    Knob("max_point_s", as_float_or_none, None, "GPU seconds the measured frames of one point and round may take; "
+         "fewer frames (>= 3) past it; none: no limit", low=0, low_open=True),
+    Knob("calibrate", as_bool, False, "device calibration (harness/calibrate.py) at the sweep's first resolution, "
+         "into run.json"),
+)}
 
 
 def add_arguments(p: argparse.ArgumentParser, names) -> None:
-    """One flag per knob in `names`, validated by the schema as it is parsed."""
+    """One flag per knob in `names` (the axes, FRAME_OPTIONS, or PROTOCOL), validated as it is parsed."""
     for n in names:
-        k = KNOB[n]
-        default = "none" if k.default is None else k.default
-        p.add_argument(k.cli_flag, dest=n, action=_Validated, default=k.default,
-                       help=f"{k.help} (default {default})")
+        add_flag(p, KNOB.get(n) or FRAME_OPTIONS.get(n) or PROTOCOL[n])
 
 
 def from_args(a: argparse.Namespace, names) -> dict:

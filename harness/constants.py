@@ -5,6 +5,10 @@ BLEND_MODES = ("ordered", "layered-wboit")
 FALLOFFS = ("paper", "windowed", "physical")
 SHADING_PATHS = ("deferred", "forward", "visibility-buffer")
 DEPTH_FORMATS = ("d32", "d24s8", "d16")
+# What the shading pass of the deferred and visibility-buffer paths runs in (auto: compute, or a
+# ray-generation shader where a technique or the reflections need one).
+SHADING_STAGES = ("auto", "compute", "raygen")
+MAX_REFLECTION_BOUNCES = 8
 # Where a moving scene's items move: the host (numpy, uploaded) or a compute pass (frame/motion).
 MOTION_PATHS = ("host", "gpu")
 # The light cut-off threshold: a light's radius is r = sqrt(I / tau). The poster's value.

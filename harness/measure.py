@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness.config import PROTOCOL
 from harness.metrics import flip_error, image_error
 from harness.timing import frame_budget, warm_up
 
@@ -38,14 +39,15 @@ class RenderResult:
 
 @dataclass(frozen=True)
 class Protocol:
-    """How the frames of one measurement are taken (see harness/timing.py).
+    """How the frames of one measurement are taken (see harness/timing.py); the defaults are the
+    declared [protocol] keys' (harness.config PROTOCOL).
     warmup_tol = 0: a fixed count of `warmup` frames; else warm up until steady."""
-    warmup: int = 1
-    frames: int = 5
-    warmup_tol: float = 0.0
-    warmup_ms: float = 0.0
-    warmup_max_s: float = 2.0
-    max_point_s: float | None = None
+    warmup: int = PROTOCOL["warmup"].default
+    frames: int = PROTOCOL["frames"].default
+    warmup_tol: float = PROTOCOL["warmup_tol"].default
+    warmup_ms: float = PROTOCOL["warmup_ms"].default
+    warmup_max_s: float = PROTOCOL["warmup_max_s"].default
+    max_point_s: float | None = PROTOCOL["max_point_s"].default
 
     @classmethod
     def from_dict(cls, d: dict) -> "Protocol":

@@ -46,7 +46,7 @@ MATRICES = {
 
 def _point(**kw) -> dict:
     from harness.sweep import AXES, point_id
-    p = {k: AXES[k][1] for k in AXES}
+    p = {k: knob.default for k, knob in AXES.items()}
     p.update({k: v for k, v in kw.items() if k in AXES})
     p["decal_params"] = dict(kw.get("decal_params") or {})
     p["light_params"] = dict(kw.get("light_params") or {})

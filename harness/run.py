@@ -4,38 +4,49 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from dataclasses import dataclass
+from dataclasses import field, fields, make_dataclass
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
-from harness.config import parse_resolution  # noqa: F401 (callers import it from here too)
+from harness.config import KNOB, parse_resolution  # noqa: F401 (callers import parse_resolution from here too)
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
 from harness.scene.up_axis import UpError
 
 
-@dataclass
-class SceneSpec:
-    """Everything that defines a generated benchmark scene; a plain record so it is data."""
-    scene: str = "floor"
-    up: str = "auto"         # a mesh file's up axis (harness.scene.up_axis)
-    decals: int = 0
-    decal_size: float = 0.5
-    rotation_deg: float | None = None
-    layers: int = 1
-    lights: int = 0
-    light_height: float = 0.1
-    light_intensity: float = 0.05
-    width: int = 320
-    height: int = 180
-    seed: int = 0
-    placement: str = "auto"  # "area" | "pixels" | "auto" (harness.placement)
-    camera: str = ""         # "" (the scene's), a name of its [cameras.NAME], or "px,py,pz:tx,ty,tz[:fov]"
-    moving: float = 0.0      # fraction of the decals and lights that move each frame (harness.scene.motion)
-    spawn_per_frame: int = 0  # decals re-placed each frame
-    travel: float = 1.0      # radius of a moving item's circle, in its half sizes
+def _scene_fields() -> list:
+    """SceneSpec's fields: the declared scene knobs (harness.config, Knob.scene), the resolution
+    as its width and height."""
+    out = []
+    for k in KNOB.values():
+        if not k.scene:
+            continue
+        if k.name == "resolution":
+            w, h = parse_resolution(k.default)
+            out += [("width", int, field(default=w)), ("height", int, field(default=h))]
+        else:
+            out.append((k.name, k.python_type, field(default=k.default)))
+    return out
+
+
+class _SceneSpecMethods:
+    @classmethod
+    def of(cls, values: Mapping) -> "SceneSpec":
+        """The scene of a mapping of knob values (a sweep point, parsed flags): `resolution` as
+        WIDTHxHEIGHT, the other scene knobs by name, defaults for the missing ones."""
+        kw = {f.name: values[f.name] for f in fields(cls) if f.name in values}
+        if "resolution" in values:
+            kw["width"], kw["height"] = parse_resolution(values["resolution"])
+        return cls(**kw)
+
+
+SceneSpec = make_dataclass("SceneSpec", _scene_fields(), bases=(_SceneSpecMethods,), frozen=True,
+                          namespace={"__module__": __name__})
+SceneSpec.__doc__ = ("Everything that defines a generated benchmark scene; a plain record so it is data. Its "
+                     "fields and defaults are the scene knobs of harness.config.")
 
 
 def check_output_path(path, flag: str, folder: bool = False) -> Path:
@@ -115,9 +126,6 @@ def parse_params(items: list[str]) -> dict:
     return out
 
 
-PLACEMENTS = ("auto", "area", "pixels")
-
-
 def _camera(scene: Scene, text: str, label):
     """--camera: a name of the scene's [cameras.NAME], or position:target[:fov] as numbers."""
     if text in scene.cameras:
@@ -143,7 +151,6 @@ def _camera(scene: Scene, text: str, label):
 
 def flag_label(name: str, value) -> str:
     """How the command line names a scene knob's value, e.g. `--decals 10`."""
-    from harness.config import KNOB
     return f"{KNOB[name].cli_flag} {value}"
 
 
@@ -180,15 +187,13 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     surface gets nothing, a mesh with no authored camera gets a viewpoint that sees the level,
     and a mesh with no declared scale is measured, so sizes, heights and radii follow it.
     Without one, placement keeps the frustum test only (no occlusion) and the scale 1."""
-    for name in ("decals", "lights"):
-        if getattr(spec, name) < 0:
-            raise SceneError(f"{label(name, getattr(spec, name))}: must be >= 0")
-    if not (np.isfinite(spec.decal_size) and spec.decal_size > 0):
-        raise SceneError(f"{label('decal_size', spec.decal_size)}: must be a positive number")
+    for f in fields(spec):  # the declared checks, named as the caller names the knob
+        knob = KNOB.get(f.name)
+        msg = knob.problem(getattr(spec, f.name)) if knob is not None else None
+        if msg:
+            raise SceneError(f"{label(f.name, getattr(spec, f.name))}: {msg}")
     if spec.decals:  # at the declared scale now; at the measured one below, before the scatter
         check_decal_size(spec.decal_size, 1.0, label)
-    if spec.seed < 0:
-        raise SceneError(f"{label('seed', spec.seed)}: must be >= 0")
     # Before anything is allocated: a count the host cannot hold fails now, with a message.
     check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
                          decals=spec.decals, lights=spec.lights)
@@ -211,8 +216,6 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
                                     notes=_noted(scene.notes, "camera:", f"camera: {which} ({label('camera', spec.camera)})"))
     visible, sampler, scale = None, None, scene.scale or 1.0
     auto_framed = scene.scale is None  # a loaded mesh: no declared scale (and maybe no camera)
-    if spec.placement not in PLACEMENTS:
-        raise SceneError(f"{label('placement', spec.placement)}: must be one of {', '.join(PLACEMENTS)}")
     if spec.placement == "pixels" and ctx is None:
         raise SceneError("placement 'pixels' samples the pixels of a rendered view: it needs a device")
     framing = None  # the scene cache's entry for a mesh file (harness.scene.cache)

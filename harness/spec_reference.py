@@ -1,16 +1,20 @@
-"""The reference of the sweep spec keys, generated from the one schema: the protocol keys
-(harness.sweep.spec PROTOCOL), the axis keys (harness.config KNOBS, which the command-line flags
-come from too) and every registered technique's parameters (techniques.base.Param).
+"""The reference of the sweep spec keys, generated from the declarations (harness.schema Knobs):
+the protocol keys (harness.config PROTOCOL), the axis keys (harness.config KNOB, which the
+command-line flags come from too) and every registered technique's parameters
+(techniques.base.Param). Type, default, allowed values and meaning are each knob's own.
 
     python -m harness.spec_reference > docs/specs.md
 
 The committed docs/specs.md is this module's output (a test compares them), so a key added to
-the schema without being documented here fails the test rather than going unmentioned.
+the schema is documented by its declaration; one declared without a help text fails the
+generator rather than going unexplained.
 """
 from __future__ import annotations
 
 import math
 import sys
+
+from harness.schema import Knob
 
 # What each top-level key of a spec holds. The keys themselves come from the spec parser
 # (TOP_KEYS); a key that it accepts and this table does not describe fails the generator.
@@ -27,52 +31,6 @@ TOP_KEY_HELP = {
                   "the main sweep leaves at its default",
     "light_axes": "[light_axes.TECH]: the same for a light technique",
 }
-
-# What each protocol key does; its type, default and allowed values come from PROTOCOL.
-PROTOCOL_HELP = {
-    "warmup": "frames rendered before each measured batch (the minimum when warmup_tol > 0)",
-    "frames": "measured frames per point and round",
-    "rounds": "every point once per round, rounds interleaved so drift hits all points alike",
-    "error": "image error against the brute-force reference (one untimed render per point)",
-    "counters": "work counters (candidates, true overlaps, ...) from one untimed render per point",
-    "max_reference_work": "pixels x items above which the reference render is skipped (the row says so)",
-    "max_work": "brute-force points above this many pixels x items are skipped (a status row); none: no limit",
-    "warmup_tol": "warm up until 4 frames agree within this fraction (0: the fixed count `warmup`)",
-    "warmup_ms": "... and at least this much GPU time has passed",
-    "warmup_max_s": "... giving up after this many seconds (recorded as warmup_unconverged)",
-    "max_point_s": "GPU seconds the measured frames of one point and round may take; fewer frames (>= 3) "
-                   "past it; none: no limit",
-    "calibrate": "device calibration (harness/calibrate.py) at the sweep's first resolution, into run.json",
-}
-
-_PROBES = {"int": (-10**12, -1, 0, 10**12), "float": (-1e30, -1.0, 0.0, 1.0, 1e30),
-           "str": ("\0", "")}
-
-
-def _type_name(convert) -> str:
-    from harness.config import as_bool, as_float, as_float_or_none, as_int, as_str
-    return {as_int: "integer", as_float: "number", as_float_or_none: "number or none", as_bool: "true/false",
-            as_str: "string"}.get(convert, convert.__name__)
-
-
-def _allowed(convert, check) -> str:
-    """What a check refuses, in its own words: its messages for a few values outside any range."""
-    from harness.config import as_float, as_float_or_none, as_int, as_str
-    if check is None:
-        return ""
-    probes = (_PROBES["int"] if convert is as_int else _PROBES["float"] if convert in (as_float, as_float_or_none)
-              else _PROBES["str"] if convert is as_str else ())
-    said = []
-    for v in probes:
-        try:
-            msg = check(v)
-        except Exception:  # a probe of a type the check does not take: it says nothing
-            msg = None
-        if msg and msg.startswith("unknown") and "; " in msg:  # a name check: what it lists is what it takes
-            msg = msg.split("; ", 1)[1]
-        if msg and msg not in said:
-            said.append(msg)
-    return "; ".join(said)
 
 
 def _value(v) -> str:
@@ -94,15 +52,21 @@ def _table(head: list[str], rows: list[list[str]]) -> list[str]:
     return out + ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
 
 
+def _row(knob: Knob) -> list[str]:
+    return [knob.type_name, f"`{_value(knob.default)}`", knob.allowed_text(), knob.help]
+
+
 def reference() -> str:
     import techniques
-    from harness.config import KNOBS
-    from harness.sweep.spec import PROTOCOL, TOP_KEYS
-    missing = [k for k in sorted(TOP_KEYS) if k not in TOP_KEY_HELP] + [k for k in PROTOCOL if k not in PROTOCOL_HELP]
-    stale = [k for k in TOP_KEY_HELP if k not in TOP_KEYS] + [k for k in PROTOCOL_HELP if k not in PROTOCOL]
-    if missing or stale:
+    from harness.config import KNOB, PROTOCOL
+    from harness.sweep.spec import TOP_KEYS
+    missing = [k for k in sorted(TOP_KEYS) if k not in TOP_KEY_HELP]
+    stale = [k for k in TOP_KEY_HELP if k not in TOP_KEYS]
+    undescribed = [k for k, knob in {**PROTOCOL, **KNOB}.items() if not knob.help.strip()]
+    if missing or stale or undescribed:
         raise KeyError(f"harness/spec_reference.py: describe {', '.join(missing) or '-'}; "
-                       f"no longer in the schema: {', '.join(stale) or '-'}")
+                       f"no longer in the schema: {', '.join(stale) or '-'}; "
+                       f"declared without a help text: {', '.join(undescribed) or '-'}")
     lines = ["# Sweep spec reference", "",
              "<!-- Generated by `python -m harness.spec_reference > docs/specs.md`; do not edit by hand. -->", "",
              "A sweep spec is a TOML file (`decalbench sweep FILE --out DIR`); the shipped ones are in "
@@ -112,14 +76,12 @@ def reference() -> str:
     lines += _table(["key", "holds"], [[f"`{k}`", TOP_KEY_HELP[k]] for k in TOP_KEY_HELP if k in TOP_KEYS])
     lines += ["", "## [protocol]", "", "All optional.", ""]
     lines += _table(["key", "type", "default", "allowed", "meaning"],
-                    [[f"`{k}`", _type_name(conv), f"`{_value(default)}`", _allowed(conv, check), PROTOCOL_HELP[k]]
-                     for k, (conv, default, check) in PROTOCOL.items()])
+                    [[f"`{k}`", *_row(knob)] for k, knob in PROTOCOL.items()])
     lines += ["", "## Axis keys: [fixed], [axes], [decal_axes.TECH], [light_axes.TECH]", "",
               "One value under `[fixed]`, a list under `[axes]`. The same knobs are the command-line flags of "
               "`render` and `compare` (the flag column).", ""]
     lines += _table(["key", "flag", "type", "default", "allowed", "meaning"],
-                    [[f"`{k.name}`", f"`{k.cli_flag}`", _type_name(k.convert), f"`{_value(k.default)}`",
-                      _allowed(k.convert, k.check), k.help] for k in KNOBS])
+                    [[f"`{k}`", f"`{knob.cli_flag}`", *_row(knob)] for k, knob in KNOB.items()])
     lines += ["", "## Technique parameters: [decal_params.TECH], [light_params.TECH]", "",
               "A value, or a list of values (an axis swept only with that technique). On the command line: "
               "`--param KIND.TECH.KEY=VALUE`.", ""]
@@ -127,9 +89,7 @@ def reference() -> str:
     for cls in techniques.all_techniques():
         sect = "decal_params" if cls.kind == "decals" else "light_params"
         for key, prm in cls.params.items():
-            allowed = ("one of " + ", ".join(map(_value, prm.choices))) if prm.choices else prm._range().strip()
-            rows.append([f"`[{sect}.{cls.name}]`", f"`{key}`", type(prm.default).__name__,
-                         f"`{_value(prm.default)}`", allowed, prm.help])
+            rows.append([f"`[{sect}.{cls.name}]`", f"`{key}`", *_row(prm)])
     lines += _table(["table", "key", "type", "default", "allowed", "meaning"], rows)
     return "\n".join(lines) + "\n"
 

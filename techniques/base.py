@@ -8,6 +8,7 @@ from typing import Any, Callable
 import numpy as np
 
 from harness.constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
+from harness.schema import Knob, converter_for
 
 
 class TechniqueError(ValueError):
@@ -44,52 +45,20 @@ def _setting(config, key: str, default=None):
     return getattr(config, key, default)
 
 
-@dataclass(frozen=True)
-class Param:
+class Param(Knob):
     """A technique parameter: its default, what it means, and the values it may take (the type
-    of the default; `low`/`high` inclusive bounds for numbers, or `choices`). Declared once on
-    the technique; `render`, `compare` and sweeps all check values through it."""
-    default: Any
-    help: str
-    low: float | None = None
-    high: float | None = None
-    choices: tuple | None = None
-    high_open: bool = False  # high is excluded
+    of the default; `low`/`high` inclusive bounds for numbers unless `low_open`/`high_open`, or
+    `choices`). Declared once on the technique; a harness.schema Knob, so `render`, `compare`,
+    sweeps and the spec reference check and describe it as they do every other knob."""
+
+    def __init__(self, default: Any, help: str, low: float | None = None, high: float | None = None,
+                 choices: tuple | None = None, high_open: bool = False, low_open: bool = False):
+        super().__init__("", converter_for(default), default, help, low=low, high=high, low_open=low_open,
+                         high_open=high_open, choices=tuple(choices) if choices is not None else None)
 
     def check(self, owner: str, key: str, v):
         """The value to use; TechniqueError naming the technique, the parameter and the value."""
-        kind = type(self.default)
-        bad = f"{owner}: parameter {key} = {v!r}: "
-        if kind is bool:
-            if not isinstance(v, (bool, np.bool_)):
-                raise TechniqueError(bad + "expected true or false")
-            return bool(v)
-        if kind is int:
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-                raise TechniqueError(bad + f"expected an integer{self._range()}")
-            v = int(v)
-        elif kind is float:
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
-                raise TechniqueError(bad + f"expected a number{self._range()}")
-            v = float(v)
-        elif kind is str and not isinstance(v, str):
-            raise TechniqueError(bad + f"must be one of {', '.join(map(repr, self.choices or ()))}")
-        if self.choices is not None and v not in self.choices:
-            raise TechniqueError(bad + f"must be one of {', '.join(map(repr, self.choices))}")
-        if (self.low is not None and v < self.low) or (self.high is not None and
-                                                        (v >= self.high if self.high_open else v > self.high)):
-            raise TechniqueError(bad + f"must be{self._range()}")
-        return v
-
-    def _range(self) -> str:
-        def num(x):
-            return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
-        if self.low is None and self.high is None:
-            return ""
-        if self.high is None:
-            return f" >= {num(self.low)}"
-        close = ")" if self.high_open else "]"
-        return f" in [{num(self.low) if self.low is not None else '-inf'}, {num(self.high)}{close}"
+        return self.validate(v, f"{owner}: parameter {key} =", TechniqueError)
 
 
 @dataclass(frozen=True)

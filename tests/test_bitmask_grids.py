@@ -400,8 +400,8 @@ def test_params_checked(ctx):
                                 ("implicit-grid", {"capacity": 8}, "unknown parameter"),
                                 ("z-binning", {"tile": 0}, "tile"), ("z-binning", {"bins": 1 << 17}, "bins"),
                                 ("z-binning", {"resolution": 8}, "unknown parameter"),
-                                ("implicit-grid", {"order": "depth"}, "must be one of 'blend', 'morton'"),
-                                ("z-binning", {"order": "morton"}, "must be one of 'blend', 'depth'")]:
+                                ("implicit-grid", {"order": "depth"}, "must be one of blend, morton"),
+                                ("z-binning", {"order": "morton"}, "must be one of blend, depth")]:
         with pytest.raises(TechniqueError, match=match):
             Renderer(ctx, scene, FrameConfig(decals=tech, lights="none", decal_params=params))
         with pytest.raises(TechniqueError, match=match):

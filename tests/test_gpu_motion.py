@@ -73,7 +73,7 @@ def test_gpu_motion_refuses_replacement(ctx):
 
 
 def test_unknown_motion_is_refused(ctx, moving):
-    with pytest.raises(TechniqueError, match="motion 'cpu'"):
+    with pytest.raises(TechniqueError, match="motion = 'cpu'"):
         Renderer(ctx, moving, FrameConfig(motion="cpu"))
 
 

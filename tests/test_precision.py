@@ -96,7 +96,7 @@ def test_depth_reconstruction_far_from_origin(ctx, scene, offset):
 
 @pytest.mark.parametrize("bad", ["Depth", "position", None, 1])
 def test_invalid_position_param(ctx, scene, bad):
-    with pytest.raises(TechniqueError, match=r"position = .*must be one of 'gbuffer', 'depth'"):
+    with pytest.raises(TechniqueError, match=r"position = .*must be one of gbuffer, depth"):
         _deferred(ctx, scene, bad)
 
 

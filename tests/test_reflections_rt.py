@@ -153,7 +153,7 @@ def test_no_ray_tracing_pipeline_either(ctx, scene, monkeypatch):
 
 # -- the shading_stage option ---------------------------------------------------------------------
 def test_shading_stage_option(ctx, scene):
-    with pytest.raises(TechniqueError, match="shading_stage 'warp'"):
+    with pytest.raises(TechniqueError, match="shading_stage = 'warp'"):
         Renderer(ctx, scene, FrameConfig(shading_stage="warp"))
     with pytest.raises(TechniqueError, match="shading_stage 'raygen' with shading path 'forward'"):
         Renderer(ctx, scene, FrameConfig(shading_stage="raygen", shading="forward"))

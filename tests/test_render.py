@@ -101,8 +101,8 @@ def test_nan_in_scene_is_rejected_before_rendering(ctx):
 @pytest.mark.parametrize("cfg, match", [
     (dict(decals="no-such"), "unknown decals technique 'no-such'"),
     (dict(lights="nope"), "unknown lights technique 'nope'"),
-    (dict(blend="sorted"), "blend mode 'sorted'"),
-    (dict(falloff="linear"), "falloff 'linear'"),
+    (dict(blend="sorted"), "blend = 'sorted'"),
+    (dict(falloff="linear"), "falloff = 'linear'"),
     (dict(tau=0.0), "tau = 0.0"),
 ])
 def test_bad_configuration_errors(ctx, cfg, match):

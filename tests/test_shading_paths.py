@@ -104,14 +104,14 @@ def test_unsupported_combinations_are_refused(ctx, floor, kind, name, path):
 
 
 def test_bad_shading_and_reflection_parameters(ctx, floor):
-    with pytest.raises(TechniqueError, match="shading path 'tiled'"):
+    with pytest.raises(TechniqueError, match="shading = 'tiled'"):
         Renderer(ctx, floor, FrameConfig(shading="tiled"))
     if ctx.info.has("ray_query"):
         with pytest.raises(TechniqueError, match="reflection_bounces"):
             Renderer(ctx, floor, FrameConfig(reflections=True, reflection_bounces=0))
         with pytest.raises(TechniqueError, match="reflection_roughness"):
             Renderer(ctx, floor, FrameConfig(reflections=True, reflection_roughness=float("nan")))
-    with pytest.raises(TechniqueError, match="shading_stage 'tiled'"):
+    with pytest.raises(TechniqueError, match="shading_stage = 'tiled'"):
         Renderer(ctx, floor, FrameConfig(shading_stage="tiled"))
 
 

@@ -152,7 +152,7 @@ def test_a_toml_scene_passes_up_to_its_mesh(tmp_path):
 def test_a_sweep_up_axis_reaches_the_scene_and_names_its_own_points():
     from harness.sweep import AXES, scene_spec
     from harness.sweep.spec import point_id
-    p = {k: AXES[k][1] for k in AXES}
+    p = {k: knob.default for k, knob in AXES.items()}
     assert scene_spec({**p, "up": "z"}).up == "z"
     assert point_id({**p, "up": "z"}) != point_id(p)
 

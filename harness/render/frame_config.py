@@ -5,63 +5,49 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from harness import gpu
 
 from techniques import get
 from techniques.base import TechniqueError
-from harness.constants import BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MOTION_PATHS, PAPER_TAU, SHADING_PATHS
-
-SHADING_STAGES = ("auto", "compute", "raygen")
-MAX_REFLECTION_BOUNCES = 8
+from harness.config import frame_default, frame_knobs
+from harness.constants import MAX_REFLECTION_BOUNCES, SHADING_STAGES  # noqa: F401 (importers name them here)
 
 
 @dataclass
 class FrameConfig:
-    decals: str | None = "brute-force"
-    lights: str | None = "brute-force"
-    blend: str = "ordered"
-    falloff: str = "windowed"
-    tau: float = PAPER_TAU
+    """A frame's configuration; the defaults of its declared fields come from harness.config."""
+    decals: str | None = frame_default("decals")
+    lights: str | None = frame_default("lights")
+    blend: str = frame_default("blend")
+    falloff: str = frame_default("falloff")
+    tau: float = frame_default("tau")
     counters: bool = True
-    depth_format: str = "d32"
+    depth_format: str = frame_default("depth_format")
     decal_params: dict | None = None
     light_params: dict | None = None
-    shading: str = "deferred"           # "deferred" | "forward" | "visibility-buffer"
+    shading: str = frame_default("shading")                # SHADING_PATHS
     reflections: bool = False           # ray-traced reflections (ray queries, or a ray-tracing pipeline)
-    reflection_roughness: float = 0.1   # surfaces with roughness below this reflect
-    reflection_bounces: int = 2         # reflection rays per pixel at most
-    shading_stage: str = "auto"         # "auto" | "compute" | "raygen" (deferred / visibility-buffer)
-    motion: str = "host"                # moving scenes: "host" (numpy, uploaded) | "gpu" (a compute pass)
+    reflection_roughness: float = frame_default("reflection_roughness")  # surfaces below this roughness reflect
+    reflection_bounces: int = frame_default("reflection_bounces")        # reflection rays per pixel at most
+    shading_stage: str = frame_default("shading_stage")    # SHADING_STAGES (deferred / visibility-buffer)
+    motion: str = frame_default("motion")                  # moving scenes: MOTION_PATHS
+
+
+def check_values(cfg: FrameConfig) -> None:
+    """Every declared field's value against its declaration (harness.config); TechniqueError
+    naming the field and the value. The technique names are the registry's to check."""
+    for knob in frame_knobs():
+        if knob.frame not in ("decals", "lights"):
+            knob.validate(getattr(cfg, knob.frame), f"{knob.frame} =", TechniqueError)
 
 
 def check_frame(ctx, cfg: FrameConfig) -> tuple[dict, str]:
     """(technique classes by kind, shading stage) of a configuration that can run on `ctx`;
     TechniqueError or gpu.UnsupportedError saying what cannot and what to use instead."""
-    if cfg.blend not in BLEND_MODES:
-        raise TechniqueError(f"blend mode {cfg.blend!r}: must be one of {', '.join(BLEND_MODES)}")
-    if cfg.falloff not in FALLOFFS:
-        raise TechniqueError(f"falloff {cfg.falloff!r}: must be one of {', '.join(FALLOFFS)}")
-    if not (np.isfinite(cfg.tau) and cfg.tau > 0):
-        raise TechniqueError(f"tau = {cfg.tau}: must be a positive number")
-    if cfg.depth_format not in DEPTH_FORMATS:
-        raise TechniqueError(f"depth_format {cfg.depth_format!r}: must be one of {', '.join(DEPTH_FORMATS)}")
-    if cfg.shading not in SHADING_PATHS:
-        raise TechniqueError(f"shading path {cfg.shading!r}: must be one of {', '.join(SHADING_PATHS)}")
+    check_values(cfg)
     if cfg.shading == "forward" and not ctx.info.has("fragment_stores_and_atomics"):
         raise gpu.UnsupportedError(f"shading path 'forward' cannot run on {ctx.info.name}: its fragment shader "
                                    "writes the work counters (needs fragmentStoresAndAtomics)")
-    if cfg.reflections:
-        rr, rb = cfg.reflection_roughness, cfg.reflection_bounces
-        if isinstance(rr, bool) or not isinstance(rr, (int, float)) or not (np.isfinite(rr) and 0 < rr <= 1):
-            raise TechniqueError(f"reflection_roughness = {rr!r}: must be a number in (0, 1]")
-        if isinstance(rb, bool) or not isinstance(rb, (int, np.integer)) or not 1 <= rb <= MAX_REFLECTION_BOUNCES:
-            raise TechniqueError(f"reflection_bounces = {rb!r}: must be an integer in [1, {MAX_REFLECTION_BOUNCES}]")
-    if cfg.motion not in MOTION_PATHS:
-        raise TechniqueError(f"motion {cfg.motion!r}: must be one of {', '.join(MOTION_PATHS)}")
-    if cfg.shading_stage not in SHADING_STAGES:
-        raise TechniqueError(f"shading_stage {cfg.shading_stage!r}: must be one of {', '.join(SHADING_STAGES)}")
     classes = {kind: get(kind, name or "none") for kind, name in (("decals", cfg.decals), ("lights", cfg.lights))}
     stage = choose_stage(ctx, cfg, classes)
     if stage == "raygen":

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from .points import _frame_config, brute_force_work, git_commit, scene_spec, why_not  # noqa: F401
 from .runner import _run_task, add_cli, cmd_sweep, measure_point_metrics, run_sweep  # noqa: F401
-from .spec import (AXES, LATE_AXES, PROTOCOL, SPECS_DIR, TOP_KEYS, Spec, SweepError, load_spec,  # noqa: F401
+from .spec import (AXES, PROTOCOL, SPECS_DIR, TOP_KEYS, Spec, SweepError, load_spec,  # noqa: F401
                    parse_spec, point_id, resolve_spec_path)
 from .spec import ERROR_COLUMNS, STAT_COLUMNS  # noqa: F401
 from .state import State, build_results, point_columns, write_results  # noqa: F401

@@ -2,20 +2,24 @@
 device, and the commit it was measured at."""
 from __future__ import annotations
 
-
+from harness.point import Point
 from harness.provenance import git_commit  # noqa: F401  (re-exported: the sweep records it)
 
 
-# -- what a point needs --------------------------------------------------------------------------
+# -- what a point needs: the typed Point (harness.point) of the sweep's point dict ----------------
 def scene_spec(p: dict):
-    from harness.run import SceneSpec, parse_resolution
-    w, h = parse_resolution(p["resolution"])
-    return SceneSpec(scene=p["scene"], up=p.get("up", "auto"), decals=p["decals"], decal_size=p["decal_size"],
-                     rotation_deg=p["rotation_deg"], layers=p["layers"], lights=p["lights"],
-                     light_height=p["light_height"], light_intensity=p["light_intensity"],
-                     width=w, height=h, seed=p["seed"], placement=p.get("placement", "auto"),
-                     camera=p.get("camera", ""), moving=p.get("moving", 0.0),
-                     spawn_per_frame=p.get("spawn_per_frame", 0), travel=p.get("travel", 1.0))
+    """The point's scene (harness.run.SceneSpec)."""
+    return Point.of(p).scene_spec()
+
+
+def _frame_config(p: dict, counters: bool, **override) -> dict:
+    """The point's FrameConfig keyword arguments."""
+    return Point.of(p).frame_config(counters, **override)
+
+
+def label(p: dict) -> str:
+    """The point in one line for a person."""
+    return Point.of(p).label()
 
 
 def brute_force_work(p: dict, decal_technique: str, light_technique: str) -> float:
@@ -44,17 +48,3 @@ def why_not(p: dict, info, protocol: dict) -> str | None:
         if work > mw:
             return f"skipped: brute-force work {work:.3g} pixel x items > max_work {mw:.3g}"
     return None
-
-
-def _frame_config(p: dict, counters: bool, **override) -> dict:
-    cfg = dict(decals=p["decal_technique"], lights=p["light_technique"], blend=p["blend"], falloff=p["falloff"],
-               tau=p["tau"], counters=counters, decal_params=p["decal_params"] or None,
-               light_params=p["light_params"] or None)
-    if p.get("depth_format", "d32") != "d32":  # only when set: FrameConfig before depth_format still works
-        cfg["depth_format"] = p["depth_format"]
-    if p.get("shading", "deferred") != "deferred":
-        cfg["shading"] = p["shading"]
-    if p.get("motion", "host") != "host":
-        cfg["motion"] = p["motion"]
-    cfg.update(override)
-    return cfg

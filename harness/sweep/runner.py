@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
-import math
 import os
 import socket
 import sys
@@ -16,7 +15,7 @@ from pathlib import Path
 from . import shards as _shards
 from . import summary
 from .run_json import read_run_json
-from .points import _frame_config, git_commit, scene_spec, why_not
+from .points import _frame_config, git_commit, label, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
@@ -24,24 +23,7 @@ from .state import RESULTS_SCHEMA, State, build_results, write_results
 
 
 # -- running -------------------------------------------------------------------------------------------
-def _label(p: dict) -> str:
-    parts = []
-    if p["decals"]:
-        parts.append(f"{p['decal_technique']}/{p['blend']} {p['decals']}d@{p['decal_size']:g}")
-    if p["lights"]:
-        parts.append(f"{p['light_technique']}/{p['falloff']} {p['lights']}l@r{math.sqrt(p['light_intensity'] / p['tau']):.2g}")
-    if not parts:
-        parts.append(f"{p['decal_technique']}+{p['light_technique']} (empty)")
-    for k in ("decal_params", "light_params"):
-        if p.get(k):
-            parts.append(json.dumps(p[k], sort_keys=True))
-    if p.get("depth_format", "d32") != "d32":
-        parts.append(p["depth_format"])
-    if p.get("moving") or p.get("spawn_per_frame"):
-        parts.append(f"moving {p.get('moving', 0):g}" + (f" +{p['spawn_per_frame']}/frame" if p.get("spawn_per_frame") else ""))
-    if p.get("motion", "host") != "host":
-        parts.append(f"motion {p['motion']}")
-    return f"{p['resolution']} " + ", ".join(parts)
+_label = label  # the point in one line (harness.point.Point.label)
 
 
 def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs, scene_key) -> dict:
@@ -280,7 +262,7 @@ def cmd_sweep(a) -> int:
     for k in ("rounds", "frames"):  # a shorter protocol for a lent machine's budget
         v = getattr(a, k)
         if v is not None:
-            why = PROTOCOL[k][2](v)
+            why = PROTOCOL[k].problem(v)
             if why:
                 raise SweepError(f"--{k} {v}: {why}")
             spec.protocol[k] = v

@@ -2,15 +2,15 @@
 name the file, key and value, and the points of the cartesian product."""
 from __future__ import annotations
 
-import hashlib
 import itertools
-import json
 import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.config import KNOB, as_bool, as_float, as_float_or_none, as_int
+from harness.config import KNOB, PROTOCOL
+from harness.point import point_id  # noqa: F401 (the sweep's name for it)
+from harness.schema import ConfigError
 
 SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
 
@@ -19,36 +19,8 @@ class SweepError(ValueError):
     """A sweep spec or output folder is wrong; the message names the file, key and value."""
 
 
-# -- the axes: the declared configuration schema (harness/config.py) -------------------------------
-
-# key: (converter, default, check(value) -> error or None)
-AXES: dict[str, tuple] = {k.name: (k.convert, k.default, k.check) for k in KNOB.values()}
-# Axes added after results were committed: left out of point_id at their default value, so that
-# existing output folders keep their point ids (and resume).
-LATE_AXES = ("depth_format", "shading", "placement", "camera", "moving", "spawn_per_frame", "travel", "up",
-             "motion")
-# Upper bounds of what a count can mean: more rounds or frames than these never finish on any
-# device, and the task list is built before the first measurement.
-MAX_ROUNDS = 1000
-MAX_FRAMES = 10000
-PROTOCOL: dict[str, tuple] = {
-    "warmup": (as_int, 1, lambda v: None if v >= 0 else "must be >= 0"),
-    "frames": (as_int, 10, lambda v: None if 1 <= v <= MAX_FRAMES else f"must be >= 1 and <= {MAX_FRAMES}"),
-    "rounds": (as_int, 3, lambda v: None if 1 <= v <= MAX_ROUNDS else f"must be >= 1 and <= {MAX_ROUNDS}"),
-    "error": (as_bool, True, None),
-    "counters": (as_bool, True, None),
-    "max_reference_work": (as_float, 2e9, lambda v: None if v >= 0 else "must be >= 0"),
-    "max_work": (as_float_or_none, None, lambda v: None if v is None or v >= 0 else "must be >= 0"),
-    # Warm-up until steady (harness/timing.py): `warmup` is then the minimum number of frames.
-    # warmup_tol = 0 keeps the fixed count (CPU devices, tests).
-    "warmup_tol": (as_float, 0.0, lambda v: None if 0 <= v < 1 else "must be in [0, 1)"),
-    "warmup_ms": (as_float, 0.0, lambda v: None if v >= 0 else "must be >= 0"),
-    "warmup_max_s": (as_float, 2.0, lambda v: None if v > 0 else "must be > 0"),
-    # GPU seconds the measured frames of one (point, round) may take; fewer frames (>= 3) past it.
-    "max_point_s": (as_float_or_none, None, lambda v: None if v is None or v > 0 else "must be > 0"),
-    # Device calibration (harness/calibrate.py) at the sweep's first resolution, into run.json.
-    "calibrate": (as_bool, False, None),
-}
+# The axes: the declared knobs (harness/config.py), one registry; PROTOCOL's keys likewise.
+AXES = KNOB
 TOP_KEYS = {"name", "description", "protocol", "fixed", "axes", "decal_params", "light_params", "decal_axes",
             "light_axes"}
 ERROR_COLUMNS = ("rmse", "max_abs", "psnr", "bad_pixels", "rmse_vs_exact", "max_abs_vs_exact", "psnr_vs_exact")
@@ -73,7 +45,7 @@ class Spec:
         keys = list(self.axes)
         out = []
         for combo in itertools.product(*(self.axes[k] for k in keys)):
-            p = {k: AXES[k][1] for k in AXES}
+            p = {k: knob.default for k, knob in AXES.items()}
             p.update(self.fixed)
             p.update(zip(keys, combo))
             out.extend(self._technique_points(p))
@@ -116,25 +88,11 @@ class Spec:
         return d
 
 
-def point_id(p: dict) -> str:
-    """Stable hash of a point's parameters (not of the protocol: more rounds extend a point)."""
-    key = {k: p[k] for k in AXES if not (k in LATE_AXES and p[k] == AXES[k][1])}
-    key["decal_params"] = p.get("decal_params") or {}
-    key["light_params"] = p.get("light_params") or {}
-    text = json.dumps(key, sort_keys=True, default=str)
-    return hashlib.sha1(text.encode()).hexdigest()[:12]
-
-
 def _check_value(src: str, where: str, key: str, v, table: dict):
-    conv, _, check = table[key]
     try:
-        v = conv(v)
-    except TypeError as exc:
-        raise SweepError(f"{src}: {where} {key} = {v!r}: {exc}") from None
-    msg = check(v) if check is not None and v is not None else None
-    if msg:
-        raise SweepError(f"{src}: {where} {key} = {v!r}: {msg}")
-    return v
+        return table[key].validate(v, f"{src}: {where} {key} =")
+    except ConfigError as exc:
+        raise SweepError(str(exc)) from None
 
 
 def _check_technique_table(source, sect: str, kind: str, tech: str, table) -> None:
@@ -163,7 +121,7 @@ def parse_spec(data: dict, source: str = "<spec>") -> Spec:
         if k not in PROTOCOL:
             raise SweepError(f"{source}: [protocol] unknown key {k!r} (= {v!r}); known: {', '.join(PROTOCOL)}")
         protocol[k] = _check_value(source, "[protocol]", k, v, PROTOCOL)
-    protocol = {**{k: t[1] for k, t in PROTOCOL.items()}, **protocol}
+    protocol = {**{k: knob.default for k, knob in PROTOCOL.items()}, **protocol}
     fixed = {}
     for k, v in data.get("fixed", {}).items():
         if k not in AXES:

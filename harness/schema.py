@@ -67,10 +67,6 @@ def converter_for(default) -> Callable:
 PYTHON_TYPES = {as_int: int, as_float: float, as_float_or_none: float | None, as_str: str, as_bool: bool}
 TYPE_NAMES = {as_int: "integer", as_float: "number", as_float_or_none: "number or none", as_bool: "true/false",
               as_str: "string"}
-# A command-line value's text to the converter's input; a ValueError says what was expected.
-_FROM_TEXT = {as_int: int, as_float: float, as_str: str,
-              as_float_or_none: lambda s: None if s.lower() == "none" else float(s)}
-_TEXT_EXPECTED = {as_int: "an integer", as_float: "a number", as_float_or_none: "a number or none"}
 
 
 def _bool_text(s: str) -> bool:
@@ -81,8 +77,11 @@ def _bool_text(s: str) -> bool:
     raise ValueError(s)
 
 
-_FROM_TEXT[as_bool] = _bool_text
-_TEXT_EXPECTED[as_bool] = "true or false"
+# A command-line value's text to the converter's input; a ValueError says what was expected.
+_FROM_TEXT = {as_int: int, as_float: float, as_str: str, as_bool: _bool_text,
+              as_float_or_none: lambda s: None if s.lower() == "none" else float(s)}
+_TEXT_EXPECTED = {as_int: "an integer", as_float: "a number", as_float_or_none: "a number or none",
+                  as_bool: "true or false"}
 
 
 def number_text(x) -> str:

@@ -276,9 +276,10 @@ def main(argv=None) -> int:
     config.add_arguments(p, ("motion",))
     p.set_defaults(fn=cmd_compare)
     from harness import dynamic_report, ikkala, paper, plots, refit_decay, regress, slurm, sweep
-    from harness.sweep import merge
+    from harness.sweep import merge, migrate
     sweep.add_cli(sub)
     merge.add_cli(sub)
+    migrate.add_cli(sub)
     slurm.add_cli(sub)
     plots.add_cli(sub)
     paper.add_cli(sub)

@@ -25,7 +25,8 @@ from harness import claims as claims_mod
 from harness import paper_rounds, provenance, sweep
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
 from harness.scene.loader import resolve_scene_path
-from harness.plots import prepare
+from harness.plots import PLOT_STATS, prepare
+from harness.point_stats import attach
 
 EXPERIMENTS = ("decals", "lights", "real")
 # What each experiment measures: the poster's two, and decals on a real level (the shared zdm2
@@ -290,12 +291,18 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
     return path
 
 
+def read_table(folder: Path):
+    """An experiment's results.csv with the stats the claims and figures read (their true overlaps
+    decide the work a row lost) from its stats.csv."""
+    import pandas as pd
+    return attach(pd.read_csv(Path(folder) / "results.csv", dtype={"point_id": str}), folder, PLOT_STATS)
+
+
 def _claims_now(out: Path, tables: dict, only) -> list:
     """For the sequential rounds: the claims of the folders as they are now, with which experiment
     each kind of each claims table is."""
-    import pandas as pd
     from harness.plots import prepare
-    fresh = {e: prepare(pd.read_csv(out / e / "results.csv", dtype={"point_id": str})) for e in tables}
+    fresh = {e: prepare(read_table(out / e)) for e in tables}
     rounds = {e: paper_rounds.load_rounds(out / e) for e in tables}
     res = []
     main = {k: fresh[k] for k in ("decals", "lights") if k in fresh}
@@ -313,7 +320,6 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
     """Measure (or resume) the experiments, add rounds where a claim is undecided (up to max_rounds
     per point; 0 adds none), then write table.md and claims.json. A finished folder is measured no
     further: its report is written again from its samples (report_only: without opening a device)."""
-    import pandas as pd
     import techniques
     from harness import gpu
     from harness import plots as plotmod
@@ -341,7 +347,7 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
         path = out / exp / "results.csv"
         if not path.exists():
             continue
-        tables[exp] = pd.read_csv(path, dtype={"point_id": str})
+        tables[exp] = read_table(out / exp)
         try:
             plots[exp] = plotmod.make_plots(out / exp)
         except Exception as exc:

@@ -72,7 +72,7 @@ def add_rounds(ctx, spec, folder: Path, pids: set[str], n: int, frames: int, log
         info = ctx.info
         meta = {"device": info.name, "driver": f"{info.driver_name} {info.driver_info}".strip(),
                 "api_version": info.api_version, "commit": sweep.git_commit(), "host": os.uname().nodename}
-        sweep.write_results(sweep.build_results(points, state, meta), folder)
+        sweep.write_tables(points, state, meta, folder)
     doc = read_record(folder.parent)
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     doc.setdefault("added_rounds", {}).setdefault(folder.name, []).append(

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import plots, sweep
+from harness import plots, point_stats, sweep
 
 TINY = {
     "name": "tiny",
@@ -73,8 +73,9 @@ def test_points_are_the_cartesian_product_with_stable_ids(tmp_path):
 def _check_tidy(df, n_points, rounds, frames):
     expected = {"point_id", "scene", "resolution", "decals", "decal_size", "decal_technique", "light_technique",
                 "blend", "falloff", "tau", "seed", "pass", "median", "p5", "p95", "mean", "count", "status",
-                "rmse", "max_abs", "psnr", "rmse_vs_exact", "decal_candidates", "device", "driver", "commit"}
+                "rmse", "max_abs", "psnr", "rmse_vs_exact", "device", "driver", "commit"}
     assert expected <= set(df.columns), expected - set(df.columns)
+    assert not [c for c in df.columns if point_stats.is_stat(c)]  # the stats are in stats.csv
     ok = df[df["status"] == "ok"]
     assert ok["point_id"].nunique() == n_points
     assert not df.duplicated(["point_id", "pass"]).any()
@@ -88,8 +89,8 @@ def _check_tidy(df, n_points, rounds, frames):
 def test_sweep_writes_tidy_results(ctx, tmp_path):
     spec = sweep.parse_spec(TINY)
     path = sweep.run_sweep(spec, tmp_path, ctx=ctx, progress=False, make_plots=True, log=lambda *a: None)
-    df = pd.read_csv(path)
-    _check_tidy(df, 4, 2, 2)
+    _check_tidy(pd.read_csv(path), 4, 2, 2)
+    df = point_stats.attach(pd.read_csv(path, dtype={"point_id": str}), tmp_path)
     bf = df[(df["decal_technique"] == "brute-force") & (df["pass"] == "frame/total")]
     assert (bf["rmse"] == 0).all() and (bf["rmse_vs_exact"] == 0).all()
     # counters match between the two techniques' view of the scene: none tests no decal

@@ -1,7 +1,9 @@
 """Plots of a sweep's tidy table (results.csv): small multiples with one visual identity per
 technique (harness.plots.style), printable at one or two columns, PNG and PDF. Every plot is a
 function of a pandas table; nothing here needs a GPU, and nothing in the input folder changes
-but the figure files. Only the plots whose x axis actually varies are drawn.
+but the figure files. Only the plots whose x axis actually varies are drawn. Where one
+configuration's rows come from different code (harness.code_versions), a warning on stderr and
+each figure's caption name it.
 
   table.py    reading and checking the table, what varies, which workload a figure shows
   style.py    colours, markers, line styles, widths, fonts, tick labels
@@ -13,17 +15,20 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 from pathlib import Path
 
+from harness import code_versions
 from harness.plots.figures import (candidates_supported, plot_breakdown, plot_candidates, plot_speed_vs_error,
                                    plot_vs)
-from harness.plots.table import (COUNT_KEYS, QUALITY_KEYS, WORKLOAD_KEYS, X_AXES, PlotError, _at, _one_device,
+from harness.plots.table import (COUNT_KEYS, PLOT_STATS, QUALITY_KEYS, WORKLOAD_KEYS, X_AXES, PlotError, _at, _one_device,
                                  _varies, check_columns, chosen_point, config_keys, config_labels, error_column,
-                                 identity, kind_of, load, lost_work, ok_rows, pareto_front, prepare, workload_keys)
+                                 identity, kind_of, load, lost_work, mixed_code, ok_rows, pareto_front, prepare,
+                                 workload_keys)
 
-__all__ = ["COUNT_KEYS", "QUALITY_KEYS", "WORKLOAD_KEYS", "X_AXES", "PlotError", "add_cli", "check_columns",
+__all__ = ["COUNT_KEYS", "PLOT_STATS", "QUALITY_KEYS", "WORKLOAD_KEYS", "X_AXES", "PlotError", "add_cli", "check_columns",
            "chosen_point", "config_keys", "config_labels", "error_column", "identity", "kind_of", "load",
-           "lost_work", "make_plots", "ok_rows", "pareto_front", "plot_breakdown", "plot_candidates",
+           "lost_work", "make_plots", "mixed_code", "ok_rows", "pareto_front", "plot_breakdown", "plot_candidates",
            "plot_speed_vs_error", "plot_vs", "plots_after", "prepare", "workload_keys", "_at", "_one_device",
            "_varies"]
 
@@ -72,6 +77,9 @@ def make_plots(source, out=None, pass_: str = "frame/total", at: dict | None = N
     if at:
         chosen_point(d, at)  # a value not in the sweep fails before any file is written
     _out_folder(out, given)
+    found = mixed_code(d)
+    if found:  # each figure's caption says it too (layout.fixed_settings)
+        print(f"warning: {code_versions.mixed_line(found, 'results.csv: code_version')}", file=sys.stderr)
     if not _varies(d, "device"):
         return _plots_of(df, out, pass_, at)
     made, slugs = [], set()

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import code_versions
 from harness.plots import style
-from harness.plots.table import PlotError, facet_text, ok_rows
+from harness.plots.table import PlotError, facet_text, mixed_code, ok_rows
 
 PASS_NAMES = {"frame/total": "frame time", "frame/shading": "shading pass", "frame/gbuffer": "G-buffer pass",
               "frame/update": "update (upload + structure passes)", "frame/upload": "upload pass",
@@ -62,7 +63,8 @@ def label_outer(axes, xlabel: str, ylabel: str):
 
 def fixed_settings(df, kind: str, extra=()) -> str:
     """The settings every row of the figure shares: scene, resolution, device, what else is in
-    the frame, the fixed workload values and the number of timed frames per point."""
+    the frame, the fixed workload values and the number of timed frames per point; and a note
+    naming the configurations whose rows different code measured."""
     d = ok_rows(df)
     parts = []
 
@@ -92,6 +94,9 @@ def fixed_settings(df, kind: str, extra=()) -> str:
     if "count" in d and d["count"].nunique() == 1 and d["count"].notna().all():
         rounds = f" in {int(d['rounds'].iloc[0])} rounds" if one("rounds") and d["rounds"].notna().all() else ""
         parts.append(f"{int(d['count'].iloc[0])} timed frames per point{rounds}")
+    note = code_versions.mixed_note(mixed_code(d))
+    if note:  # the figure says it too, not only the terminal that drew it
+        parts.append(f"note: {note}")
     return " · ".join(parts)
 
 

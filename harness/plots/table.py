@@ -1,6 +1,7 @@
-"""The table side of the plots: reading results.csv (with one-line errors for tables that are
-not a sweep's), derived columns, which columns vary, what a line stands for, and which
-workload a one-point figure shows. Nothing here draws."""
+"""The table side of the plots: reading results.csv and the stats the figures use from stats.csv
+(with one-line errors for tables that are not a sweep's), derived columns, which columns vary,
+what a line stands for, which workload a one-point figure shows, and which configurations' rows
+come from different code. Nothing here draws."""
 from __future__ import annotations
 
 import json
@@ -36,6 +37,9 @@ COUNT_KEYS = ("decals", "lights", "pixels", "layers")
 # Knobs that trade accuracy for speed: in speed-vs-error plots they make configurations, not workloads.
 QUALITY_KEYS = ("depth_format", "tau", "shading")
 REQUIRED = ("pass", "median")
+# The stats (harness.point_stats) the figures and prepare() read: true overlaps for the work a
+# row lost, candidates for candidates per true overlap.
+PLOT_STATS = ("decal_candidates", "decal_overlaps", "light_candidates", "light_overlaps")
 
 
 class PlotError(ValueError):
@@ -43,7 +47,9 @@ class PlotError(ValueError):
 
 
 def load(path) -> "pd.DataFrame":
-    """results.csv, or a folder holding one. Read only: nothing in the folder is changed."""
+    """results.csv, or a folder holding one, with the PLOT_STATS of its points from the stats.csv
+    beside it (or, in a folder of an older layout, from results.csv's own columns). Read only:
+    nothing in the folder is changed."""
     import pandas as pd
     p = Path(path)
     if p.is_dir():
@@ -64,6 +70,12 @@ def load(path) -> "pd.DataFrame":
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise PlotError(f"{p}: not a readable CSV results table ({first})") from None
     check_columns(df, p)
+    from harness.files import FileError
+    from harness.point_stats import attach
+    try:
+        df = attach(df, p.parent, PLOT_STATS)
+    except FileError as exc:
+        raise PlotError(str(exc)) from None
     return prepare(df)
 
 
@@ -308,6 +320,18 @@ def error_column(df) -> str | None:
 
 ERROR_LABELS = {"rmse_vs_exact": "RMSE vs the exact reference",
                 "rmse": "RMSE vs brute force, same mode"}
+
+
+def mixed_code(df) -> dict[str, set[str]]:
+    """{configuration: code versions} of the measured rows' configurations that more than one
+    version of the code measured (harness.code_versions); {} when the table records none."""
+    from harness import code_versions
+    d = ok_rows(df)
+    if "code_version" not in d or not len(d):
+        return {}
+    cols = [c for c in ("decals", "decal_technique", "blend", "decal_params", "lights", "light_technique",
+                        "falloff", "light_params", "shading", "motion", "code_version") if c in d]
+    return code_versions.mixed(d[cols].drop_duplicates().to_dict("records"))
 
 
 def _one_device(df, what: str):

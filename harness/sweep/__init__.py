@@ -34,12 +34,21 @@ Spec (TOML, or the same as a dict):
     [light_axes.light-volumes]            # ... or with that light technique
     tau = [0.02, 0.005]
 
-Files in the output folder:
+Files in the output folder (the layout is run.json's `schema`, harness.sweep.state.RESULTS_SCHEMA):
     samples.csv   raw GPU times: point_id, round, frame, pass, ms (appended as points finish)
-    results.csv   tidy: one row per point x pass (rewritten as points finish)
-    points.jsonl  per point: status, work counters, error metrics, set-up and warm-up (appended)
+    results.csv   tidy: one row per point x pass: the point's axes, status, the timing statistics,
+                  image errors, set-up, warm-up and code version, where it ran (rewritten as
+                  points finish)
+    stats.csv     long-form: one row per point x stat: point_id, kind, stat, value; kind is
+                  `counters` (candidates, true overlaps, false positives, invocations) or
+                  `decals` / `lights` (that technique's own Technique.stats()) (harness.point_stats;
+                  rewritten with results.csv)
+    points.jsonl  per point: status, work counters and stats, error metrics, set-up and warm-up
+                  (appended; results.csv and stats.csv are derived from it and samples.csv)
     done.jsonl    (point_id, round) pairs whose samples are complete (appended)
-    run.json      device, driver, Vulkan version, commit, date, the spec
+    run.json      results schema, device, driver, Vulkan version, commit, date, the spec
+A folder of an older schema (stats as columns of results.csv) is read as it is, and a resume or a
+merge writes it in the current layout; `decalbench migrate FOLDER` converts it in place.
 """
 from __future__ import annotations
 
@@ -48,5 +57,5 @@ from .runner import _run_task, add_cli, cmd_sweep, measure_point_metrics, run_sw
 from .spec import (AXES, LATE_AXES, PROTOCOL, SPECS_DIR, TOP_KEYS, Spec, SweepError, load_spec,  # noqa: F401
                    parse_spec, point_id, resolve_spec_path)
 from .spec import ERROR_COLUMNS, STAT_COLUMNS  # noqa: F401
-from .state import State, build_results, point_columns, write_results  # noqa: F401
+from .state import State, build_results, build_stats, point_columns, write_results, write_tables  # noqa: F401
 from harness.config import CONFIG_KEYS  # noqa: F401

@@ -1,6 +1,8 @@
 """`decalbench merge OUT DIR...`: sweep folders of one spec (shards, possibly measured on other
 devices and hosts, or folders merged before) into one sweep folder that `decalbench plot` and
-`decalbench paper --report-only` read like any other.
+`decalbench paper --report-only` read like any other. The merged tables (results.csv, stats.csv)
+are derived from the merged samples and point records, so folders of an older results schema
+merge into the current layout.
 
 Every row keeps the device, driver and host that measured it: the merged points.jsonl carries
 them per point, so a merged folder can itself be merged again."""
@@ -16,9 +18,11 @@ from pathlib import Path
 from .shards import in_shard, shard_text, spec_hash
 from .run_json import read_run_json
 from .spec import Spec, SweepError, parse_spec
+from harness import code_versions
 from harness.files import atomic_write, json_default, remove_temporaries, rewrite_jsonl
 from .lock import FolderLock, check_not_in_use
-from .state import RESULTS_SCHEMA, SAMPLE_HEADER, State, build_results, write_results
+from harness.point_stats import write_stats
+from .state import RESULTS_SCHEMA, SAMPLE_HEADER, State, build_results, build_stats, write_results
 
 # The columns of a results row that say where it was measured (what runner.py puts in every row).
 META_COLUMNS = ("device", "driver", "api_version", "commit", "host")
@@ -189,6 +193,7 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     state = State(out)
     df = build_results(points, state, {})
     tail = [c for c in META_COLUMNS if c in df.columns]
+    write_stats(out, build_stats(points, state))
     write_results(df[[c for c in df.columns if c not in tail] + tail], out)
     mixed = _code_versions(parts, info)
     if mixed:
@@ -200,26 +205,13 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
 
 
 def _code_versions(parts: list[Part], info: dict) -> str:
-    """One line when the merged rows of one technique come from different code (shards measured at
-    different commits, say), else ''."""
-    by_tech: dict[str, set[str]] = {}
+    """One line when the merged rows of one configuration come from different code (shards
+    measured at different commits, say), else ''."""
     points = {p["point_id"]: p for p in parts[0].points}
-    for pid, rec in info.items():
-        v = rec.get("code_version")
-        p = points.get(pid)
-        if not v or p is None:
-            continue
-        # one configuration (technique, mode, parameters, path): the same shaders at every count and size
-        tech = (f"{p['decal_technique']}/{p['blend']}" if p["decals"] else f"{p['light_technique']}/{p['falloff']}")
-        tech += (f" {json.dumps(p['decal_params'] or p['light_params'], sort_keys=True)}"
-                 if (p["decal_params"] or p["light_params"]) else "") + f" ({p.get('shading', 'deferred')})"
-        by_tech.setdefault(tech, set()).update(str(v).split("+"))
-    mixed = {t: vs for t, vs in by_tech.items() if len(vs) > 1}
-    if not mixed:
-        return ""
-    return ("note: rows from different code: " + "; ".join(f"{t} measured by {len(vs)} code versions "
-                                                         f"({', '.join(sorted(vs))})" for t, vs in sorted(mixed.items()))
-            + " (points.jsonl: code_version; the commits are in run.json's shards)")
+    found = code_versions.mixed({**points[pid], "code_version": rec.get("code_version")}
+                                for pid, rec in info.items() if pid in points)
+    line = code_versions.mixed_line(found, "points.jsonl: code_version; the commits are in run.json's shards")
+    return f"note: {line}" if line else ""
 
 
 def _write_samples(out: Path, samples: list[tuple]):

@@ -20,7 +20,7 @@ from .points import _frame_config, git_commit, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
-from .state import RESULTS_SCHEMA, State, build_results, write_results
+from .state import RESULTS_SCHEMA, State, write_tables
 
 
 # -- running -------------------------------------------------------------------------------------------
@@ -101,7 +101,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
         runnable = [p for p in points if not reasons[p["point_id"]]]
         tasks = [(r, p) for r in range(1, proto["rounds"] + 1) for p in runnable
                  if (p["point_id"], r) not in state.done]
-        write_results(build_results(points, state, meta), out)
+        write_tables(points, state, meta, out)
         n_unsup = len(points) - len(runnable)
         name = spec.name + (f" shard {_shards.shard_text(shard)}" if shard else "")
         log(f"sweep {name}: {len(points)} points ({n_unsup} cannot run here), {proto['rounds']} rounds; "
@@ -145,15 +145,16 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
                 n_done += 1
                 if bar is not None:
                     bar.update(1)
-                # results.csv is derived (resume reads samples.csv and done.jsonl): rewriting it
+                # results.csv and stats.csv are derived (resume reads samples.csv, done.jsonl and
+                # points.jsonl): rewriting them
                 # after every task costs O(samples) each time, so at most every 20 s.
                 if time.perf_counter() - last_write > 20:
-                    write_results(build_results(points, state, meta), out)
+                    write_tables(points, state, meta, out)
                     last_write = time.perf_counter()
         finally:
             if bar is not None:
                 bar.close()
-            write_results(build_results(points, state, meta), out)
+            write_tables(points, state, meta, out)
     finally:
         if own_ctx:
             ctx.release()
@@ -265,6 +266,8 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
            "resolutions": sorted({p["resolution"] for p in points}), "commit": meta["commit"],
            "host": meta.get("host", ""), "date": old.get("date", now), "runs": runs, "points": len(points),
            **(extra or {}), "spec": spec.to_dict()}
+    if old.get("migrations"):  # what `decalbench migrate` did to the folder stays on record
+        doc["migrations"] = old["migrations"]
     cal = calibration or old.get("calibration")
     if cal:
         doc["calibration"] = cal

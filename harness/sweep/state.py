@@ -10,12 +10,15 @@ import os
 from pathlib import Path
 
 from harness.files import append, append_jsonl, atomic_write, atomic_write_with, read_bytes, read_jsonl, rewrite_jsonl
+from harness.point_stats import LONG_FORM_SCHEMA, is_stat, rows_of, write_stats
 from .lock import LOCK_NAME, FolderLock, check_not_in_use  # noqa: F401  (the folder's lock, re-exported)
 from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS
 
 # The layout of a results folder. 2: run.json has `schema`, points.jsonl a `code_version` per
 # point (harness.measure.code_version), samples.set-aside.csv holds what a resume could not count.
-RESULTS_SCHEMA = 2
+# 3: the counters and technique stats long-form in stats.csv (harness.point_stats), not as
+# columns of results.csv; `decalbench migrate` brings a folder of 2 or before to it.
+RESULTS_SCHEMA = LONG_FORM_SCHEMA
 SAMPLE_HEADER = "point_id,round,frame,pass,ms\n"
 SAMPLE_COLUMNS = ["point_id", "round", "frame", "pass", "ms"]
 SET_ASIDE = "samples.set-aside.csv"
@@ -221,7 +224,8 @@ def point_columns(p: dict) -> dict:
 
 
 def build_results(points: list[dict], state: State, meta: dict):
-    """The tidy table: one row per point x pass (one status row for a point that did not run)."""
+    """The tidy table: one row per point x pass (one status row for a point that did not run);
+    a point's stats are in build_stats' table, not here."""
     import pandas as pd
     samples = pd.DataFrame(state.samples, columns=["point_id", "round", "frame", "pass", "ms"])
     stats = {}
@@ -240,7 +244,7 @@ def build_results(points: list[dict], state: State, meta: dict):
         status = info.get("status", "pending")
         if status == "ok" and pid not in stats:
             status = "pending"
-        extra = {k: v for k, v in info.items() if k not in ("point_id", "status")}
+        extra = {k: v for k, v in info.items() if k not in ("point_id", "status") and not is_stat(k)}
         base.update({"status": status, "note": extra.pop("note", "")})
         base.update(extra)
         base.update(meta)
@@ -261,7 +265,18 @@ def build_results(points: list[dict], state: State, meta: dict):
     return df[front + errs + rest + tail]
 
 
+def build_stats(points: list[dict], state: State) -> list[tuple]:
+    """The long-form stats (harness.point_stats): the rows of every point of the table that has any."""
+    return [row for p in points for row in rows_of(p["point_id"], state.info.get(p["point_id"], {}))]
+
+
 def write_results(df, out: Path):
     atomic_write_with(Path(out) / "results.csv", lambda tmp: df.to_csv(tmp, index=False))
+
+
+def write_tables(points: list[dict], state: State, meta: dict, out: Path):
+    """The folder's two derived tables, results.csv and stats.csv, from what it holds now."""
+    write_stats(out, build_stats(points, state))
+    write_results(build_results(points, state, meta), out)
 
 

@@ -181,7 +181,8 @@ def attach(table, folder: Path, names=None):
         long = old
     else:
         raise FileError(f"{path}: missing: this folder's results (schema >= {LONG_FORM_SCHEMA}, run.json) keep their "
-                        "counters and technique stats there; rerun the sweep in the folder to rebuild it")
+                        "counters and technique stats there; rerun the sweep (or the merge) that wrote the folder to "
+                        "rebuild it from points.jsonl")
     cols = wide(long, names)
     if "point_id" not in table or not len(cols.columns):
         return table

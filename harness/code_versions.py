@@ -64,8 +64,8 @@ def mixed_line(found: dict[str, set[str]], where: str = "") -> str:
     """One line naming each configuration of `found` and its versions ('' when none)."""
     if not found:
         return ""
-    return ("rows from different code: " + "; ".join(f"{c} measured by {len(vs)} code versions ({', '.join(sorted(vs))})"
-                                                    for c, vs in found.items()) + (f" ({where})" if where else ""))
+    each = (f"{c} measured by {len(vs)} code versions ({', '.join(sorted(vs))})" for c, vs in found.items())
+    return "rows from different code: " + "; ".join(each) + (f" ({where})" if where else "")
 
 
 def mixed_note(found: dict[str, set[str]]) -> str:

@@ -21,16 +21,16 @@ from pathlib import Path
 from harness import code_versions
 from harness.plots.figures import (candidates_supported, plot_breakdown, plot_candidates, plot_speed_vs_error,
                                    plot_vs)
-from harness.plots.table import (COUNT_KEYS, PLOT_STATS, QUALITY_KEYS, WORKLOAD_KEYS, X_AXES, PlotError, _at, _one_device,
-                                 _varies, check_columns, chosen_point, config_keys, config_labels, error_column,
-                                 identity, kind_of, load, lost_work, mixed_code, ok_rows, pareto_front, prepare,
-                                 workload_keys)
+from harness.plots.table import (COUNT_KEYS, PLOT_STATS, QUALITY_KEYS, WORKLOAD_KEYS, X_AXES, PlotError, _at,
+                                 _one_device, _varies, check_columns, chosen_point, config_keys, config_labels,
+                                 error_column, identity, kind_of, load, lost_work, mixed_code, ok_rows, pareto_front,
+                                 prepare, workload_keys)
 
-__all__ = ["COUNT_KEYS", "PLOT_STATS", "QUALITY_KEYS", "WORKLOAD_KEYS", "X_AXES", "PlotError", "add_cli", "check_columns",
-           "chosen_point", "config_keys", "config_labels", "error_column", "identity", "kind_of", "load",
-           "lost_work", "make_plots", "mixed_code", "ok_rows", "pareto_front", "plot_breakdown", "plot_candidates",
-           "plot_speed_vs_error", "plot_vs", "plots_after", "prepare", "workload_keys", "_at", "_one_device",
-           "_varies"]
+__all__ = ["COUNT_KEYS", "PLOT_STATS", "QUALITY_KEYS", "WORKLOAD_KEYS", "X_AXES", "PlotError", "add_cli",
+           "check_columns", "chosen_point", "config_keys", "config_labels", "error_column", "identity", "kind_of",
+           "load", "lost_work", "make_plots", "mixed_code", "ok_rows", "pareto_front", "plot_breakdown",
+           "plot_candidates", "plot_speed_vs_error", "plot_vs", "plots_after", "prepare", "workload_keys", "_at",
+           "_one_device", "_varies"]
 
 
 def _slug(text: str) -> str:

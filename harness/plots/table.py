@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import code_versions
 from harness.plots.style import fmt_tau, fmt_value
 
 CONFIG_KEYS = ("decal_technique", "blend", "light_technique", "falloff")
@@ -325,7 +326,6 @@ ERROR_LABELS = {"rmse_vs_exact": "RMSE vs the exact reference",
 def mixed_code(df) -> dict[str, set[str]]:
     """{configuration: code versions} of the measured rows' configurations that more than one
     version of the code measured (harness.code_versions); {} when the table records none."""
-    from harness import code_versions
     d = ok_rows(df)
     if "code_version" not in d or not len(d):
         return {}

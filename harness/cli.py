@@ -33,8 +33,8 @@ def cmd_doctor(a) -> int:
                 print(f"  {k}: {info.limits[k]}")
         print("\nTechniques:")
         for cls in techniques.all_techniques():
-            reason = cls.why_not(info)
-            status = "runs here" if reason is None else f"cannot run: {reason}"
+            reason = cls.supports({}, info)
+            status = "runs here" if reason is None else str(reason)
             print(f"  {cls.kind:6s} {cls.name:22s} {status}; modes {', '.join(cls.modes)}; "
                   f"shading paths {', '.join(cls.shading_paths)}")
         if a.calibrate:

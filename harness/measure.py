@@ -3,6 +3,13 @@ times it under a protocol, reads its work counters and compares its image with t
 references. `render`, `compare`, sweeps, the regression gate's workers and the error maps of
 the CLI are thin drivers of what is here.
 
+Every render goes through `renderer`, the one place a Renderer is built (a test holds the rest
+of the code to it), released on leaving, error or not:
+  renderer(ctx, scene, **cfg)       the Renderer itself, for callers that step frames
+  render / one_frame                frames under a protocol / one untimed frame: RenderResult
+  read_targets                      one untimed frame's render targets (G-buffer, triangle ids)
+  timed                             timed frames, counters off, with the code version
+
 References: brute force on the deferred path, with the configuration's reflections,
   same mode   the configuration's blend mode / falloff (what the technique approximates);
   exact       `ordered` blending and, where lights are on, the `physical` falloff (every light,
@@ -11,9 +18,10 @@ References: brute force on the deferred path, with the configuration's reflectio
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -52,10 +60,9 @@ class Protocol:
         return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
 
-def time_frames(renderer, protocol: Protocol) -> tuple[list[dict], int, bool]:
-    """Warm-up, then the measured frames: (per-frame pass times, warm-up frames, converged).
-    Converged is True by definition for a fixed-count warm-up."""
-    r = renderer
+def time_frames(r, protocol: Protocol) -> tuple[list[dict], int, bool]:
+    """Warm-up, then the measured frames of Renderer `r`: (per-frame pass times, warm-up frames,
+    converged). Converged is True by definition for a fixed-count warm-up."""
     if protocol.warmup_tol > 0:
         w = warm_up(lambda: r.render(1)[0], min_frames=protocol.warmup, min_ms=protocol.warmup_ms,
                     tol=protocol.warmup_tol, max_s=protocol.warmup_max_s)
@@ -69,21 +76,45 @@ def time_frames(renderer, protocol: Protocol) -> tuple[list[dict], int, bool]:
     return first + (r.render(n - 1) if n > 1 else []), n_warm, converged
 
 
+@contextmanager
+def renderer(ctx, scene, **cfg):
+    """The Renderer of `scene` with FrameConfig(**cfg), released when the block ends, error or
+    not: the one place a Renderer is built (tests/test_render_core.py)."""
+    from harness.render.frame import FrameConfig, Renderer
+    r = Renderer(ctx, scene, FrameConfig(**cfg))
+    try:
+        yield r
+    finally:
+        r.release()
+
+
 def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | None = None, first_frame: int = 1,
            **cfg) -> RenderResult:
     """Render `scene` with FrameConfig(**cfg) from frame `first_frame` on (warm-up included):
     median pass times, counters, the last image."""
-    from harness.render.frame import FrameConfig, Renderer
-    config = FrameConfig(**cfg)
+    from harness.render.frame import FrameConfig
+    asked = FrameConfig(**cfg)  # reflections asked for: a mask, all False where the scene left them out
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
-    with Renderer(ctx, scene, config) as r:
+    with renderer(ctx, scene, **cfg) as r:
         r.seek(first_frame)
         samples, _, _ = time_frames(r, protocol)
         times = {k: float(np.median([s[k] for s in samples])) for k in samples[0]}
         return RenderResult(r.image(), times, samples, r.counter_totals(),
-                            r.counter_image() if config.counters else None, config=cfg,
-                            reflective_mask=r.reflective_mask() if config.reflections else None,
+                            r.counter_image() if asked.counters else None, config=cfg,
+                            reflective_mask=r.reflective_mask() if asked.reflections else None,
                             frame=r.frame_index, left_out=list(r.left_out))
+
+
+def one_frame(ctx, scene, first_frame: int = 1, **cfg) -> RenderResult:
+    """Frame `first_frame` of `scene` alone, no warm-up: its image and counters."""
+    return render(ctx, scene, frames=1, warmup=0, first_frame=first_frame, **cfg)
+
+
+def read_targets(ctx, scene, names: tuple[str, ...], **cfg) -> dict[str, np.ndarray]:
+    """The render targets `names` (Renderer.target) of one untimed frame, as read back."""
+    with renderer(ctx, scene, **cfg) as r:
+        r.render(1)
+        return {name: r.target(name).read() for name in names}
 
 
 def reference_configs(cfg: dict, focus: str | None = None) -> tuple[dict, dict]:
@@ -112,7 +143,7 @@ class References:
         if key in self.cache:
             self.cache.move_to_end(key)
             return self.cache[key]
-        res = render(self.ctx, scene, frames=1, warmup=0, counters=False, **cfg)
+        res = one_frame(self.ctx, scene, counters=False, **cfg)
         self.cache[key] = res
         while len(self.cache) > self.size:
             self.cache.popitem(last=False)
@@ -139,8 +170,7 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     another), against references rendered from that frame as a static scene."""
     from harness.scene.motion import EVAL_FRAME, scene_at
     moving = scene.motion is not None
-    res = result or render(ctx, scene, frames=1, warmup=0, first_frame=EVAL_FRAME if moving else 1,
-                           **dict(cfg, counters=True))
+    res = result or one_frame(ctx, scene, first_frame=EVAL_FRAME if moving else 1, **dict(cfg, counters=True))
     counted = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
     rec: dict = dict(counted) if counters else {}
     rec.update(visible_work(scene, counted))
@@ -198,9 +228,8 @@ def visible_work_warnings(scene, rec: dict) -> list[str]:
 def timed(ctx, scene, cfg: dict, protocol: Protocol) -> dict:
     """Timed frames of one configuration, counters off: samples, warm-up and set-up cost."""
     from harness.gpu.shaders import recording_sources
-    from harness.render.frame import FrameConfig, Renderer
     t0 = time.perf_counter()
-    with recording_sources() as shader_keys, Renderer(ctx, scene, FrameConfig(**dict(cfg, counters=False))) as r:
+    with recording_sources() as shader_keys, renderer(ctx, scene, **dict(cfg, counters=False)) as r:
         build_s = time.perf_counter() - t0
         samples, n_warm, converged = time_frames(r, protocol)
     return {"samples": samples, "warmup_frames": n_warm, "converged": converged, "build_s": build_s,

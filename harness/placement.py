@@ -51,12 +51,11 @@ class View:
 
     @classmethod
     def render(cls, ctx, scene) -> "View":
-        from harness.render.frame import FrameConfig, Renderer
+        from harness.measure import read_targets
         from harness.scene import Decals, Lights, with_decals, with_lights
         bare = with_lights(with_decals(scene, Decals.empty()), Lights.empty())
-        with Renderer(ctx, bare, FrameConfig(decals="none", lights="none", counters=False)) as r:
-            r.render(1)
-            pos, nrm = r.gbuffer[3].read(), r.gbuffer[1].read()
+        t = read_targets(ctx, bare, ("position", "normal"), decals="none", lights="none", counters=False)
+        pos, nrm = t["position"], t["normal"]
         return cls(np.ascontiguousarray(pos[..., :3]), np.ascontiguousarray(nrm[..., :3]), pos[..., 3] > 0.5)
 
     def pixel_sampler(self, camera):
@@ -139,7 +138,7 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
     (a few hundred, at a low resolution) and their true overlaps counted; the scale is then
     adjusted so that a decal covers as many pixels as on the built-in floor. The footprint
     estimate alone is off where surfaces are small (a decal then hangs over edges)."""
-    from harness.render.frame import FrameConfig, Renderer
+    from harness.measure import one_frame
     from harness.scene import Lights, scatter_decals, with_decals, with_lights
     cam = scene.camera
     w, h = CALIBRATION_WIDTH, max(1, round(CALIBRATION_WIDTH / cam.aspect))
@@ -151,9 +150,8 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
     for _ in range(2):
         d = scatter_decals(small, CALIBRATION_DECALS, size=DEFAULT_DECAL_SIZE * scale, seed=0, visible=vis,
                            sampler=sampler)
-        with Renderer(ctx, with_decals(small, d), FrameConfig(decals="brute-force", lights="none")) as r:
-            r.render(1)
-            work = r.counter_totals()["decal_overlaps"] / CALIBRATION_DECALS
+        counted = one_frame(ctx, with_decals(small, d), decals="brute-force", lights="none", counters=True)
+        work = counted.counters["decal_overlaps"] / CALIBRATION_DECALS
         if work <= 0:
             break
         step = math.sqrt(target / work)

@@ -42,14 +42,12 @@ def render_triangle_ids(ctx, scene, width: int, height: int) -> np.ndarray:
     """(height, width) int64: the nearest triangle under each pixel centre, -1 where none."""
     import dataclasses
 
+    from harness.measure import read_targets
     from harness.scene import Decals, Lights, with_decals, with_lights
-    from harness.render.frame import FrameConfig, Renderer
     bare = with_lights(with_decals(scene, Decals.empty()), Lights.empty())
     bare = dataclasses.replace(bare, camera=scene.camera.with_resolution(width, height))
-    with Renderer(ctx, bare, FrameConfig(decals="none", lights="none", counters=False,
-                                         shading="visibility-buffer")) as r:
-        r.render(1)
-        ids = r.vbuffer.read().reshape(height, width)
+    ids = read_targets(ctx, bare, ("triangle_ids",), decals="none", lights="none", counters=False,
+                       shading="visibility-buffer")["triangle_ids"].reshape(height, width)
     return ids.astype(np.int64) - 1  # the visibility buffer holds id + 1, 0 = nothing
 
 

@@ -43,10 +43,10 @@ def read_gbuffer(ctx, scene: Scene) -> dict[str, np.ndarray]:
 
     Rendered with decals 'none' and lights 'none': the shading pass then writes the undecorated
     surface back (albedo, safe-normalised normal, roughness/metalness) and leaves positions alone."""
-    from harness.render.frame import FrameConfig, Renderer
-    with Renderer(ctx, scene, FrameConfig(decals="none", lights="none", counters=False)) as r:
-        r.render(1)
-        alb, nrm, mat, pos = (g.read().astype(np.float64) for g in r.gbuffer)
+    from harness.measure import read_targets
+    names = ("albedo", "normal", "material", "position")
+    targets = read_targets(ctx, scene, names, decals="none", lights="none", counters=False)
+    alb, nrm, mat, pos = (targets[name].astype(np.float64) for name in names)
     return {"albedo": alb[..., :3], "normal": nrm[..., :3], "rough": mat[..., 0], "metal": mat[..., 1],
             "position": pos[..., :3], "geometry": pos[..., 3] != 0.0}
 

@@ -22,6 +22,7 @@ import json
 import os
 import sys
 import time
+from contextlib import ExitStack
 from dataclasses import astuple
 
 # The matrices. "full" is the CI gate; "quick" is a reduced one for the gate's own tests.
@@ -78,9 +79,9 @@ def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict]
         names = [n for n in techniques.names(kind) if n != "none"] if names is None else names
         for name in names:
             cls = techniques.get(kind, name)
-            reason = cls.why_not(info)
-            if reason:
-                notes.append(f"{kind}/{name}: cannot run here ({reason})")
+            reason = cls.supports({cls.mode_key: m[cls.mode_key]}, info)
+            if reason:  # names the technique and why
+                notes.append(reason)
                 continue
             if kind == "decals":
                 is_as = "acceleration_structure" in cls.requires
@@ -95,7 +96,7 @@ def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict]
                                       falloff=m["falloff"], light_params=params.get(("lights", name))))
     mv = m.get("moving")
     for name in (mv or {}).get("techniques", ()):
-        if techniques.get("decals", name).why_not(info):
+        if techniques.get("decals", name).supports({"blend": m["blend"]}, info):
             continue  # its note is made above
         for update in mv["updates"]:
             p = _point(resolution=res, decals=mv["decals"], decal_size=m["decal_size"], decal_technique=name,
@@ -121,13 +122,13 @@ class Worker:
     def __init__(self):
         self.ctx = None
         self.renderers: dict = {}
+        self._held = ExitStack()  # the renderers, released on close
 
     def setup(self, matrix: dict, params: list, device: str | None = None) -> dict:
         from harness import gpu
-        from harness.measure import References, evaluate
+        from harness.measure import References, evaluate, renderer
         from harness.run import build_scene
         from harness.sweep import _frame_config, scene_spec
-        from harness.render.frame import FrameConfig, Renderer
         t0 = time.perf_counter()
         self.ctx = ctx = gpu.Context(device=device)
         info = ctx.info
@@ -146,7 +147,8 @@ class Worker:
             errors = {k: float(metrics[k]) for k in ERROR_KEYS if k in metrics}
             out[key] = {"point": {k: v for k, v in p.items() if k != "point_id"}, "counters": counters,
                         "errors": errors}
-            self.renderers[key] = Renderer(ctx, scenes[skey], FrameConfig(**_frame_config(p, counters=False)))
+            self.renderers[key] = self._held.enter_context(
+                renderer(ctx, scenes[skey], **_frame_config(p, counters=False)))
         device_rec = {"name": info.name, "driver_name": info.driver_name, "driver_info": info.driver_info,
                       "api_version": info.api_version, "device_type": info.device_type,
                       "lp_num_threads": os.environ.get("LP_NUM_THREADS")}
@@ -154,10 +156,8 @@ class Worker:
                 "setup_s": round(time.perf_counter() - t0, 3)}
 
     def time(self, key: str, warmup: int, frames: int) -> dict:
-        r = self.renderers[key]
-        if warmup:
-            r.render(warmup)
-        samples = r.render(frames)
+        from harness.measure import Protocol, time_frames
+        samples, _, _ = time_frames(self.renderers[key], Protocol(warmup=warmup, frames=frames))
         passes: dict = {}
         for f in samples:
             for k, v in f.items():
@@ -165,8 +165,7 @@ class Worker:
         return {"frame_ms": passes.pop("frame/total"), "pass_ms": passes}
 
     def close(self):
-        for r in self.renderers.values():
-            r.release()
+        self._held.close()
         self.renderers = {}
         if self.ctx is not None:
             self.ctx.release()

@@ -151,15 +151,6 @@ class Technique:
             out[k] = cls.params[k].check(owner, k, v)
         return out
 
-    @classmethod
-    def why_not(cls, info) -> str | None:
-        """None when this technique can run on the device, else the reason."""
-        for f in cls.requires:
-            reason = info.why_not(f)
-            if reason:
-                return reason
-        return None
-
     # The configuration key of this kind's mode, and the modes this technique supports.
     mode_key = _per_class(lambda cls: "blend" if cls.kind == "decals" else "falloff")
     modes = _per_class(lambda cls: cls.blend_modes if cls.kind == "decals" else cls.falloffs)
@@ -172,8 +163,8 @@ class Technique:
         (None: the device is not asked). The one place that decides it: the renderer, sweeps,
         compare and the hard cases all ask here."""
         who = f"{cls.kind} technique {cls.name!r}"
-        if device_info is not None:
-            reason = cls.why_not(device_info)
+        for feature in cls.requires if device_info is not None else ():
+            reason = device_info.why_not(feature)
             if reason:
                 return Refusal.of_device(f"{who} cannot run here: {reason}")
         mode = _setting(config, cls.mode_key)

@@ -98,7 +98,7 @@ def test_a_moving_frame_equals_its_static_build(ctx, moving, cfg):
     renderer set up from frame F as a static scene: the same work, the same image."""
     from techniques import get
     for kind in ("decals", "lights"):
-        reason = get(kind, cfg[kind]).why_not(ctx.info)
+        reason = get(kind, cfg[kind]).supports({}, ctx.info)
         if reason:
             pytest.skip(reason)
     frame = 9
@@ -121,7 +121,7 @@ def test_a_moving_frame_equals_its_static_build(ctx, moving, cfg):
 
 @pytest.mark.parametrize("kind,layout", [("decals", "aabb"), ("decals", "instances"), ("lights", "aabb")])
 def test_refit_finds_exactly_what_a_rebuild_finds(ctx, moving, kind, layout):
-    if techniques.get(kind, "ray-query").why_not(ctx.info):
+    if techniques.get(kind, "ray-query").supports({}, ctx.info):
         pytest.skip("no ray queries here")
     params = {} if kind == "lights" else {"layout": layout}
     out = {}
@@ -139,7 +139,7 @@ def test_refit_finds_exactly_what_a_rebuild_finds(ctx, moving, kind, layout):
 
 
 def test_rebuild_every_k_frames(ctx, moving):
-    if techniques.get("decals", "ray-query").why_not(ctx.info):
+    if techniques.get("decals", "ray-query").supports({}, ctx.info):
         pytest.skip("no ray queries here")
     cfg = FrameConfig(decals="ray-query", lights="brute-force",
                       decal_params={"update": "refit", "rebuild_every": 4})
@@ -176,7 +176,7 @@ def test_a_dynamic_sweep_reports_updates_and_the_moving_frame_error(ctx, tmp_pat
     import pandas as pd
 
     from harness import sweep
-    if techniques.get("decals", "ray-query").why_not(ctx.info):
+    if techniques.get("decals", "ray-query").supports({}, ctx.info):
         pytest.skip("no ray queries here")
     spec = sweep.parse_spec({
         "name": "moving", "protocol": {"warmup": 1, "frames": 2, "rounds": 1, "error": True},

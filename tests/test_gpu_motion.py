@@ -81,7 +81,7 @@ def test_host_derived_arrays_keep_the_host_path(ctx, moving):
     """ray-query's AABBs still come from the host through the ring (frame/upload before
     frame/motion); the packed arrays from the motion pass: the same frame as the host's."""
     import techniques
-    assert not techniques.get("decals", "ray-query").why_not(ctx.info), "lavapipe has ray queries"
+    assert not techniques.get("decals", "ray-query").supports({}, ctx.info), "lavapipe has ray queries"
     cfg = dict(decals="ray-query", lights="ray-query", blend="layered-wboit")
     host = _frames(ctx, moving, FrameConfig(**cfg))
     dev = _frames(ctx, moving, FrameConfig(**cfg, motion="gpu"))

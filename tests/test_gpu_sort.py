@@ -133,7 +133,7 @@ def test_ray_query_rebuild_sorted_on_the_gpu_equals_the_host_sort(ctx, moving):
     frames 1, 9 and 119 of a moving scene."""
     import techniques
     from harness.render.frame import FrameConfig, Renderer
-    assert not techniques.get("decals", "ray-query").why_not(ctx.info), "lavapipe has ray queries"
+    assert not techniques.get("decals", "ray-query").supports({}, ctx.info), "lavapipe has ray queries"
     out = {}
     for sort in ("host", "gpu"):
         cfg = FrameConfig(decals="ray-query", lights="brute-force", blend="layered-wboit", falloff="windowed",

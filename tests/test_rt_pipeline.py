@@ -97,15 +97,16 @@ def test_sbt_layout_rounds_stride_and_regions():
     assert lay.hit_size == 0 and lay.total == lay.hit_offset
 
 
-def test_why_not_names_the_missing_extension():
+def test_a_refusal_names_the_missing_extension():
     @dataclasses.dataclass
     class Info:  # a device like lavapipe without ray-tracing pipelines
         name: str = "fake"
         def why_not(self, f):
             return None if f != "ray_tracing_pipeline" else "fake does not expose VK_KHR_ray_tracing_pipeline"
     for kind in ("decals", "lights"):
-        assert "VK_KHR_ray_tracing_pipeline" in get(kind, RT).why_not(Info())
-        assert get(kind, RQ).why_not(Info()) is None
+        reason = get(kind, RT).supports({}, Info())
+        assert "VK_KHR_ray_tracing_pipeline" in reason and reason.device
+        assert get(kind, RQ).supports({}, Info()) is None
 
 
 # -- decals -------------------------------------------------------------------------------------

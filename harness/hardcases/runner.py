@@ -48,14 +48,13 @@ def _label(name, params):
 
 def _render(ctx, scene, kind, name, mode, params):
     import techniques
-    from harness.render.frame import FrameConfig, Renderer
-    cfg = dict(decals="none", lights="none")
+    from harness.measure import one_frame
+    cfg = dict(decals="none", lights="none", counters=True)
     cfg[kind] = name
     cfg[techniques.get(kind, name).mode_key] = mode
     cfg["decal_params" if kind == "decals" else "light_params"] = params
-    with Renderer(ctx, scene, FrameConfig(**cfg)) as r:
-        r.render(1)
-        return r.image(), r.counter_image(), r.counter_totals()
+    res = one_frame(ctx, scene, **cfg)
+    return res.image, res.counter_image, res.counters
 
 
 def _stats_note(kind, totals) -> dict:
@@ -71,14 +70,13 @@ def run_case(ctx, case: Case, keep_images: bool = False, flip: bool = True) -> l
     for var in case.build():
         base = {"case": case.key, "variant": var.label, "kind": var.kind}
         if var.expect_error is not None:
-            from harness.render.frame import FrameConfig, Renderer
             import techniques
+            from harness.measure import one_frame
             for name in techniques.names(var.kind):
                 before = ctx.live_resources
                 row = dict(base, technique=name, mode="-")
                 try:
-                    with Renderer(ctx, var.scene, FrameConfig(**{"decals": "none", "lights": "none", var.kind: name})) as r:
-                        r.render(1)
+                    one_frame(ctx, var.scene, **{"decals": "none", "lights": "none", var.kind: name})
                     row.update(status="NOT rejected", wrong=True, note="rendered a scene that must be rejected")
                 except var.expect_error as e:
                     row.update(status="rejected", error=str(e), wrong=False,

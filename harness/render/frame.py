@@ -24,11 +24,9 @@ fragment shader ("fragment") and cannot be raygen.
 Reflections (FrameConfig.reflections): a triangle acceleration structure of the scene (built
 once), and in the shading pass surfaces with roughness below reflection_roughness trace up to
 reflection_bounces reflection rays (shaders/include/reflect.glsl): with a ray query in a compute
-or fragment pass, or with traceRayEXT from the ray-generation pass (REFL_RT_PIPELINE 1): the
-pipeline then has a triangle hit group (closest-hit rt/reflect_hit.rchit) AFTER the techniques'
-AABB hit groups, hit group index = the reflection rays' sbtRecordOffset (stride 0; the scene TLAS
-instance has sbt offset 0), and a second miss shader (rt/reflect_miss.rmiss, miss index 1). Only
-the closest-hit query differs between the two; the shading of the hit is the same code. At a hit,
+or fragment pass, or with traceRayEXT from the ray-generation pass (REFL_RT_PIPELINE 1; the
+pipeline's hit groups and miss shaders are numbered in harness/render/rt_shading.py). Only the
+closest-hit query differs between the two; the shading of the hit is the same code. At a hit,
 decals and lights come from the same techniques where their capabilities["reflections"] says they
 can find items at an arbitrary point; otherwise the hit gets none (the error that shows in the
 reflective pixels, `reflective_mask()`).
@@ -49,12 +47,13 @@ from harness.constants import SKY
 from .frame_config import FrameConfig, check_frame
 from harness.layout import DECAL_MATERIAL, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
 from .packing import frame_uniforms, item_limits, pack_decals, pack_geometry, pack_lights
+from . import rt_shading
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
 BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
-GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # albedo, normal, material, position
+GBUFFER_TARGETS = ("albedo", "normal", "material", "position")
+GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # of GBUFFER_TARGETS
 SHADE_PATH_IDS = {"deferred": 0, "forward": 1, "visibility-buffer": 2}
-REFL_MISS_INDEX = 1  # miss shader of reflection rays in the ray-generation shading pipeline
 
 
 class Renderer:
@@ -68,6 +67,7 @@ class Renderer:
         self.cfg = cfg
         classes, stage = check_frame(ctx, cfg)  # ... and so can what the scene needs of it
         self.shading_stage = stage
+        self.hit_groups = rt_shading.hit_groups(classes)  # of the raygen shading pipeline
         # the accumulators of layered-wboit hold only the layers the decals use
         self.decal_layers = _layers(scene) if cfg.blend == "layered-wboit" and len(scene.decals) else MAX_LAYERS
         scene.validate(item_limits(ctx.info.limits))
@@ -77,7 +77,7 @@ class Renderer:
         try:
             self._upload()
             for kind, params in (("decals", cfg.decal_params), ("lights", cfg.light_params)):
-                self.techniques[kind] = classes[kind](self._inputs(kind, classes), params)
+                self.techniques[kind] = classes[kind](self._inputs(kind), params)
             self._build_pipelines()
             self.updates = None
             if scene.motion is not None:
@@ -116,17 +116,16 @@ class Renderer:
                 cfg = dataclasses.replace(cfg, reflections=False)
         return cfg, left_out
 
-    def _inputs(self, kind: str, classes: dict):
-        """What the technique of `kind` may use (techniques.base.FrameInputs). Raygen techniques
-        get their hit group: their index among the raygen techniques in plug order."""
+    def _inputs(self, kind: str):
+        """What the technique of `kind` may use (techniques.base.FrameInputs), raygen techniques
+        with their hit group."""
         from techniques.base import FrameInputs
-        rt = [k for k, c in classes.items() if c.shading_stage == "raygen"]
         return FrameInputs(ctx=self.ctx, scene=self.scene, cfg=self.cfg, width=self.width, height=self.height,
                            packed_decals=self.decals_np, decal_order=self.decal_order, packed_lights=self.lights_np,
                            frame_layout=self.frame_layout, frame_group=self.frame_group,
                            gbuffer=tuple(self.gbuffer), depth=self.depth, output=self.output,
                            defines=self.shader_defines(), own=self.own,
-                           hit_group=rt.index(kind) if kind in rt else None)
+                           hit_group=self.hit_groups.get(kind))
 
     # -- resources -----------------------------------------------------------------------------
     def own(self, res):
@@ -197,7 +196,7 @@ class Renderer:
                         DECALS_AT_HITS=int(caps["decals"]), LIGHTS_AT_HITS=int(caps["lights"]),
                         REFL_RT_PIPELINE=int(self.shading_stage == "raygen"))
             if self.shading_stage == "raygen":
-                defs.update(REFL_HIT_GROUP=self.reflection_hit_group, REFL_MISS=REFL_MISS_INDEX)
+                defs.update(rt_shading.reflection_defines(self.hit_groups))
         return defs
 
     def technique_group(self, kind: str):
@@ -228,11 +227,6 @@ class Renderer:
         (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
         self.groups = [self.frame_group, dg, lg]
         self.layouts = [self.frame_layout, dl, ll]
-        # hit group i of the shading pipeline (traceRayEXT's sbtRecordOffset) = FrameInputs.hit_group
-        rt = sorted((t for t in self.techniques.values() if t.shading_stage == "raygen"),
-                    key=lambda t: t.frame.hit_group)
-        # raygen + reflections: the scene's triangle hit group comes after the techniques' AABB groups
-        self.reflection_hit_group = len(rt)
         for t in self.techniques.values():
             defs.update(t.defines())
         defs.update(self._shading_defines())
@@ -243,6 +237,7 @@ class Renderer:
         if self.shading_stage == "raygen":
             name += "-raygen"
         if shading == "forward":
+            rt = [t for t in self.techniques.values() if t.shading_stage == "raygen"]
             if rt:
                 names = ", ".join(f"{t.kind} {t.name!r}" for t in rt)
                 raise TechniqueError(f"{names}: a ray-tracing-pipeline technique cannot shade on the forward path "
@@ -259,31 +254,8 @@ class Renderer:
             return
         # The shading pass as a ray-generation shader (ray-tracing-pipeline techniques, reflections
         # without ray queries, or forced).
-        if "GL_EXT_ray_query" in exts:
-            names = {k: t.name for k, t in self.techniques.items()}
-            raise TechniqueError(f"decals {names['decals']!r} with lights {names['lights']!r}: a ray-tracing-pipeline "
-                                 "technique cannot be mixed with a ray-query one in one shading pass; use the same "
-                                 "flavour for both, or a non-ray-traced technique for the other kind")
-        from harness.gpu.rt_pipeline import HitGroup, RayTracingPipeline
-        defs["SHADE_RAYGEN"] = 1
-        exts = list(dict.fromkeys(["GL_EXT_ray_tracing", *exts]))
-        raygen = gpu.compile_source(self._shading_source(defs, exts, tail='#include "rt/shade_raygen.glsl"\n'),
-                                    "rgen", name)
-        groups = []
-        for t in rt:
-            stages = {}
-            for stage, glsl in (("rint", "intersection"), ("rahit", "any_hit"), ("rchit", "closest_hit")):
-                if t.hit_shaders.get(glsl):
-                    src = self._shading_source(defs, exts, gather=False,
-                                               tail=f'#include "{t.hit_shaders[glsl]}"\n')
-                    stages[glsl] = gpu.compile_source(src, stage, f"{name}-{t.kind}-{glsl}")
-            groups.append(HitGroup(**stages))
-        miss = [gpu.compile_file("rt/miss.rmiss")]
-        if self.cfg.reflections:
-            assert len(groups) == self.reflection_hit_group and len(miss) == REFL_MISS_INDEX
-            groups.append(HitGroup(closest_hit=gpu.compile_file("rt/reflect_hit.rchit"), triangles=True))
-            miss.append(gpu.compile_file("rt/reflect_miss.rmiss"))
-        self.shading_pipeline = self.own(RayTracingPipeline(ctx, raygen, miss, groups, self.layouts, name=name))
+        self.shading_pipeline = self.own(rt_shading.raygen_pipeline(
+            ctx, self.techniques, defs, exts, self.layouts, self.cfg.reflections, name, self._shading_source))
 
     def _shading_source(self, defs: dict, extensions: list[str], gather: bool = True,
                         tail: str = "") -> str:
@@ -381,6 +353,17 @@ class Renderer:
         self.ctx.submit(cmd, wait=True)
         self.frame_index = f
         return host_ms
+
+    def target(self, name: str):
+        """A render target of the last frame: a G-buffer image (GBUFFER_TARGETS, rgba) or
+        "triangle_ids" (the visibility buffer: triangle id + 1, 0 where no triangle)."""
+        if name in GBUFFER_TARGETS:
+            return self.gbuffer[GBUFFER_TARGETS.index(name)]
+        if name == "triangle_ids" and self.cfg.shading == "visibility-buffer":
+            return self.vbuffer
+        raise TechniqueError(f"render target {name!r}: this frame has {', '.join(GBUFFER_TARGETS)}"
+                             + (", triangle_ids" if self.cfg.shading == "visibility-buffer" else
+                                " (triangle_ids only with shading = visibility-buffer)"))
 
     def _pass_times(self) -> dict[str, float]:
         return pass_times(self.timestamps.read(self._labels))

@@ -1,0 +1,69 @@
+"""The shading pass as a ray-generation shader: the ray-tracing pipeline the renderer builds when
+its shading stage is "raygen" (harness/render/frame.py says when), with the hit shaders of the
+ray-tracing-pipeline techniques and, with reflections, the scene's reflection rays. The shading
+itself is the compute pass's shade_pixel (shaders/rt/shade_raygen.glsl).
+
+The numbering, which the shaders pass to traceRayEXT (sbtRecordOffset, missIndex; every TLAS
+instance keeps sbt offset 0 and the hit records are selected with stride 0):
+  hit group i < n  the i-th ray-tracing-pipeline technique in plug order (decals before lights):
+                   a procedural (AABB) group of its intersection / any-hit / closest-hit stages;
+                   the technique learns its i from FrameInputs.hit_group (`hit_groups`)
+  hit group n      with reflections: the scene's triangle group (closest hit rt/reflect_hit.rchit),
+                   after every technique's; the shading source gets it as REFL_HIT_GROUP
+  miss 0           rt/miss.rmiss: the techniques' zero-length rays
+  miss 1           with reflections: rt/reflect_miss.rmiss (REFL_MISS_INDEX, the define REFL_MISS)
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from harness import gpu
+from techniques.base import TechniqueError
+
+REFL_MISS_INDEX = 1  # miss shader of reflection rays
+
+
+def hit_groups(classes: dict[str, type]) -> dict[str, int]:
+    """kind -> hit group of each technique class that shades from the ray-generation stage."""
+    raygen = [kind for kind, cls in classes.items() if cls.shading_stage == "raygen"]
+    return {kind: i for i, kind in enumerate(raygen)}
+
+
+def reflection_defines(groups: dict[str, int]) -> dict:
+    """The reflection rays' hit group and miss index, given the techniques' `hit_groups`."""
+    return {"REFL_HIT_GROUP": len(groups), "REFL_MISS": REFL_MISS_INDEX}
+
+
+def raygen_pipeline(ctx, techniques: dict, defs: dict, extensions: list[str], layouts: list,
+                    reflections: bool, name: str, source: Callable[..., str]):
+    """The shading pipeline: raygen, miss and hit groups numbered as the module docstring says.
+    techniques: kind -> Technique (those with a hit group bring their hit shaders); defs,
+    extensions: the shading pass's; source(defs, extensions, gather=True, tail="") -> GLSL,
+    the shading source with (or, for hit shaders, without) the techniques' gather functions.
+    The caller owns the returned pipeline."""
+    if "GL_EXT_ray_query" in extensions:
+        names = {k: t.name for k, t in techniques.items()}
+        raise TechniqueError(f"decals {names['decals']!r} with lights {names['lights']!r}: a ray-tracing-pipeline "
+                             "technique cannot be mixed with a ray-query one in one shading pass; use the same "
+                             "flavour for both, or a non-ray-traced technique for the other kind")
+    from harness.gpu.rt_pipeline import HitGroup, RayTracingPipeline
+    defs = dict(defs, SHADE_RAYGEN=1)
+    exts = list(dict.fromkeys(["GL_EXT_ray_tracing", *extensions]))
+    raygen = gpu.compile_source(source(defs, exts, tail='#include "rt/shade_raygen.glsl"\n'), "rgen", name)
+    numbered = sorted((t for t in techniques.values() if t.frame.hit_group is not None),
+                      key=lambda t: t.frame.hit_group)
+    assert [t.frame.hit_group for t in numbered] == list(range(len(numbered)))
+    groups = []
+    for t in numbered:
+        stages = {}
+        for stage, glsl in (("rint", "intersection"), ("rahit", "any_hit"), ("rchit", "closest_hit")):
+            if t.hit_shaders.get(glsl):
+                src = source(defs, exts, gather=False, tail=f'#include "{t.hit_shaders[glsl]}"\n')
+                stages[glsl] = gpu.compile_source(src, stage, f"{name}-{t.kind}-{glsl}")
+        groups.append(HitGroup(**stages))
+    miss = [gpu.compile_file("rt/miss.rmiss")]
+    if reflections:
+        assert len(miss) == REFL_MISS_INDEX and defs["REFL_HIT_GROUP"] == len(groups)
+        groups.append(HitGroup(closest_hit=gpu.compile_file("rt/reflect_hit.rchit"), triangles=True))
+        miss.append(gpu.compile_file("rt/reflect_miss.rmiss"))
+    return RayTracingPipeline(ctx, raygen, miss, groups, layouts, name=name)

@@ -91,14 +91,16 @@ def renderer(ctx, scene, **cfg):
 def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | None = None, first_frame: int = 1,
            **cfg) -> RenderResult:
     """Render `scene` with FrameConfig(**cfg) from frame `first_frame` on (warm-up included):
-    median pass times, counters, the last image."""
+    median pass times (each over the frames that ran the pass: a refit frame builds nothing),
+    counters, the last image."""
     from harness.render.frame import FrameConfig
     asked = FrameConfig(**cfg)  # reflections asked for: a mask, all False where the scene left them out
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
     with renderer(ctx, scene, **cfg) as r:
         r.seek(first_frame)
         samples, _, _ = time_frames(r, protocol)
-        times = {k: float(np.median([s[k] for s in samples])) for k in samples[0]}
+        passes = dict.fromkeys(k for s in samples for k in s)
+        times = {k: float(np.median([s[k] for s in samples if k in s])) for k in passes}
         return RenderResult(r.image(), times, samples, r.counter_totals(),
                             r.counter_image() if asked.counters else None, config=cfg,
                             reflective_mask=r.reflective_mask() if asked.reflections else None,

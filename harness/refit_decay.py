@@ -22,7 +22,7 @@ from pathlib import Path
 
 def run(ctx, scene, kind: str, frames: int, rebuild_every: list[int], count_every: int, params: dict,
         log=print) -> tuple[list[dict], list[dict]]:
-    from harness.measure import Protocol, render, renderer
+    from harness.measure import renderer
     variants = [("rebuild", 0)] + [("refit", k) for k in rebuild_every]
     rows, counts = [], []
     for update, k in variants:
@@ -32,13 +32,13 @@ def run(ctx, scene, kind: str, frames: int, rebuild_every: list[int], count_ever
         cfg[f"{kind[:-1]}_params"] = p
         label = update if update == "rebuild" else f"refit, rebuild every {k}" if k else "refit only"
         log(f"  {label}: {frames} frames")
-        measured = render(ctx, scene, protocol=Protocol(warmup=0, frames=frames), **cfg, counters=False)
-        for f, t in enumerate(measured.samples, start=1):
-            struct = t.get(f"frame/{kind}/refit", 0.0) + t.get(f"frame/{kind}/build", 0.0)
-            for name, ms in (("structure", struct), ("shading", t["frame/shading"]),
-                             ("total", t["frame/total"]), ("host", t.get("host/update", 0.0))):
-                rows.append({"frame": f, "update": label, "rebuild_every": k, "pass": name, "ms": ms})
-        with renderer(ctx, scene, **cfg, counters=True) as r:  # counts single frames, seeking to each
+        with renderer(ctx, scene, **cfg, counters=False) as r:
+            for f, t in enumerate(r.render(frames), start=1):
+                struct = t.get(f"frame/{kind}/refit", 0.0) + t.get(f"frame/{kind}/build", 0.0)
+                for name, ms in (("structure", struct), ("shading", t["frame/shading"]),
+                                 ("total", t["frame/total"]), ("host", t.get("host/update", 0.0))):
+                    rows.append({"frame": f, "update": label, "rebuild_every": k, "pass": name, "ms": ms})
+        with renderer(ctx, scene, **cfg, counters=True) as r:
             for f in range(count_every, frames + 1, count_every):
                 r.seek(f)
                 r.render(1)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.measure import one_frame, read_targets, renderer
+from harness.measure import one_frame, read_targets, render, renderer
 from harness.run import SceneSpec, build_scene
 from techniques.base import TechniqueError
 
@@ -93,3 +93,15 @@ def test_read_targets_reads_the_gbuffer_and_the_triangle_ids(ctx, scene):
     assert np.array_equal(ids > 0, covered)  # a triangle exactly where the G-buffer has a surface
     with pytest.raises(TechniqueError, match="'triangle_ids'.*only with shading = visibility-buffer"):
         read_targets(ctx, scene, ("triangle_ids",), decals="none", lights="none")
+
+
+def test_render_takes_each_pass_over_the_frames_that_ran_it(ctx):
+    """A refit that rebuilds every other frame: build frames and refit frames time different
+    passes, and each median is over its own frames."""
+    moving = build_scene(SceneSpec(decals=50, lights=0, width=48, height=32, moving=1.0))
+    res = render(ctx, moving, frames=4, warmup=0, decals="ray-query", lights="none",
+                 decal_params={"update": "refit", "rebuild_every": 2})
+    ran = [{k for k in s if k.startswith("frame/decals/")} for s in res.samples]
+    assert {"frame/decals/build"} in ran and {"frame/decals/refit"} in ran
+    for name in ("frame/decals/build", "frame/decals/refit"):
+        assert res.times[name] == float(np.median([s[name] for s in res.samples if name in s]))

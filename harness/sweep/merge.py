@@ -182,6 +182,9 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
             info[pid] = {**meta, **st.info.get(pid, {}), "point_id": pid}
     spec, points = parts[0].spec, parts[0].points
     missing = [p for p in points if p["point_id"] not in info]
+    # run.json first: it marks OUT as a merged folder, so a merge killed after this line leaves
+    # a folder the next merge may rewrite (samples without a merged run.json would be refused).
+    _write_merged_run_json(out, parts, points, shard)
     _write_samples(out, samples)
     counts: dict[tuple, int] = {}
     for s in samples:
@@ -189,7 +192,6 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     rewrite_jsonl(out / "done.jsonl", [{"point_id": pid, "round": r, "samples": counts[(pid, r)]}
                                         for pid, r in done])
     rewrite_jsonl(out / "points.jsonl", [info[p["point_id"]] for p in points if p["point_id"] in info])
-    _write_merged_run_json(out, parts, points, shard)
     state = State(out)
     df = build_results(points, state, {})
     tail = [c for c in META_COLUMNS if c in df.columns]

@@ -269,17 +269,27 @@ def _claim1(tables, samples, seed):
                    left, deciding, {"decals": b.n_rounds})
 
 
-def _claim2(tables, samples, seed):
-    parts, stats, left, deciding, verdicts, rounds = [], [], [], {}, [], {}
+def _series_by_kind(tables, parts):
+    """(kind, table, name, series, notes) of each kind measured with the ray-query technique;
+    what is missing for the others is said in `parts`."""
     for kind in ("decals", "lights"):
         t = tables.get(kind)
         if t is None:
             parts.append(f"{kind}: not measured")
             continue
-        rqn, _, rq, n1 = as_series(t, kind)
+        rqn, _, rq, notes = as_series(t, kind)
+        if not rq:
+            parts.append(f"{kind}: not measured ({rqn} missing)")
+            continue
+        yield kind, t, rqn, rq, notes
+
+
+def _claim2(tables, samples, seed):
+    parts, stats, left, deciding, verdicts, rounds = [], [], [], {}, [], {}
+    for kind, t, rqn, rq, n1 in _series_by_kind(tables, parts):
         bname, _, base, n2 = baseline(t, kind)
-        if not rq or not base:
-            parts.append(f"{kind}: not measured ({rqn if not rq else 'no baseline'} missing)")
+        if not base:
+            parts.append(f"{kind}: not measured ({bname} missing)")
             continue
         keys = set(rq) & set(base)
         sizes = sorted({k[0] for k in keys})
@@ -330,15 +340,7 @@ def _slope(b, tag, lo_key, hi_key):
 
 def _claim3(tables, samples, seed):
     parts, stats, left, deciding, verdicts, rounds = [], [], [], {}, [], {}
-    for kind in ("decals", "lights"):
-        t = tables.get(kind)
-        if t is None:
-            parts.append(f"{kind}: not measured")
-            continue
-        rqn, _, rq, n1 = as_series(t, kind)
-        if not rq:
-            parts.append(f"{kind}: not measured ({rqn} missing)")
-            continue
+    for kind, t, rqn, rq, n1 in _series_by_kind(tables, parts):
         small = min(k[0] for k in rq)
         counts = sorted(c for s, c in rq if s == small)
         if len(counts) < 2:

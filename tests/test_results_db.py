@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -19,13 +18,8 @@ import pytest
 from harness import sweep
 from harness.sweep.merge import merge
 
-ROOT = Path(__file__).resolve().parent.parent
-TINY = {
-    "name": "tiny-db",
-    "protocol": {"warmup": 1, "frames": 2, "rounds": 2, "error": False, "counters": False},
-    "fixed": {"resolution": "32x18", "lights": 0, "light_technique": "none"},
-    "axes": {"decals": [3, 12]},
-}
+from sweep_folders import TINY, cli_env
+
 # Enough rounds of quick points that a kill lands in every phase of a measurement.
 KILLABLE = """
 name = "killable"
@@ -63,15 +57,8 @@ def _snapshot(folder):
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    env["DECALBENCH_VALIDATION"] = "0"  # these test the folder, not the shaders
-    return env
-
-
 def _cli(*args, timeout=180, **kw):
-    return subprocess.run([sys.executable, "-m", "harness.entry", *map(str, args)], env=_env(), capture_output=True,
+    return subprocess.run([sys.executable, "-m", "harness.entry", *map(str, args)], env=cli_env(), capture_output=True,
                           text=True, timeout=timeout, **kw)
 
 
@@ -185,7 +172,7 @@ def test_another_spec_does_not_take_over_a_folder(ctx, tmp_path):
     _sweep(ctx, tmp_path)
     before = _snapshot(tmp_path)
     other = {**TINY, "axes": {"decals": [3, 40]}}
-    with pytest.raises(sweep.SweepError, match="holds sweep 'tiny-db'.*use another --out"):
+    with pytest.raises(sweep.SweepError, match="holds sweep 'tiny'.*use another --out"):
         _sweep(ctx, tmp_path, spec=other)
     assert _snapshot(tmp_path) == before
 
@@ -231,7 +218,7 @@ def _spec_file(tmp_path):
 
 def _popen(spec, out):
     return subprocess.Popen([sys.executable, "-m", "harness.entry", "sweep", str(spec), "--out", str(out),
-                             "--no-plots", "--no-progress"], env=_env(), stdout=subprocess.PIPE,
+                             "--no-plots", "--no-progress"], env=cli_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -289,7 +276,7 @@ def test_killed_merge_leaves_inputs_unchanged(ctx, tmp_path):
     before = {d: _snapshot(d) for d in (a, b)}
     for delay in (0.3, 0.9, 1.5):
         p = subprocess.Popen([sys.executable, "-m", "harness.entry", "merge", str(tmp_path / "m"), str(a), str(b)],
-                             env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             env=cli_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
         p.kill()
         p.wait()
@@ -379,7 +366,7 @@ def test_refit_decay_refuses_what_it_would_ignore(tmp_path, args, words):
 
 def test_hardcases_refuses_a_folder_as_out_before_rendering(tmp_path):
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "harness.hardcases", "--out", str(tmp_path)], env=_env(),
+    r = subprocess.run([sys.executable, "-m", "harness.hardcases", "--out", str(tmp_path)], env=cli_env(),
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "is a directory" in _one_line(r.stderr), r.stderr
     assert time.perf_counter() - t0 < 20

@@ -9,7 +9,6 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -17,15 +16,10 @@ import pytest
 from harness import paper, sweep
 from harness.cli import main as cli
 
-ROOT = Path(__file__).resolve().parent.parent
+from sweep_folders import TINY, cli_env
+
 LOCK = "sweep.lock"  # the lock file of a results folder
 
-TINY = {
-    "name": "tiny",
-    "protocol": {"warmup": 1, "frames": 2, "rounds": 2, "error": False, "counters": False},
-    "fixed": {"resolution": "32x18", "lights": 0, "light_technique": "none"},
-    "axes": {"decals": [3, 12]},
-}
 # Long enough (seconds on a CPU device) for a second process to start while it runs.
 SLOW = """
 [protocol]
@@ -42,13 +36,6 @@ decals = [10, 200]
 """
 
 
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    env["DECALBENCH_VALIDATION"] = "0"  # the subprocesses test the CLI, not the shaders
-    return env
-
-
 def _limit_memory(gib, kind):
     """preexec_fn: a memory limit, so a count that is not refused fails fast instead of taking
     the machine's memory."""
@@ -59,7 +46,7 @@ def _limit_memory(gib, kind):
 
 def _run_cli(args, cwd, timeout=120, mem_gib=None, limit=resource.RLIMIT_AS):
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)], cwd=cwd, env=_env(),
+    r = subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)], cwd=cwd, env=cli_env(),
                        capture_output=True, text=True, timeout=timeout,
                        preexec_fn=_limit_memory(mem_gib, limit) if mem_gib else None)
     return r, time.perf_counter() - t0
@@ -67,7 +54,7 @@ def _run_cli(args, cwd, timeout=120, mem_gib=None, limit=resource.RLIMIT_AS):
 
 def _popen_sweep(spec, out, cwd):
     return subprocess.Popen([sys.executable, "-m", "harness.cli", "sweep", str(spec), "--out", str(out),
-                             "--no-plots", "--no-progress"], cwd=cwd, env=_env(),
+                             "--no-plots", "--no-progress"], cwd=cwd, env=cli_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

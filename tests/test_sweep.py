@@ -6,6 +6,8 @@ import pytest
 
 from harness import plots, point_stats, sweep
 
+from synthetic_paper import PASS_SHARES, workloads
+
 TINY = {
     "name": "tiny",
     "protocol": {"warmup": 1, "frames": 2, "rounds": 2, "error": True},
@@ -168,43 +170,18 @@ def test_interrupted_sweep_resumes_without_duplicates_or_losses(ctx, tmp_path, m
 
 
 # -- plots from a stored table (no GPU) ----------------------------------------------------------------------
-def synthetic_results(kind="decals", rq_factor=2.0, size_growth=1.5, rq_slope=0.5):
-    """A results.csv-like table: time = a + b * n^slope, ray-query slower by a factor growing with size."""
+def synthetic_results(kind="decals", **kw):
+    """A results.csv-like table of the synthetic paper sweep (tests/synthetic_paper.py)."""
     rows = []
-    counts = [10, 100, 1000, 10000]
-    sizes = [0.25, 1.0, 4.0]
-    if kind == "decals":
-        techs = [("deferred-decals", "ordered"), ("ray-query", "layered-wboit"), ("brute-force", "ordered"),
-                 ("deferred-decals", "layered-wboit")]
-    else:
-        techs = [("light-volumes", "paper"), ("ray-query", "paper"), ("brute-force", "paper")]
-    for si, s in enumerate(sizes):
-        for n in counts:
-            for t, mode in techs:
-                base = {"point_id": f"{t}{mode}{s}{n}", "scene": "floor", "resolution": "320x180", "width": 320,
-                        "height": 180, "decal_size": 0.5, "rotation_deg": np.nan, "layers": 1, "light_height": 0.1,
-                        "tau": 5 / 256, "seed": 0, "light_intensity": 0.05, "device": "synthetic", "driver": "test"}
-                if kind == "decals":
-                    base.update(decals=n, decal_size=s, lights=0, decal_technique=t, blend=mode,
-                                light_technique="none", falloff="windowed")
-                else:
-                    base.update(decals=0, lights=n, light_intensity=0.05 * 4 ** si, decal_technique="none",
-                                blend="ordered", light_technique=t, falloff=mode)
-                if t == "deferred-decals" and mode == "layered-wboit":
-                    rows.append({**base, "status": "unsupported: ordered only", "pass": ""})
-                    continue
-                if t == "ray-query":
-                    total = 1.0 + 0.01 * n ** rq_slope * rq_factor * size_growth ** si
-                elif t == "brute-force":
-                    total = 1.0 + 0.001 * n
-                else:
-                    total = 1.0 + 0.01 * n ** rq_slope
-                err = 0.0 if t == "brute-force" else 0.001 * (si + 1)
-                for ps, frac in (("frame/gbuffer", 0.3), ("frame/shading", 0.7), ("frame/total", 1.0)):
-                    m = total * frac
-                    rows.append({**base, "status": "ok", "pass": ps, "median": m, "p5": 0.9 * m, "p95": 1.1 * m,
-                                 "mean": m, "count": 6, "rmse": err, "rmse_vs_exact": err + 0.002,
-                                 "psnr_vs_exact": 40.0})
+    for si, n, t, base, total in workloads(kind, **kw):
+        if total is None:
+            rows.append(base)
+            continue
+        err = 0.0 if t == "brute-force" else 0.001 * (si + 1)
+        for ps, frac in PASS_SHARES:
+            m = total * frac
+            rows.append({**base, "status": "ok", "pass": ps, "median": m, "p5": 0.9 * m, "p95": 1.1 * m,
+                         "mean": m, "count": 6, "rmse": err, "rmse_vs_exact": err + 0.002, "psnr_vs_exact": 40.0})
     return pd.DataFrame(rows)
 
 

@@ -11,51 +11,30 @@ import pytest
 from harness import claims, paper, paper_rounds, provenance
 from harness.resample import interval, resample
 
-COUNTS = [10, 100, 1000, 10000]
-SIZES = [0.25, 1.0, 4.0]
+from synthetic_paper import COUNTS, PASS_SHARES, SIZES, workloads
 
 
 def synthetic(kind="decals", rq_factor=2.0, size_growth=1.5, rq_slope=0.5, rounds=4, frames=3, noise=0.03,
               round_load=0.0, seed=1):
-    """(results table, {point_id: {round: frame times}}): time = 1 + b * n^slope, ray query slower
-    by rq_factor x size_growth^size_index; every frame gets relative noise `noise`, every round a
+    """(results table, {point_id: {round: frame times}}) of the synthetic paper sweep
+    (tests/synthetic_paper.py) at 160x90: every frame gets relative noise `noise`, every round a
     load factor common to all points of up to `round_load`."""
     rng = np.random.default_rng(seed)
     load = 1 + round_load * rng.random(rounds)
     rows, samples = [], {}
-    techs = ([("deferred-decals", "ordered"), ("ray-query", "layered-wboit"), ("brute-force", "ordered"),
-              ("deferred-decals", "layered-wboit")] if kind == "decals" else
-             [("light-volumes", "paper"), ("ray-query", "paper"), ("brute-force", "paper")])
-    for si, s in enumerate(SIZES):
-        for n in COUNTS:
-            for t, mode in techs:
-                pid = f"{t}-{mode}-{s}-{n}"
-                base = {"point_id": pid, "scene": "floor", "resolution": "160x90", "width": 160, "height": 90,
-                        "rotation_deg": np.nan, "layers": 1, "light_height": 0.1, "tau": 5 / 256, "seed": 0,
-                        "light_intensity": 0.05, "device": "synthetic", "driver": "test", "shading": "deferred"}
-                if kind == "decals":
-                    base.update(decals=n, decal_size=s, lights=0, decal_technique=t, blend=mode,
-                                light_technique="none", falloff="windowed")
-                else:
-                    base.update(decals=0, lights=n, decal_size=0.5, light_intensity=0.05 * 4 ** si,
-                                decal_technique="none", blend="ordered", light_technique=t, falloff=mode)
-                if t == "deferred-decals" and mode == "layered-wboit":
-                    rows.append({**base, "status": "unsupported: ordered only", "pass": ""})
-                    continue
-                if t == "ray-query":
-                    total = 1.0 + 0.01 * n ** rq_slope * rq_factor * size_growth ** si
-                elif t == "brute-force":
-                    total = 1.0 + 0.001 * n
-                else:
-                    total = 1.0 + 0.01 * n ** rq_slope
-                x = total * load[:, None] * (1 + noise * rng.standard_normal((rounds, frames)))
-                samples[pid] = {r + 1: x[r] for r in range(rounds)}
-                med = float(np.median(x))
-                for ps, frac in (("frame/gbuffer", 0.3), ("frame/shading", 0.7), ("frame/total", 1.0)):
-                    m = med * frac
-                    rows.append({**base, "status": "ok", "pass": ps, "median": m, "p5": 0.9 * m,
-                                 "p95": (1.2 if n == 10 else 1.05) * m, "mean": m, "count": rounds * frames,
-                                 "rounds": rounds, "rmse": 0.001, "rmse_vs_exact": 0.002, "psnr_vs_exact": 40.0})
+    for si, n, t, base, total in workloads(kind, rq_factor, size_growth, rq_slope, resolution=(160, 90)):
+        if total is None:
+            rows.append(base)
+            continue
+        pid = base["point_id"]
+        x = total * load[:, None] * (1 + noise * rng.standard_normal((rounds, frames)))
+        samples[pid] = {r + 1: x[r] for r in range(rounds)}
+        med = float(np.median(x))
+        for ps, frac in PASS_SHARES:
+            m = med * frac
+            rows.append({**base, "status": "ok", "pass": ps, "median": m, "p5": 0.9 * m,
+                         "p95": (1.2 if n == 10 else 1.05) * m, "mean": m, "count": rounds * frames,
+                         "rounds": rounds, "rmse": 0.001, "rmse_vs_exact": 0.002, "psnr_vs_exact": 40.0})
     return pd.DataFrame(rows), samples
 
 

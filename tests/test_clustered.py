@@ -76,17 +76,26 @@ DECAL_SCENES = {"axis-aligned": scene_axis_aligned, "rotated-45": scene_rotated,
 @pytest.mark.parametrize("blend", ["ordered", "layered-wboit"])
 @pytest.mark.parametrize("which", list(DECAL_SCENES))
 def test_decals_equal_brute_force(ctx, which, blend):
-    scene = DECAL_SCENES[which]()
-    ref, tref, cref = render(ctx, scene, decals="brute-force", lights="none", blend=blend)
-    img, tot, cnt = render(ctx, scene, decals="clustered", lights="none", blend=blend, decal_params=BIG)
-    assert tot["decals_dropped"] == 0 and tot["decals_overflow_clusters"] == 0
-    assert tref["decal_overlaps"] > 0
-    err = image_error(img, ref)
-    assert err["max_abs"] <= TOL, err
-    assert tot["decal_overlaps"] == tref["decal_overlaps"]
-    np.testing.assert_array_equal(cnt[..., 1], cref[..., 1])
+    tot, tref = _equals_brute_force(ctx, DECAL_SCENES[which](), "decals", blend=blend)
     # the grid culls: far fewer candidates than brute force's every-decal-everywhere
     assert tot["decal_candidates"] < tref["decal_candidates"] / 4
+
+
+def _equals_brute_force(ctx, scene, kind, **cfg):
+    """Clustered `kind` against brute force on `scene`: nothing dropped, the image within TOL,
+    every true overlap applied once and the per-pixel overlap counts equal; (totals, brute
+    force's totals)."""
+    one, other = kind[:-1], {"decals": "lights", "lights": "decals"}[kind]
+    ref, tref, cref = render(ctx, scene, **{kind: "brute-force", other: "none"}, **cfg)
+    img, tot, cnt = render(ctx, scene, **{kind: "clustered", other: "none", f"{one}_params": BIG}, **cfg)
+    assert tot[f"{kind}_dropped"] == 0 and tot[f"{kind}_overflow_clusters"] == 0
+    assert tref[f"{one}_overlaps"] > 0
+    err = image_error(img, ref)
+    assert err["max_abs"] <= TOL, err
+    assert tot[f"{one}_overlaps"] == tref[f"{one}_overlaps"]   # each item applied once, none missed
+    overlaps_channel = {"decals": 1, "lights": 3}[kind]
+    np.testing.assert_array_equal(cnt[..., overlaps_channel], cref[..., overlaps_channel])
+    return tot, tref
 
 
 @pytest.mark.parametrize("params", [{"tile": 8, "slices": 5, "capacity": 256},
@@ -162,15 +171,7 @@ LIGHT_SCENES = {"floor": lights_floor, "arena": lights_arena, "camera-inside": l
 @pytest.mark.parametrize("which,falloff", [("floor", "windowed"), ("arena", "windowed"), ("camera-inside", "windowed"),
                                            ("camera-inside", "paper"), ("arena", "paper")])
 def test_lights_equal_brute_force(ctx, which, falloff):
-    scene = LIGHT_SCENES[which]()
-    ref, tref, cref = render(ctx, scene, decals="none", lights="brute-force", falloff=falloff)
-    img, tot, cnt = render(ctx, scene, decals="none", lights="clustered", falloff=falloff, light_params=BIG)
-    assert tot["lights_dropped"] == 0 and tot["lights_overflow_clusters"] == 0
-    assert tref["light_overlaps"] > 0
-    err = image_error(img, ref)
-    assert err["max_abs"] <= TOL, err
-    assert tot["light_overlaps"] == tref["light_overlaps"]   # each light applied once, none missed
-    np.testing.assert_array_equal(cnt[..., 3], cref[..., 3])
+    tot, tref = _equals_brute_force(ctx, LIGHT_SCENES[which](), "lights", falloff=falloff)
     assert tot["light_candidates"] < tref["light_candidates"]
 
 

@@ -2,6 +2,7 @@
 and `decalbench compare` (harness.compare) and of the tests."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from dataclasses import field, fields, make_dataclass
@@ -14,6 +15,9 @@ from harness.config import KNOB, parse_resolution  # noqa: F401 (callers import 
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
+from harness.scene.scatter import check_decal_options
+from harness.scene.toml_scene import OWN_ITEMS
+from harness.scene.validation import format_value
 from harness.scene.up_axis import UpError
 
 
@@ -175,6 +179,47 @@ def check_decal_size(size: float, scale: float, label=flag_label) -> None:
                          f"and {2 * MAX_COORDINATE / scale:.3g}")
 
 
+def _check_device_counts(ctx, counts) -> None:
+    """Before placement: a count (label, kind, n) that no storage buffer of this device holds is an
+    error naming it; without a device nothing is checked."""
+    if ctx is None:
+        return
+    from harness.render.packing import item_limits
+    lim = item_limits(ctx.info.limits)
+    for text, name, n in counts:
+        most = lim[f"max_{name}"]
+        if n > most:
+            raise SceneError(f"{text}: more than one storage buffer of {ctx.info.name} holds "
+                             f"({most} {name}; maxStorageBufferRange "
+                             f"{ctx.info.limits['max_storage_buffer_range'] / 2**20:.0f} MiB): use a smaller count")
+
+
+def _check_own_decal_size(source: str, opts: dict, scale: float) -> None:
+    """A scene file's generated decals make boxes the scene model takes at the scene's scale, else
+    a SceneError naming the file, its size and the scale."""
+    try:
+        check_decal_options(opts["size"] * scale, opts["size_jitter"], opts["thickness"], opts["layers"])
+    except SceneError as exc:
+        raise SceneError(f"{source}: decals.size = {format_value(opts['size'])} at the scene's scale "
+                         f"{scale:.3g}: {exc}") from None
+
+
+@contextlib.contextmanager
+def _named(prefix: str):
+    """A SceneError raised inside (placement finding too little visible surface) names the
+    file's table and count that asked for the items."""
+    try:
+        yield
+    except SceneError as exc:
+        raise SceneError(f"{prefix}: {exc}") from None
+
+
+def _seen(visible_only: bool, visible, sampler) -> dict:
+    """Where a file's generated items may land: with visible_only on what the camera sees (the
+    occlusion test and the pixel sampler of this run), else anywhere on the surface."""
+    return {"visible_only": True, "visible": visible, "sampler": sampler} if visible_only else {"visible_only": False}
+
+
 def _noted(notes: tuple, prefix: str, line: str) -> tuple:
     """The notes with those starting with `prefix` replaced by `line`."""
     return tuple(n for n in notes if not n.startswith(prefix)) + (line,)
@@ -186,7 +231,10 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     With a context (`ctx`), placement sees what the camera sees (harness.placement): occluded
     surface gets nothing, a mesh with no authored camera gets a viewpoint that sees the level,
     and a mesh with no declared scale is measured, so sizes, heights and radii follow it.
-    Without one, placement keeps the frustum test only (no occlusion) and the scale 1."""
+    Without one, placement keeps the frustum test only (no occlusion) and the scale 1.
+    A TOML scene's generated [decals] / [lights] counts (its Scene.placement[OWN_ITEMS]) are
+    placed here the same way, with the file's options; a count in the spec replaces them. Without
+    a context they need a built-in or declared scale: a mesh whose scale is measured is refused."""
     for f in fields(spec):  # the declared checks, named as the caller names the knob
         knob = KNOB.get(f.name)
         msg = knob.problem(getattr(spec, f.name)) if knob is not None else None
@@ -197,19 +245,22 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     # Before anything is allocated: a count the host cannot hold fails now, with a message.
     check_scatter_memory(" ".join(label(n, getattr(spec, n)) for n in ("decals", "lights") if getattr(spec, n)),
                          decals=spec.decals, lights=spec.lights)
-    if ctx is not None:  # before placement: a count no storage buffer of this device holds
-        from harness.render.packing import item_limits
-        lim = item_limits(ctx.info.limits)
-        for name in ("decals", "lights"):
-            n, most = getattr(spec, name), lim[f"max_{name}"]
-            if n > most:
-                raise SceneError(f"{label(name, n)}: more than one storage buffer of {ctx.info.name} holds "
-                                 f"({most} {name}; maxStorageBufferRange "
-                                 f"{ctx.info.limits['max_storage_buffer_range'] / 2**20:.0f} MiB): use a smaller count")
+    _check_device_counts(ctx, [(label(n, getattr(spec, n)), n, getattr(spec, n)) for n in ("decals", "lights")])
     try:
         scene = load_scene(spec.scene, seed=spec.seed, width=spec.width, height=spec.height, up=spec.up)
     except UpError as exc:
         raise SceneError(f"{label('up', repr(spec.up))}: {exc.reason}") from None
+    # The file's generated [decals] / [lights] (a TOML scene's recipe), placed below like the
+    # counts asked for; a count asked for replaces them.
+    own_recipe = scene.placement.get(OWN_ITEMS, {})
+    source = own_recipe.get("source", scene.name)
+    own = {k: own_recipe[k] for k in ("decals", "lights") if k in own_recipe and not getattr(spec, k)}
+    _check_device_counts(ctx, [(f"{source}: {k}.count = {o['count']}", k, o["count"]) for k, o in own.items()])
+    if own and ctx is None and scene.scale is None:
+        kind = next(iter(own))
+        raise SceneError(f"{source}: {kind}.count = {own[kind]['count']}: the file's generated {kind} are sized "
+                         "by the mesh's scale, which is measured from a render and needs a device; declare the "
+                         "scene's `scale` in the file to place them without one")
     if spec.camera:
         which = spec.camera if spec.camera in scene.cameras else "as given"
         scene = dataclasses.replace(scene, camera=_camera(scene, spec.camera, label), camera_authored=True,
@@ -219,7 +270,7 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     if spec.placement == "pixels" and ctx is None:
         raise SceneError("placement 'pixels' samples the pixels of a rendered view: it needs a device")
     framing = None  # the scene cache's entry for a mesh file (harness.scene.cache)
-    if ctx is not None and (spec.decals or spec.lights or not scene.camera_authored):
+    if ctx is not None and (spec.decals or spec.lights or own or not scene.camera_authored):
         from harness.placement import View, scene_scale, visibility_test
         from harness.viewpoint import choose_viewpoint
         mode = spec.placement if spec.placement != "auto" else ("pixels" if auto_framed else "area")
@@ -253,28 +304,38 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
 
     if spec.decals:
         check_decal_size(spec.decal_size, scale, label)
+    if "decals" in own:
+        _check_own_decal_size(source, own["decals"], scale)
 
     recipe = scene.placement  # the scene's own placement (harness.raycast), for the counts asked for
     if spec.decals and "decals" in recipe and ctx is None:
         raise SceneError(f"{scene.name}: its decals are placed by casting rays from the camera: that needs a device")
     rays = []  # one ray-cast view for every scatter of this scene
 
-    def decals(seed, n=spec.decals):
-        if "decals" in recipe:
+    def decals(seed, n):
+        if spec.decals and "decals" in recipe:
             from harness.raycast import RaycastSampler, raycast_decals
             rays.append(rays[0] if rays else RaycastSampler(ctx, scene))
             r = recipe["decals"]
             return raycast_decals(ctx, scene, n, r["extents"], seed=seed if r.get("seed") is None else r["seed"],
                                   sampler=rays[0])
-        return scatter_decals(scene, n, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
-                              layers=spec.layers, seed=seed, visible=visible, sampler=sampler)
+        if spec.decals:
+            return scatter_decals(scene, n, size=spec.decal_size * scale, rotation_deg=spec.rotation_deg,
+                                  layers=spec.layers, seed=seed, visible=visible, sampler=sampler)
+        o = own["decals"]
+        with _named(f"{source}: decals.count = {o['count']}"):
+            return scatter_decals(scene, n, size=o["size"] * scale, size_jitter=o["size_jitter"],
+                                  rotation_deg=o["rotation_deg"], thickness=o["thickness"], layers=o["layers"],
+                                  seed=seed, **_seen(o["visible_only"], visible, sampler))
     for kind, n in (("decals", spec.decals), ("lights", spec.lights)):
-        own = len(getattr(scene, kind))
-        if n and own:  # said, so that a count given for a level with its own items is not a surprise
+        had = len(getattr(scene, kind)) + own_recipe.get(kind, {}).get("count", 0)
+        if n and had:  # said, so that a count given for a level with its own items is not a surprise
             scene = dataclasses.replace(scene, notes=_noted(
-                scene.notes, f"{kind}:", f"{kind}: {label(kind, n)} generated, replacing the scene's own {own}"))
-    if spec.decals:
-        scene = with_decals(scene, decals(spec.seed))
+                scene.notes, f"{kind}:", f"{kind}: {label(kind, n)} generated, replacing the scene's own {had}"))
+    n_decals, decal_seed = ((spec.decals, spec.seed) if spec.decals else
+                            (own["decals"]["count"], own["decals"]["seed"]) if "decals" in own else (0, spec.seed))
+    if n_decals:
+        scene = with_decals(scene, decals(decal_seed, n_decals))
     if spec.lights and "lights" in recipe:
         from harness.scene.scatter import box_lights
         r = recipe["lights"]
@@ -285,10 +346,16 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         scene = with_lights(scene, scatter_lights(scene, spec.lights, height=spec.light_height * scale,
                                                   intensity=spec.light_intensity * scale * scale, seed=spec.seed,
                                                   visible=visible, sampler=sampler))
+    elif "lights" in own:
+        o = own["lights"]
+        with _named(f"{source}: lights.count = {o['count']}"):
+            scene = with_lights(scene, scatter_lights(
+                scene, o["count"], height=o["height"] * scale, intensity=o["intensity"] * scale * scale,
+                intensity_jitter=o["intensity_jitter"], seed=o["seed"], **_seen(o["visible_only"], visible, sampler)))
     if spec.moving or spec.spawn_per_frame:
         # re-placed decals take the placements of a second scatter, as visible as the first; one
         # more than the decals, so that a slot takes another placement on every pass (motion.py)
-        pool = decals(spec.seed + 1, spec.decals + 1) if spec.spawn_per_frame and spec.decals else None
+        pool = decals(decal_seed + 1, n_decals + 1) if spec.spawn_per_frame and n_decals else None
         scene = with_motion(scene, spec.moving, spec.spawn_per_frame, spec.travel, spec.seed, pool)
     return scene
 

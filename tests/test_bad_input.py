@@ -222,12 +222,13 @@ def test_bad_flag_is_one_line_naming_the_flag(tmp_path, capsys, case):
 # -- placement that cannot succeed is said in seconds -------------------------------------------------------
 def test_a_flat_mesh_in_a_toml_scene_gets_its_decals_in_seconds(tmp_path):
     """The automatic camera of a flat mesh stood in its plane, seeing only edges: generated decals
-    found no front-facing surface and the search drew points for minutes."""
-    from harness.scene import load_toml_scene
+    found no front-facing surface and the search drew points for minutes. (A declared scale: the
+    decals are placed with no device, from the mesh's own camera.)"""
+    from harness.run import SceneSpec, build_scene
     (tmp_path / "q.obj").write_text("v -5 0 -5\nv 5 0 -5\nv 5 0 5\nv -5 0 5\nf 1 3 2\nf 1 4 3\n")
-    (tmp_path / "s.toml").write_text('mesh = "q.obj"\n[decals]\ncount = 10\n')
+    (tmp_path / "s.toml").write_text('mesh = "q.obj"\nscale = 1.0\n[decals]\ncount = 10\n')
     t0 = time.perf_counter()
-    scene = load_toml_scene(tmp_path / "s.toml", width=32, height=18)
+    scene = build_scene(SceneSpec(scene=str(tmp_path / "s.toml"), width=32, height=18))
     assert len(scene.decals) == 10 and scene.camera.position[1] > 1.0
     assert time.perf_counter() - t0 < CASE_SECONDS
 

@@ -1,7 +1,8 @@
 """Property-based fuzzing of the scene loaders (Hypothesis, derandomized: the same examples on
 every run). TOML scene files, glTF JSON (KHR_lights_punctual lights, nodes and their transforms,
 cameras, authored DECAL / POINT_LIGHT nodes) and OBJ text, valid documents with parts replaced by
-arbitrary JSON / TOML values, are loaded in-process. The property: the scene loads and
+arbitrary JSON / TOML values, are loaded in-process (a TOML scene is also built with no device,
+which places its generated decals and lights). The property: the scene loads (and builds) and
 validates, or the loader raises SceneError / ValueError with a one-line message; never another
 exception, never more than a few seconds for one file."""
 import json
@@ -13,6 +14,7 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 
 from gltf_files import floor_document
@@ -34,16 +36,27 @@ json_values = st.recursive(scalars, lambda inner: st.one_of(
 vec = lambda n: st.lists(st.one_of(nasty_floats, st.floats(-10, 10)), min_size=n, max_size=n)  # noqa: E731
 
 
-def _check(path: Path):
-    """The property, for one file."""
+def _one_line(exc: Exception) -> None:
+    msg = str(exc)
+    assert msg and "\n" not in msg and "Traceback" not in msg, repr(msg)
+
+
+def _check(path: Path, build: bool = False):
+    """The property, for one file; with `build`, for the scene built from it too."""
     t0 = time.perf_counter()
     try:
         scene = load_scene(str(path), width=16, height=9)
     except (SceneError, ValueError) as exc:
-        msg = str(exc)
-        assert msg and "\n" not in msg and "Traceback" not in msg, repr(msg)
+        _one_line(exc)
     else:
         scene.validate()  # what loaded is a scene the renderer takes, not one that fails later
+        if build:
+            try:
+                built = build_scene(SceneSpec(scene=str(path), width=16, height=9))
+            except (SceneError, ValueError) as exc:
+                _one_line(exc)
+            else:
+                built.validate()
     assert time.perf_counter() - t0 < SECONDS_PER_FILE, f"{path.name}: {time.perf_counter() - t0:.1f} s"
 
 
@@ -169,7 +182,7 @@ def test_fuzzed_toml_scene_loads_or_is_one_line(tmp_path_factory, source, entrie
         lines += [f"[{table}]"] + [f"{k} = {_toml_value(v)}" for k, v in kv.items()]
     p = d / "s.toml"
     p.write_text("\n".join(lines) + "\n")
-    _check(p)
+    _check(p, build=True)
 
 
 @FUZZ

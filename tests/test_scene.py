@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from harness.run import SceneSpec, build_scene
 from harness.scene import (
     BUILTIN_SCENES,
     MAX_LAYERS,
@@ -483,12 +484,14 @@ count = 100
 height = 0.1
 intensity = 0.05
 """)
-    s = load_scene(str(p))
+    loaded = load_scene(str(p))  # the generated items are a recipe, placed when the scene is built
+    assert len(loaded.decals) == 0 and loaded.placement["own"]["decals"]["count"] == 1000
+    s = build_scene(SceneSpec(scene=str(p)))
     assert len(s.decals) == 1000 and len(s.lights) == 100
     assert set(np.unique(s.decals.layer).tolist()) <= {0, 1}
     np.testing.assert_allclose(s.camera.position, [0, 2, 10])
     assert s.camera.fov_y_deg == 50 and s.camera.near == 0.1
-    s2 = load_scene(str(p))
+    s2 = build_scene(SceneSpec(scene=str(p)))
     _assert_same(s, s2)
     # the [decals] table matches scatter_decals with the same parameters
     base = dataclasses.replace(builtin_scene("floor", seed=1), camera=s.camera)
@@ -564,8 +567,8 @@ def test_obj_mesh_loading_small(tmp_path):
     assert np.all(s.camera.position >= lo - 1e-9) and np.all(s.camera.position <= hi + 1e-9)
     assert 0 < s.camera.near < s.camera.far
     # TOML with a mesh path relative to the file
-    p = _write(tmp_path, 'mesh = "q.obj"\n[decals]\ncount = 20\nvisible_only = false\n')
-    s2 = load_scene(str(p))
+    p = _write(tmp_path, 'mesh = "q.obj"\nscale = 1.0\n[decals]\ncount = 20\nvisible_only = false\n')
+    s2 = build_scene(SceneSpec(scene=str(p)))
     assert len(s2.decals) == 20
 
 

@@ -44,7 +44,9 @@ class Scene:
     notes: tuple[str, ...] = ()
     # How generated decals and lights are placed when a count is asked for (--decals N): a
     # scene's own recipe (TOML [decals] placement / [lights] box; harness.raycast), e.g.
-    # {"decals": {"placement": "raycast", "extents": [..]}, "lights": {"box": [lo, hi], ...}}.
+    # {"decals": {"placement": "raycast", "extents": [..]}, "lights": {"box": [lo, hi], ...}}; and
+    # under "own" a file's generated [decals] / [lights] counts (toml_scene.OWN_ITEMS), placed by
+    # harness.run.build_scene once the viewpoint and the scale are known.
     placement: dict = dataclasses.field(default_factory=dict)
     # How the decals and lights move from frame to frame (harness.scene.motion); None: static.
     # Set last (with_motion), after the decals and lights: it keeps frame 0's arrays.

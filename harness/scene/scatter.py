@@ -124,15 +124,10 @@ def decal_frames(normals: np.ndarray, spin_rad: Any = 0.0, tilt_rad: Any = 0.0) 
     return np.stack([x, y2, z2], axis=2)
 
 
-def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
-                   rotation_deg: float | None = None, thickness: float = DEFAULT_THICKNESS, layers: int = 1,
-                   seed: int = 0, visible_only: bool = True, visible=None, sampler=None) -> Decals:
-    """n decals centred on surface points, projecting along the surface normal.
-
-    half_extents = (size/2, size/2, thickness*size/2) * s with one scale factor
-    s ~ U[1-jitter, 1+jitter] per decal.  rotation_deg tilts each box about its
-    local x axis (z then no longer equals the normal).
-    """
+def check_decal_options(size: float, size_jitter: float = 0.0, thickness: float = DEFAULT_THICKNESS,
+                        layers: int = 1) -> None:
+    """scatter_decals' options make boxes the scene model takes, else a SceneError naming the option
+    (a TOML scene checks its [decals] with it when it loads, before anything is placed)."""
     if not (0 < size <= MAX_COORDINATE):
         raise SceneError(f"decals.size = {format_value(size)}: must be in (0, {MAX_COORDINATE:g}]")
     if not (0 <= size_jitter < 1):
@@ -146,6 +141,18 @@ def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float =
                          f"outside [{MIN_HALF_EXTENT:g}, {MAX_COORDINATE:g}]")
     if not (1 <= int(layers) <= MAX_LAYERS):
         raise SceneError(f"decals.layers = {format_value(layers)}: must be in [1, {MAX_LAYERS}]")
+
+
+def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
+                   rotation_deg: float | None = None, thickness: float = DEFAULT_THICKNESS, layers: int = 1,
+                   seed: int = 0, visible_only: bool = True, visible=None, sampler=None) -> Decals:
+    """n decals centred on surface points, projecting along the surface normal.
+
+    half_extents = (size/2, size/2, thickness*size/2) * s with one scale factor
+    s ~ U[1-jitter, 1+jitter] per decal.  rotation_deg tilts each box about its
+    local x axis (z then no longer equals the normal).
+    """
+    check_decal_options(size, size_jitter, thickness, layers)
     rng = np.random.default_rng(seed)
     p, nr = sample_surface(scene, n, rng, visible_only, visible=visible, sampler=sampler)
     n = len(p)
@@ -170,6 +177,16 @@ def _hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v[:, None] - v[:, None] * s[:, None] * np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0)
 
 
+def check_light_options(height: float = 0.1, intensity: float = 0.05, intensity_jitter: float = 0.0) -> None:
+    """scatter_lights' options are ones it takes, else a SceneError naming the option."""
+    if not (math.isfinite(height)):
+        raise SceneError(f"lights.height = {format_value(height)}: must be finite")
+    if not (intensity >= 0 and math.isfinite(intensity)):
+        raise SceneError(f"lights.intensity = {format_value(intensity)}: must be >= 0")
+    if not (0 <= intensity_jitter < 1):
+        raise SceneError(f"lights.intensity_jitter = {format_value(intensity_jitter)}: must be in [0, 1)")
+
+
 def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float = 0.05,
                    seed: int = 0, visible_only: bool = True, intensity_jitter: float = 0.0,
                    visible=None, sampler=None) -> Lights:
@@ -178,12 +195,7 @@ def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float =
     Seeded with default_rng([seed, 1]) so lights and decals with the same seed
     do not sit on the same points.
     """
-    if not (math.isfinite(height)):
-        raise SceneError(f"lights.height = {format_value(height)}: must be finite")
-    if not (intensity >= 0 and math.isfinite(intensity)):
-        raise SceneError(f"lights.intensity = {format_value(intensity)}: must be >= 0")
-    if not (0 <= intensity_jitter < 1):
-        raise SceneError(f"lights.intensity_jitter = {format_value(intensity_jitter)}: must be in [0, 1)")
+    check_light_options(height, intensity, intensity_jitter)
     rng = np.random.default_rng([int(seed), 1])
     p, nr = sample_surface(scene, n, rng, visible_only, visible=visible, sampler=sampler)
     n = len(p)

@@ -3,8 +3,9 @@ set in the file.
 
 Top level: exactly one of ``base`` (a built-in scene name) or ``mesh`` (a .glb/.gltf/.obj path,
 relative to the TOML file); optional ``seed`` (integer; default the caller's), ``scale`` (the
-scene's size in the built-in scenes' units: generated decal sizes and light heights/radii are
-multiplied by it; default 1 for a built-in base, measured from the view for a mesh), ``name`` (default
+scene's size in the built-in scenes' units: generated decal sizes, light heights and radii, the
+file's own and a run's, are multiplied by it; default 1 for a built-in base, measured from the
+view for a mesh), ``name`` (default
 the file stem), ``sun_direction`` (3 numbers, normalised here), ``sun_color`` (3 numbers),
 ``ambient`` and ``angle_fade`` (true / false). A mesh is turned +y up like any loaded mesh
 (harness.scene.up_axis; the caller's ``up``), and every position and direction in the file is in
@@ -22,6 +23,18 @@ or ``normal``, ``spin_deg`` and ``rotation_deg``.
 
 ``[lights]`` likewise: generated, ``count`` with ``height``, ``intensity``, ``intensity_jitter``,
 ``seed``, ``visible_only``; or explicit, ``position`` (N x 3) with ``color`` and ``intensity``.
+
+Generated items are placed when the scene is built (harness.run.build_scene), not when the file
+loads: this function checks the table and keeps it as a recipe (``Scene.placement[OWN_ITEMS]``),
+and the scene it returns has none of them. They are placed like the command line's ``--decals N``
+/ ``--lights N``, after the viewpoint (``--camera``, or the automatic one of a mesh without a
+camera) and the scale are known: ``size``, ``height`` and ``intensity`` (times the scale squared,
+as a light's radius grows with the scale) are in the built-in scenes' units, multiplied by the
+scale; with ``visible_only`` (the default) they land on what the camera sees, occluded surfaces
+excluded when there is a device. Without a device a base scene or a declared ``scale`` keeps the
+frustum test alone, and a mesh whose scale is measured is refused. A count given for the run
+(``--decals N``, a sweep's count axis) replaces the file's generated items of that kind with N of
+the run's own options (``--decal-size``, ...), and ``render`` says so.
 
 Placement recipes (harness.raycast), used for the counts a run asks for (``--decals N``,
 ``--lights N``, a sweep's count axis) instead of the default surface scatter:
@@ -51,7 +64,7 @@ from .decals import Decals
 from .lights import Lights
 from .mesh import MESH_SUFFIXES, load_mesh_scene
 from .model import Scene, with_decals, with_lights
-from .scatter import decal_frames, scatter_decals, scatter_lights
+from .scatter import DEFAULT_THICKNESS, check_decal_options, check_light_options, decal_frames
 from .up_axis import UpError
 from .validation import MAX_COORDINATE, SceneError, first_bad, format_value, read_scene_file
 from .vectors import Y_AXIS
@@ -64,6 +77,10 @@ _DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", 
 _DECAL_RAYCAST_KEYS = {"placement", "extents", "seed"}
 # [decals] placement values: cast from the camera by harness.raycast, which is above the scene package.
 DECAL_PLACEMENTS = ("raycast",)
+# The Scene.placement key of a file's generated [decals] / [lights] tables: {"source": the file,
+# "decals": {"count": N, scatter_decals' options}, "lights": {"count": N, scatter_lights' options}},
+# placed by harness.run.build_scene, which knows the viewpoint, the scale and what is visible.
+OWN_ITEMS = "own"
 _LIGHT_BOX_KEYS = {"box", "count", "intensity", "seed"}
 _DECAL_EXPLICIT_KEYS = {"center", "half_extents", "normal", "spin_deg", "rotation_deg", "rotation",
                         "layer", "weight", "material", "opacity"}
@@ -174,6 +191,35 @@ def _generated_count(t: "_Toml", table: dict, kind: str, explicit_key: str) -> i
         raise t.err(f"{kind}.count", count, "must be >= 0")
     check_scatter_memory(f"{t.path}: {kind}.count = {count}", **{kind: count})
     return count
+
+
+def _generated_decals(t: _Toml, dt: dict, seed: int) -> dict:
+    """A generated [decals] table: its count and scatter_decals options (sizes in the built-in
+    scenes' units), checked now so that a bad value names the file."""
+    opts = {"count": _generated_count(t, dt, "decals", "center"),
+            "size": float(t.num(dt, "size", "decals", 0.5)),
+            "size_jitter": float(t.num(dt, "size_jitter", "decals", 0.0)),
+            "rotation_deg": t.num(dt, "rotation_deg", "decals", None),
+            "thickness": float(t.num(dt, "thickness", "decals", DEFAULT_THICKNESS)),
+            "layers": t.num(dt, "layers", "decals", 1, integer=True),
+            "seed": t.num(dt, "seed", "decals", seed, integer=True),
+            "visible_only": t.boolean(dt, "visible_only", "decals", True)}
+    with _in_file(t.path):
+        check_decal_options(opts["size"], opts["size_jitter"], opts["thickness"], opts["layers"])
+    return opts
+
+
+def _generated_lights(t: _Toml, lt: dict, seed: int) -> dict:
+    """A generated [lights] table: its count and scatter_lights options, checked now."""
+    opts = {"count": _generated_count(t, lt, "lights", "position"),
+            "height": float(t.num(lt, "height", "lights", 0.1)),
+            "intensity": float(t.num(lt, "intensity", "lights", 0.05)),
+            "intensity_jitter": float(t.num(lt, "intensity_jitter", "lights", 0.0)),
+            "seed": t.num(lt, "seed", "lights", seed, integer=True),
+            "visible_only": t.boolean(lt, "visible_only", "lights", True)}
+    with _in_file(t.path):
+        check_light_options(opts["height"], opts["intensity"], opts["intensity_jitter"])
+    return opts
 
 
 def _has_bool(v: Any) -> bool:
@@ -287,6 +333,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     # decals
     dt = t.table(doc, "decals")
     recipe: dict[str, Any] = {}
+    own: dict[str, dict] = {}  # generated [decals] / [lights] counts, placed by harness.run.build_scene
     if dt:
         if "placement" in dt:
             t.check_keys(dt, _DECAL_RAYCAST_KEYS, "decals")
@@ -302,19 +349,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             scene = with_decals(scene, _explicit_decals(t, dt))
         else:
             t.check_keys(dt, _DECAL_GEN_KEYS, "decals")
-            count = _generated_count(t, dt, "decals", "center")
-            with _in_file(path):
-                d = scatter_decals(
-                    scene, count,
-                    size=float(t.num(dt, "size", "decals", 0.5)),
-                    size_jitter=float(t.num(dt, "size_jitter", "decals", 0.0)),
-                    rotation_deg=t.num(dt, "rotation_deg", "decals", None),
-                    thickness=float(t.num(dt, "thickness", "decals", 0.25)),
-                    layers=t.num(dt, "layers", "decals", 1, integer=True),
-                    seed=t.num(dt, "seed", "decals", seed, integer=True),
-                    visible_only=t.boolean(dt, "visible_only", "decals", True),
-                )
-            scene = with_decals(scene, d)
+            own["decals"] = _generated_decals(t, dt, seed)
 
     # lights
     lt = t.table(doc, "lights")
@@ -346,17 +381,9 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             scene = with_lights(scene, lights)
         else:
             t.check_keys(lt, _LIGHT_GEN_KEYS, "lights")
-            count = _generated_count(t, lt, "lights", "position")
-            with _in_file(path):
-                lights = scatter_lights(
-                    scene, count,
-                    height=float(t.num(lt, "height", "lights", 0.1)),
-                    intensity=float(t.num(lt, "intensity", "lights", 0.05)),
-                    intensity_jitter=float(t.num(lt, "intensity_jitter", "lights", 0.0)),
-                    seed=t.num(lt, "seed", "lights", seed, integer=True),
-                    visible_only=t.boolean(lt, "visible_only", "lights", True),
-                )
-            scene = with_lights(scene, lights)
+            own["lights"] = _generated_lights(t, lt, seed)
+    if own:
+        recipe[OWN_ITEMS] = {"source": str(path), **own}
     if recipe:
         scene = dataclasses.replace(scene, placement=recipe)
     try:

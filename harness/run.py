@@ -17,8 +17,8 @@ from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
 from harness.scene.scatter import check_decal_options
 from harness.scene.toml_scene import OWN_ITEMS
-from harness.scene.validation import format_value
 from harness.scene.up_axis import UpError
+from harness.scene.validation import format_value
 
 
 def _scene_fields() -> list:
@@ -260,7 +260,7 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         kind = next(iter(own))
         raise SceneError(f"{source}: {kind}.count = {own[kind]['count']}: the file's generated {kind} are sized "
                          "by the mesh's scale, which is measured from a render and needs a device; declare the "
-                         "scene's `scale` in the file to place them without one")
+                         "scene's 'scale' in the file to place them without one")
     if spec.camera:
         which = spec.camera if spec.camera in scene.cameras else "as given"
         scene = dataclasses.replace(scene, camera=_camera(scene, spec.camera, label), camera_authored=True,

@@ -158,7 +158,7 @@ def test_a_measured_scale_without_a_device_is_refused_by_name(tmp_path):
     _boxes_obj(tmp_path / "blocks.obj")
     toml = _toml(tmp_path / "s.toml", 'mesh = "blocks.obj"\n[lights]\ncount = 7\n')
     with pytest.raises(SceneError, match=r"s\.toml: lights\.count = 7: .*measured from a render and needs a "
-                                         r"device; declare the scene's `scale`") as e:
+                                         r"device; declare the scene's 'scale'") as e:
         build_scene(SceneSpec(scene=str(toml), width=W, height=H))
     assert "\n" not in str(e.value)
     # a count asked for replaces the file's, and keeps the command line's rule (scale 1 without a device)

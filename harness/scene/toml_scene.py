@@ -5,11 +5,10 @@ Top level: exactly one of ``base`` (a built-in scene name) or ``mesh`` (a .glb/.
 relative to the TOML file); optional ``seed`` (integer; default the caller's), ``scale`` (the
 scene's size in the built-in scenes' units: generated decal sizes, light heights and radii, the
 file's own and a run's, are multiplied by it; default 1 for a built-in base, measured from the
-view for a mesh), ``name`` (default
-the file stem), ``sun_direction`` (3 numbers, normalised here), ``sun_color`` (3 numbers),
-``ambient`` and ``angle_fade`` (true / false). A mesh is turned +y up like any loaded mesh
-(harness.scene.up_axis; the caller's ``up``), and every position and direction in the file is in
-that turned world.
+view for a mesh), ``name`` (default the file stem), ``sun_direction`` (3 numbers, normalised
+here), ``sun_color`` (3 numbers), ``ambient`` and ``angle_fade`` (true / false). A mesh is
+turned +y up like any loaded mesh (harness.scene.up_axis; the caller's ``up``), and every
+position and direction in the file is in that turned world.
 
 ``[camera]``: ``position``, ``target``, ``up`` (3 numbers each), ``fov_y_deg``, ``near``,
 ``far``; keys left out keep the base scene's camera. ``[cameras.NAME]``: named viewpoints with
@@ -42,7 +41,8 @@ Placement recipes (harness.raycast), used for the counts a run asks for (``--dec
 units; local z is the projection depth): decals on the hits of camera rays, oriented to the hit
 triangle; it needs a device, so such a table has no ``count``. ``[lights] box = [[x0, y0, z0],
 [x1, y1, z1]]`` with ``seed``: lights uniformly in the box, of the run's intensity (with a
-``count``, the file's own lights too, of the file's ``intensity``).
+``count``, the file's own lights too, of the file's ``intensity``: world units, placed when the
+file loads, as they depend on no view).
 
 Unknown keys and values of the wrong type or shape raise SceneError naming the file, the key and
 the value; the finished scene is validated before it is returned.

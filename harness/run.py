@@ -144,13 +144,7 @@ def _camera(scene: Scene, text: str, label):
         names = ", ".join(scene.cameras) or "none"
         raise SceneError(f"{label('camera', repr(text))}: neither a camera of {scene.name} (named: {names}) nor "
                          "px,py,pz:tx,ty,tz[:fov_deg]") from None
-    cam = dataclasses.replace(scene.camera, position=vecs[0], target=vecs[1], fov_y_deg=fov)
-    cam.__post_init__()
-    try:
-        cam.validate()
-    except SceneError as exc:
-        raise SceneError(f"{label('camera', repr(text))}: {exc}") from None
-    return cam
+    return scene.camera.moved(label("camera", repr(text)), position=vecs[0], target=vecs[1], fov_y_deg=fov)
 
 
 def flag_label(name: str, value) -> str:

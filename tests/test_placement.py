@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from harness.measure import render
-from harness.placement import View
 from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError
+
+from decal_coverage import covering_fraction
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "scenes"
 ZDM2 = SHARED / "zdm2" / "zdm2.glb"
@@ -26,22 +27,6 @@ def _work_per_decal(ctx, scene):
     return res.counters["decal_overlaps"] / len(scene.decals)
 
 
-def _overlapping_fraction(ctx, scene) -> float:
-    """Share of decals whose box holds the visible surface point of a pixel near its centre
-    (checked on the CPU against the G-buffer, independently of the placement's own test)."""
-    view = View.render(ctx, scene)
-    cam, d = scene.camera, scene.decals
-    x, y, _ = cam.to_pixels(d.center)
-    hit = np.zeros(len(d), bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            xx, yy = np.clip(x + dx, 0, W - 1), np.clip(y + dy, 0, H - 1)
-            p = view.position[yy, xx].astype(np.float64) + cam.position - d.center
-            local = np.einsum("nij,ni->nj", d.rotation.astype(np.float64), p) / d.half_extents
-            hit |= view.covered[yy, xx] & (np.abs(local).max(axis=1) <= 1.0)
-    return float(hit.mean())
-
-
 def _levels():
     out = ["arena"]
     if ZDM2.exists():
@@ -54,9 +39,9 @@ def test_decals_land_where_the_camera_sees_them(ctx, scene):
     # pixel placement (the default for loaded meshes): every decal covers a pixel it landed on;
     # area placement on the built-in scenes puts many far decals below a pixel (grazing floor)
     sc = build_scene(_spec(scene, decals=400, seed=3, placement="pixels"), ctx)
-    assert _overlapping_fraction(ctx, sc) >= 0.95
+    assert covering_fraction(ctx, sc) >= 0.95
     area = build_scene(_spec("floor", decals=400, seed=3, placement="area"), ctx)
-    assert _overlapping_fraction(ctx, area) < 0.95
+    assert covering_fraction(ctx, area) < 0.95
 
 
 @pytest.mark.skipif(not ZDM2.exists(), reason="shared scene data missing: no zdm2.glb in ../shared/scenes/zdm2")
@@ -72,7 +57,7 @@ def test_without_occlusion_test_decals_hide_behind_the_floor_scene_objects(ctx):
     # visible placement puts none there (the old behaviour and the reason for the new one).
     blind = build_scene(_spec("floor", decals=2000))
     seen = build_scene(_spec("floor", decals=2000, placement="area"), ctx)
-    assert _overlapping_fraction(ctx, seen) > _overlapping_fraction(ctx, blind)
+    assert covering_fraction(ctx, seen) > covering_fraction(ctx, blind)
     assert _work_per_decal(ctx, seen) > _work_per_decal(ctx, blind)
 
 

@@ -13,6 +13,8 @@ from harness.placement import View, visibility_test
 from harness.run import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 
+from decal_coverage import covering_fraction
+
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "scenes"
 STEELRIBS = SHARED / "steelribs" / "steelribs.obj"
 W, H = 160, 90
@@ -52,23 +54,6 @@ def _work(ctx, scene, kind: str) -> float:
     return res.counters[f"{kind[:-1]}_overlaps"] / len(getattr(scene, kind))
 
 
-def _covering_fraction(ctx, scene) -> float:
-    """Share of decals whose box holds the visible surface point of a pixel near its centre
-    (checked on the CPU against a G-buffer, independently of the placement's own test)."""
-    view = View.render(ctx, scene)
-    cam, d = scene.camera, scene.decals
-    h, w = view.covered.shape
-    x, y, _ = cam.to_pixels(d.center)
-    hit = np.zeros(len(d), bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            xx, yy = np.clip(x + dx, 0, w - 1), np.clip(y + dy, 0, h - 1)
-            p = view.position[yy, xx].astype(np.float64) + cam.position - d.center
-            local = np.einsum("nij,ni->nj", d.rotation.astype(np.float64), p) / d.half_extents
-            hit |= view.covered[yy, xx] & (np.abs(local).max(axis=1) <= 1.0)
-    return float(hit.mean())
-
-
 @pytest.fixture
 def own_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("DECALBENCH_SCENE_CACHE", str(tmp_path / "cache"))  # framing computed, not cached
@@ -98,7 +83,7 @@ def test_a_meshs_generated_items_carry_the_work_of_the_flags(ctx, tmp_path, own_
         assert theirs > 1.0, f"{kind}: the flags' items carry {theirs:.3g} overlaps each"
         assert mine == pytest.approx(theirs, rel=WORK_TOLERANCE), kind
     # the file's decals land on what the automatic camera sees (pixel placement: each covers a pixel)
-    assert _covering_fraction(ctx, own) >= 0.95
+    assert covering_fraction(ctx, own) >= 0.95
 
 
 def test_the_files_options_are_kept_at_the_measured_scale(ctx, tmp_path, own_cache):

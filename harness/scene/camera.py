@@ -113,6 +113,16 @@ class Camera:
     def with_resolution(self, w: int, h: int) -> "Camera":
         return dataclasses.replace(self, width=int(w), height=int(h))
 
+    def moved(self, where: str, **changes) -> "Camera":
+        """This camera with `changes`, validated; an error is prefixed with `where` (the flag or
+        the file and table that asked for it)."""
+        cam = dataclasses.replace(self, **changes)
+        try:
+            cam.validate()
+        except SceneError as exc:
+            raise SceneError(f"{where}: {exc}") from None
+        return cam
+
     def validate(self) -> None:
         for nm in ("position", "target", "up"):
             a = getattr(self, nm)

@@ -284,13 +284,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
                 kw[k] = float(v)
         if not kw:
             return None
-        c = dataclasses.replace(scene.camera, **kw)
-        c.__post_init__()
-        try:
-            c.validate()
-        except SceneError as exc:
-            raise SceneError(f"{path}: [{where}]: {exc}") from None
-        return c
+        return scene.camera.moved(f"{path}: [{where}]", **kw)
     cam = camera_from(t.table(doc, "camera"), "camera")
     extra_cam = {"camera_authored": True} if cam is not None else {}
     cam = cam or scene.camera

@@ -66,6 +66,9 @@ GATHER_PARAMS = _struct(_vec4("params", U4))  # push constants of shaders/gather
 MOTION_PARAMS = _struct(_vec4("params", U4))
 MOTION_FRAME = _struct(_vec4("circle"))
 MOTION_ITEM = _struct(_vec4("base_hi"), _vec4("base_lo"), _vec4("x"), _vec4("y"))
+# Push constants of the acceleration-structure techniques' build input on the GPU
+# (shaders/as_boxes.comp, techniques/as_boxes.py).
+AS_BOX_PARAMS = _struct(_vec4("pads"), _vec4("params", U4))
 
 # The uints before the per-row word ranges of a bitmask technique's state buffer. Field f sits
 # at the uint the shaders' #define <PREFIX>_<F> names, and the ranges start at <PREFIX>_RANGES =
@@ -78,7 +81,7 @@ GLSL_STRUCTS = {"FrameUniforms": FRAME_UNIFORMS, "Vertex": VERTEX, "Material": M
                 "DecalMaterial": DECAL_MATERIAL, "Light": LIGHT, "IgDims": IG_DIMS, "ZbDims": ZB_DIMS,
                 "ClusterGrid": CLUSTER_GRID, "SortParams": SORT_PARAMS,
                 "GatherParams": GATHER_PARAMS, "MotionParams": MOTION_PARAMS, "MotionFrame": MOTION_FRAME,
-                "MotionItem": MOTION_ITEM}
+                "MotionItem": MOTION_ITEM, "AsBoxParams": AS_BOX_PARAMS}
 # #define prefix and GLSL file of each state header.
 STATE_HEADERS = {"IG": (IG_STATE_HEADER, "implicit_grid_common.glsl"),
                  "ZB": (ZB_STATE_HEADER, "zbinning_common.glsl")}

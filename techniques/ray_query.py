@@ -16,19 +16,30 @@ The structures are rebuilt every frame in the "build" pass (frame/decals/build,
 frame/lights/build), so their cost is measured. With zero decals or lights nothing is built per
 frame: an empty TLAS keeps the descriptor valid and the shader returns before traversing.
 
-Moving scenes (harness.scene.motion): each frame the host computes the frame's AABBs (layout
-"aabb") or instance transforms ("instances") into the upload ring (dynamic_arrays), and param
-`update` says how the structure follows: "rebuild" (a full build every frame, pass "build") or
-"refit" (an update of the last build, VK_BUILD_ACCELERATION_STRUCTURE_MODE_UPDATE_KHR on a
-structure built with ALLOW_UPDATE, pass "refit"; the one-instance TLAS over the BLAS is rebuilt
-with it), with a full rebuild every `rebuild_every` frames (0: never). Every full build sorts the frame's
-boxes by Morton code again (and uploads the new primitive -> decal map): lavapipe's builder
-keeps input order, so a tree built in an old frame's order degrades as items move (measured with
-2000 decals, 20 re-placed a frame, 160x90: the shading pass went from 9.0 to 69.7 ms over 200
-frames, x7.7). A refit keeps the order of the last build, as it must (same primitives, same tree).
-Decal param `sort = gpu` (layout aabb, update rebuild) does a moving frame's Morton sort on the
-GPU instead (pass "sort": techniques/gpu_sort.py's radix sort of the host's codes, a gather of
-the boxes into the BLAS input, the permutation copied into the map); same order, same results.
+Boxes, instance transforms and the Morton code that orders them: techniques/as_boxes.py (one
+float32 formula each, the same in shaders/include/as_boxes.glsl).
+
+Moving scenes (harness.scene.motion): param `update` says how the structure follows: "rebuild"
+(a full build every frame, pass "build") or "refit" (an update of the last build,
+VK_BUILD_ACCELERATION_STRUCTURE_MODE_UPDATE_KHR on a structure built with ALLOW_UPDATE, pass
+"refit"; the one-instance TLAS over the BLAS is rebuilt with it), with a full rebuild every
+`rebuild_every` frames (0: never). Every full build sorts the frame's boxes by Morton code again
+(and rewrites the primitive -> decal map): lavapipe's builder keeps input order, so a tree built
+in an old frame's order degrades as items move (measured with 2000 decals, 20 re-placed a frame,
+160x90: the shading pass went from 9.0 to 69.7 ms over 200 frames, x7.7). A refit keeps the
+order of the last build, as it must (same primitives, same tree).
+Where the frame's build input comes from follows the frame's motion (FrameConfig.motion):
+  "host": the host computes the frame's AABBs (layout "aabb") or instance records ("instances")
+      into the upload ring (dynamic_arrays). Decal param `sort = gpu` (layout aabb, update
+      rebuild) does the Morton sort on the GPU instead (pass "sort": techniques/gpu_sort.py's
+      radix sort of the host's codes, a gather of the boxes into the BLAS input, the permutation
+      copied into the map); same order, same results.
+  "gpu": the motion pass moved the packed arrays on the GPU and the host writes nothing per item:
+      pass "boxes" (techniques/as_boxes.py GpuBoxes) writes the records straight into the
+      buffer the build reads, in the order of the last build; a rebuild frame first computes the
+      Morton codes on the GPU and radix-sorts them (pass "sort"), which gives the new order.
+      The same bits as the host path: same structures, counters and images (tests/
+      test_gpu_boxes.py). `sort` has nothing to choose there: nothing of the frame is on the host.
 
 `ordered` blending is supported through a per-pixel k-buffer (param `k`) of the k topmost true
 hits, sorted by packed index (= (layer, weight, index) order); pixels with more hits drop the
@@ -38,28 +49,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.gpu.accel import (IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instance_records, instance_tlas,
-                               morton_codes, morton_order)
+from harness.gpu.accel import IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instance_records, instance_tlas
 
 from . import register
+from .as_boxes import (GpuBoxes, box_centres, decal_boxes, decal_transforms, light_boxes, morton_codes32,
+                       morton_order)
 from .base import Param, Technique, TechniqueError
 from .gpu_sort import GpuGather, GpuRadixSort
-from harness.layout import DECAL_AXES
 
 # Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
 # the padded box is conservative so the true-overlap count equals the brute-force one exactly.
+# Relative to the box's size, relative to its distance from the camera, and a floor.
 REL_PAD = 1e-4
 ABS_PAD = 4e-7
-
-
-def _padded(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(N, 6) float32 AABBs from float64 bounds, padded outward and rounded outward."""
-    ext = np.maximum(hi - lo, 0.0)
-    mag = np.maximum(np.abs(lo), np.abs(hi))
-    pad = REL_PAD * ext + ABS_PAD * mag + 1e-7
-    lo32 = np.nextafter((lo - pad).astype(np.float32), np.float32(-np.inf))
-    hi32 = np.nextafter((hi + pad).astype(np.float32), np.float32(np.inf))
-    return np.concatenate([lo32, hi32], axis=1).astype(np.float32)
+PAD_FLOOR = 1e-7
+PADS = (REL_PAD, ABS_PAD, PAD_FLOOR)
 
 
 UPDATES = ("rebuild", "refit")
@@ -75,6 +79,7 @@ class _RayQueryBase(Technique):
     shading_paths = ("deferred", "forward", "visibility-buffer")
     glsl_extensions = ("GL_EXT_ray_query",)
     capabilities = {"reflections": True}  # the zero-length query works at any point, e.g. a reflection hit
+    boxes = None  # GpuBoxes when the GPU moves the items (motion = "gpu")
 
     def _own(self, res):
         return self.frame.own(res)
@@ -82,6 +87,11 @@ class _RayQueryBase(Technique):
     @property
     def refits(self) -> bool:
         return self.p["update"] == "refit"
+
+    @property
+    def gpu_motion(self) -> bool:
+        """The frame's items move on the GPU: the build input is made there too (GpuBoxes)."""
+        return self.frame.cfg.motion == "gpu" and self.frame.scene.motion is not None
 
     def variants(self):
         if not self.refits or self.n == 0:
@@ -95,8 +105,17 @@ class _RayQueryBase(Technique):
         return VARIANT_BUILD if k and frame % k == 0 else VARIANT_REFIT
 
     def _update_pass(self, build, refit):
-        """The frame's structure pass: ("build", rebuild) or ("refit", refit) by the recorded variant."""
-        return [("refit", refit)] if self.variant == VARIANT_REFIT else [("build", build)]
+        """The frame's structure passes by the recorded variant: ("build", rebuild) or ("refit",
+        refit), after the GPU's build input ("sort" on rebuilds, "boxes") where the GPU moves the items."""
+        if self.variant == VARIANT_REFIT:
+            return ([("boxes", self.boxes.record_records)] if self.boxes else []) + [("refit", refit)]
+        if self.boxes:
+            return [("sort", self.boxes.record_sort), ("boxes", self.boxes.record_records), ("build", build)]
+        return [("build", build)]
+
+    def _gpu_boxes(self, kind: str, layout: str, records, order, scale: float = 1.0, blas_address: int = 0):
+        self.boxes = GpuBoxes(self.frame, kind, layout, records, order, self.n, PADS,
+                              sorts=VARIANT_BUILD in self.variants(), scale=scale, blas_address=blas_address)
 
     def _empty_tlas(self):
         """A valid, built, empty TLAS for the descriptor when there is nothing to find."""
@@ -123,10 +142,16 @@ class _RayQueryBase(Technique):
         cmd.barrier()
         self.tlas.record_build(cmd)  # one instance: its bounds follow the refit BLAS
 
+    def _host_aabbs(self, aabbs: np.ndarray, frame: int) -> list:
+        """Layout aabb, motion host: the frame's boxes in build order and the map, through the ring."""
+        if self.frame_variant(frame) == VARIANT_BUILD:
+            self.perm = _centre_order(aabbs)
+        return [(self.blas.input, aabbs[self.perm]), (self.map, self.perm.astype(np.uint32))]
+
 
 def _centre_codes(aabbs: np.ndarray) -> np.ndarray:
     """The 30-bit Morton codes of the boxes' centres (what lavapipe's builder needs sorted)."""
-    return morton_codes(0.5 * (aabbs[:, :3].astype(np.float64) + aabbs[:, 3:].astype(np.float64)))
+    return morton_codes32(box_centres(aabbs))
 
 
 def _centre_order(aabbs: np.ndarray) -> np.ndarray:
@@ -152,9 +177,10 @@ class RayQueryDecals(_RayQueryBase):
                          low=1, high=64),
               "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight; never "
                                        "below 1, so boxes stay conservative), for what-if checks", low=1, high=1e3),
-              "sort": Param("host", "layout aabb, update rebuild: where a moving frame's boxes are put in Morton "
-                                    "order: host (numpy argsort, sorted boxes uploaded) or gpu (codes and boxes "
-                                    "uploaded as they are; a radix sort and a gather on the GPU, pass 'sort')",
+              "sort": Param("host", "motion host, layout aabb, update rebuild: where a moving frame's boxes are put "
+                                    "in Morton order: host (numpy argsort, sorted boxes uploaded) or gpu (codes and "
+                                    "boxes uploaded as they are; a radix sort and a gather on the GPU, pass 'sort'). "
+                                    "With motion gpu the boxes, codes and sort are the GPU's anyway",
                             choices=("host", "gpu")),
               **UPDATE_PARAMS}
 
@@ -162,7 +188,7 @@ class RayQueryDecals(_RayQueryBase):
         super().__init__(frame, params)
         ctx = self.ctx
         d = frame.packed_decals
-        self.gpu_sort = self.p["sort"] == "gpu"
+        self.gpu_sort = self.p["sort"] == "gpu" and not self.gpu_motion
         if self.gpu_sort and (self.p["layout"] != "aabb" or self.refits):
             raise TechniqueError("decals/ray-query sort 'gpu' sorts the boxes of full builds: it needs layout 'aabb' "
                                  "and update 'rebuild'")
@@ -175,10 +201,12 @@ class RayQueryDecals(_RayQueryBase):
             self.map = self._own(ctx.buffer(16))
             return
         if self.p["layout"] == "aabb":
-            aabbs = self._aabbs(frame.scene)
+            aabbs = self._aabbs(d)
             self.blas, self.tlas, prim_map = self._aabb_structures(aabbs)
             self.map = self._own(ctx.array_buffer(prim_map))
-            if self.gpu_sort:
+            if self.gpu_motion:
+                self._gpu_boxes("decals", "aabb", self.blas.input, self.map, scale=self.p["aabb_scale"])
+            elif self.gpu_sort:
                 self._gpu_sort_setup(aabbs)
         else:
             limit = min(MAX_CUSTOM_INDEX + 1, int(ctx.info.limits.get("max_instance_count") or MAX_CUSTOM_INDEX + 1))
@@ -188,12 +216,15 @@ class RayQueryDecals(_RayQueryBase):
                                      "use layout 'aabb'")
             e = 1.0 + REL_PAD
             self.blas = self._own(aabb_blas(ctx, np.array([[-e, -e, -e, e, e, e]], np.float32))).build_now()
-            self.perm = morton_order(d["center"][:, :3].astype(np.float64))
-            records = instance_records(self._transforms(d), self.blas, custom_index=self.perm)
+            self.perm = morton_order(d["center"][:, :3])
+            records = instance_records(decal_transforms(d[self.perm]), self.blas, custom_index=self.perm)
             self.tlas = self._own(instance_tlas(ctx, records, allow_update=self.refits))
             if self.refits:
                 self.tlas.build_now()
             self.map = self._own(ctx.buffer(16))
+            if self.gpu_motion:  # the instance order lives on the device: record j instances decal order[j]
+                order = self._own(ctx.array_buffer(self.perm.astype(np.uint32)))
+                self._gpu_boxes("decals", "instances", self.tlas.input, order, blas_address=self.blas.address)
 
     def _gpu_sort_setup(self, aabbs: np.ndarray):
         """Sort 'gpu': the frame's boxes in packed order and their codes live on the device; every
@@ -206,48 +237,29 @@ class RayQueryDecals(_RayQueryBase):
         self.gather = self._own(GpuGather(self.ctx, self.sorter.values, self.unsorted, self.blas.input, n,
                                           aabbs.shape[1]))
         self.unsorted.write(aabbs)
-        self.sorter.keys.write(_centre_codes(aabbs).astype(np.uint32))
+        self.sorter.keys.write(_centre_codes(aabbs))
 
     def _record_gpu_sort(self, cmd):
         self.sorter.record(cmd)  # ends with a barrier
         self.gather.record(cmd)
         cmd.copy_buffer(self.sorter.values, self.map, self.n * 4)  # barriers around it
 
-    def _aabbs(self, scene) -> np.ndarray:
+    def _aabbs(self, packed_decals: np.ndarray) -> np.ndarray:
         """Layout aabb: the padded, camera-relative AABBs in packed (blend) order."""
-        order = self.frame.decal_order
-        lo, hi = scene.decals.aabbs()
-        scale = self.p["aabb_scale"]
-        if scale != 1.0:
-            mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
-            lo, hi = mid - half, mid + half
-        cam = scene.camera.position
-        return _padded(lo[order] - cam, hi[order] - cam)
-
-    def _transforms(self, d: np.ndarray) -> np.ndarray:
-        """Layout instances: (n, 3, 4) unit box -> decal box transforms in Morton order (self.perm)
-        from packed decals: axes * half extents, camera-relative centre."""
-        d = d[self.perm]
-        m = np.zeros((len(d), 3, 4))
-        m[:, :, :3] = np.stack([d[a][:, :3] * d[a][:, 3:4] for a in DECAL_AXES], axis=2)
-        m[:, :, 3] = d["center"][:, :3]
-        return m
+        return decal_boxes(packed_decals, PADS, self.p["aabb_scale"])
 
     def dynamic_arrays(self, scene, packed_decals, packed_lights, frame):
-        if self.n == 0:
+        if self.n == 0 or self.gpu_motion:
             return []
-        rebuilds = self.frame_variant(frame) == VARIANT_BUILD
         if self.gpu_sort:
-            aabbs = self._aabbs(scene)
-            return [(self.unsorted, aabbs), (self.sorter.keys, _centre_codes(aabbs).astype(np.uint32))]
+            aabbs = self._aabbs(packed_decals)
+            return [(self.unsorted, aabbs), (self.sorter.keys, _centre_codes(aabbs))]
         if self.p["layout"] == "aabb":
-            aabbs = self._aabbs(scene)
-            if rebuilds:
-                self.perm = _centre_order(aabbs)
-            return [(self.blas.input, aabbs[self.perm]), (self.map, self.perm.astype(np.uint32))]
-        if rebuilds:
-            self.perm = morton_order(packed_decals["center"][:, :3].astype(np.float64))
-        return [(self.tlas.input, instance_records(self._transforms(packed_decals), self.blas, custom_index=self.perm))]
+            return self._host_aabbs(self._aabbs(packed_decals), frame)
+        if self.frame_variant(frame) == VARIANT_BUILD:
+            self.perm = morton_order(packed_decals["center"][:, :3])
+        transforms = decal_transforms(packed_decals[self.perm])
+        return [(self.tlas.input, instance_records(transforms, self.blas, custom_index=self.perm))]
 
     def _record_build_tlas(self, cmd):
         self.tlas.record_build(cmd)
@@ -301,22 +313,15 @@ class RayQueryLights(_RayQueryBase):
             self.tlas = self._empty_tlas()
             self.map = self._own(ctx.buffer(16))
             return
-        self.blas, self.tlas, prim_map = self._aabb_structures(self._aabbs(li))
+        self.blas, self.tlas, prim_map = self._aabb_structures(light_boxes(li, PADS))
         self.map = self._own(ctx.array_buffer(prim_map))
-
-    @staticmethod
-    def _aabbs(packed_lights: np.ndarray) -> np.ndarray:
-        c = packed_lights["pos_radius"][:, :3].astype(np.float64)
-        rad = packed_lights["pos_radius"][:, 3:4].astype(np.float64)
-        return _padded(c - rad, c + rad)
+        if self.gpu_motion:
+            self._gpu_boxes("lights", "aabb", self.blas.input, self.map)
 
     def dynamic_arrays(self, scene, packed_decals, packed_lights, frame):
-        if self.n == 0:
+        if self.n == 0 or self.gpu_motion:
             return []
-        aabbs = self._aabbs(packed_lights)
-        if self.frame_variant(frame) == VARIANT_BUILD:
-            self.perm = _centre_order(aabbs)
-        return [(self.blas.input, aabbs[self.perm]), (self.map, self.perm.astype(np.uint32))]
+        return self._host_aabbs(light_boxes(packed_lights, PADS), frame)
 
     def bindings(self):
         return [(0, "accel", self.tlas), (1, "storage_buffer", self.map)]

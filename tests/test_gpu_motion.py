@@ -77,21 +77,6 @@ def test_unknown_motion_is_refused(ctx, moving):
         Renderer(ctx, moving, FrameConfig(motion="cpu"))
 
 
-def test_host_derived_arrays_keep_the_host_path(ctx, moving):
-    """ray-query's AABBs still come from the host through the ring (frame/upload before
-    frame/motion); the packed arrays from the motion pass: the same frame as the host's."""
-    import techniques
-    assert not techniques.get("decals", "ray-query").why_not(ctx.info), "lavapipe has ray queries"
-    cfg = dict(decals="ray-query", lights="ray-query", blend="layered-wboit")
-    host = _frames(ctx, moving, FrameConfig(**cfg))
-    dev = _frames(ctx, moving, FrameConfig(**cfg, motion="gpu"))
-    for f in FRAMES:
-        for k in COUNTERS:
-            assert host[f][0][k] == dev[f][0][k], (f, k)
-        assert np.abs(host[f][1] - dev[f][1]).max() < 1e-5
-        assert {"frame/upload", "frame/motion"} <= set(dev[f][4])
-
-
 # The point id of a moving clustered point before `motion` was a knob: it must not change, so that
 # existing output folders keep their ids (and resume).
 MOVING_POINT_ID = "f43fdd6f2ab6"
@@ -142,13 +127,24 @@ def test_motion_flag_of_render_and_compare(tmp_path, capsys):
     assert "--motion 'cpu': must be one of host, gpu" in capsys.readouterr().err
 
 
-def test_the_gpu_dynamic_sweep_measures_both_motion_paths():
+FOLLOW_THE_MOTION_PASS = ("ray-query", "ray-tracing-pipeline", "clustered", "implicit-grid", "z-binning")
+
+
+@pytest.mark.parametrize("spec", ["dynamic-gpu", "dynamic-lavapipe"])
+@pytest.mark.parametrize("kind", ["decals", "lights"])
+def test_the_dynamic_sweeps_measure_both_motion_paths(spec, kind):
+    """Every technique that can follow the motion pass runs both ways, at every count and moving
+    fraction; dynamic-gpu.toml up to 1M moving items."""
     from harness import sweep
-    pts = sweep.load_spec("harness/specs/dynamic-gpu.toml#decals").points()
+    pts = sweep.load_spec(f"harness/specs/{spec}.toml#{kind}").points()
+    tcol = "decal_technique" if kind == "decals" else "light_technique"
     by_tech = {}
     for p in pts:
-        by_tech.setdefault(p["decal_technique"], set()).add(p["motion"])
-    for tech in ("clustered", "implicit-grid", "z-binning"):
-        assert by_tech[tech] == {"host", "gpu"}, tech
-    for tech in ("ray-query", "ray-tracing-pipeline", "deferred-decals"):
-        assert by_tech[tech] == {"host"}, tech
+        by_tech.setdefault(p[tcol], set()).add((p["motion"], p[kind], p["moving"]))
+    counts = {p[kind] for p in pts}
+    for tech in FOLLOW_THE_MOTION_PASS:
+        assert {(m, n, 1.0) for m in ("host", "gpu") for n in counts} <= by_tech[tech], tech
+    for tech in set(by_tech) - set(FOLLOW_THE_MOTION_PASS):
+        assert {m for m, _, _ in by_tech[tech]} == {"host"}, tech
+    if spec == "dynamic-gpu":
+        assert max(counts) == 1_000_000

@@ -13,7 +13,7 @@ from harness.gpu.reflect import Member, reflect
 from harness.gpu.shaders import SHADER_DIR
 from harness import layout
 from harness.render import gpu_motion
-from techniques import gpu_sort
+from techniques import as_boxes, gpu_sort
 from harness.render.frame import shading_source
 
 BASE = {"BLEND_MODE": 0, "FALLOFF": 1, "COUNTERS": 1, "DECAL_LAYERS": 4}
@@ -46,6 +46,11 @@ def modules() -> dict:
         out[name] = reflect(gpu.compile_file(name))
     for kind in (0, 1):
         out[f"{gpu_motion.SHADER} kind {kind}"] = reflect(gpu.compile_file(gpu_motion.SHADER, {"ITEM_KIND": kind}))
+    for kind, layout_id in ((0, 0), (0, 1), (1, 0)):
+        for stage in range(len(as_boxes.STAGES)):
+            defs = {**BASE, "ITEM_KIND": kind, "LAYOUT": layout_id, "STAGE": stage}
+            out[f"{as_boxes.SHADER} kind {kind} layout {layout_id} stage {stage}"] = reflect(
+                gpu.compile_file(as_boxes.SHADER, defs))
     return out
 
 

@@ -10,8 +10,8 @@ the slot into the device buffers, then the techniques' own passes update what th
 them (clusters, grids, bitmasks are built every frame on the GPU anyway; acceleration structures
 are rebuilt or refit). No allocation on the device after set-up; the host's time per frame is
 reported beside the GPU's (host/update). With FrameConfig.motion = "gpu" the packed arrays are
-moved by a compute pass instead (harness/render/gpu_motion.py) and the ring carries only what the
-techniques derive on the host.
+moved by a compute pass instead (harness/render/gpu_motion.py), and the techniques that derive
+arrays from them do so on the GPU too (ray-query's boxes: techniques/as_boxes.py).
 """
 from __future__ import annotations
 
@@ -31,11 +31,10 @@ def _aligned(n: int) -> int:
 
 
 class FrameUpdates:
-    """items: the packed decals and lights go through the ring too (False: only the techniques'
-    dynamic_arrays, when the GPU moves the items)."""
+    """The host's frame updates. host_bytes: what the last prepare() wrote into the ring."""
 
-    def __init__(self, renderer, items: bool = True):
-        self.r, self.items = renderer, items
+    def __init__(self, renderer):
+        self.r = renderer
         first = self._arrays(scene_at(renderer.scene, 0), 0)
         self.regions, self.offsets, off = [], [], 0
         for buf, arr in first:
@@ -44,12 +43,13 @@ class FrameUpdates:
             off += _aligned(arr.nbytes)
         self.slot_bytes = max(off, ALIGN)
         self.ring = renderer.own(renderer.ctx.buffer(SLOTS * self.slot_bytes, host_visible=True))
+        self.host_bytes = 0
 
     def _arrays(self, scene, frame: int) -> list:
         r = self.r
         decals, _ = pack_decals(scene, r.decal_order)
         lights = pack_lights(scene, r.cfg.tau)
-        out = [(r.decals, decals), (r.lights, lights)] if self.items else []
+        out = [(r.decals, decals), (r.lights, lights)]
         for t in r.techniques.values():
             out += t.dynamic_arrays(scene, decals, lights, frame)
         return out
@@ -71,9 +71,11 @@ class FrameUpdates:
         if len(arrays) != len(self.regions):
             raise TechniqueError(f"frame {frame}: {len(arrays)} arrays to upload, {len(self.regions)} at set-up")
         ring = self.ring.bytes_
+        self.host_bytes = 0
         for (buf, arr), (dst, nbytes), off in zip(arrays, self.regions, self.offsets):
             if buf is not dst or arr.nbytes != nbytes:
                 raise TechniqueError(f"frame {frame}: an upload changed its buffer or size ({arr.nbytes} bytes, "
                                      f"{nbytes} at set-up): a technique's dynamic_arrays must keep both")
             ring[base + off:base + off + nbytes] = np.ascontiguousarray(arr).view(np.uint8).reshape(-1)
+            self.host_bytes += nbytes
         return slot

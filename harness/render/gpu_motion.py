@@ -14,12 +14,13 @@ more). The offset's sin and cos come from per-item cos/sin of the phase and the 
 cos(w) - 1 and sin(w) (computed on the host in float64): one or two float32 roundings away from
 the host's float64 values, well under the 1e-5 the tests allow.
 
-What stays on the host:
-* re-placement from the pool (spawn_per_frame > 0) is refused: motion = "host" does it;
-* techniques that derive arrays on the host (Technique.dynamic_arrays: ray-query and
-  ray-tracing-pipeline AABBs or instance transforms) still get them from the host path, through
-  the upload ring (frame/upload, before frame/motion): for them motion = "gpu" moves only the
-  packed arrays' writes to the GPU, not the host's evaluation of the frame.
+The acceleration-structure techniques (ray-query, ray-tracing-pipeline) derive their build
+input from the moved arrays on the GPU too (techniques/as_boxes.py: pass "boxes", and "sort" on
+rebuild frames), so with the usual techniques the host writes the one record and nothing per item
+(`host_bytes`). What only the host does is refused, not done on the host behind the pass's back:
+* re-placement from the pool (spawn_per_frame > 0): motion = "host" does it;
+* a technique that derives arrays on the host every frame (Technique.dynamic_arrays not empty
+  with motion = "gpu"; none of the built-in techniques does).
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ from harness.scene.motion import LIGHT_HALF_SIZE, SPIN_TURNS, TURN_FRAMES, scene
 
 from techniques.base import TechniqueError
 from harness.constants import PAPER_TAU
-from .dynamic import SLOTS, FrameUpdates
+from .dynamic import SLOTS
 from harness.layout import MOTION_FRAME, MOTION_ITEM, MOTION_PARAMS
 
 SHADER = "motion.comp"
@@ -90,7 +91,8 @@ def light_items(scene) -> np.ndarray:
 
 class GpuMotion:
     """The renderer's frame updates (the interface of dynamic.FrameUpdates: prepare, record)
-    with the motion on the GPU. Everything is made once; a frame writes one record."""
+    with the motion on the GPU. Everything is made once; a frame writes one record.
+    host_bytes: what the last prepare() wrote for the GPU (the record)."""
 
     def __init__(self, renderer):
         r = self.r = renderer
@@ -101,9 +103,10 @@ class GpuMotion:
                                  f"{m.spawn_per_frame}) runs only on the host; use motion = 'host', or "
                                  "spawn_per_frame = 0")
         first = scene_at(scene, 0)
-        host_arrays = any(t.dynamic_arrays(first, r.decals_np, r.lights_np, 0) for t in r.techniques.values())
-        # the techniques' own host-derived arrays (AABBs, instances) keep the host path
-        self.host = FrameUpdates(r, items=False) if host_arrays else None
+        for t in r.techniques.values():
+            if t.dynamic_arrays(first, r.decals_np, r.lights_np, 0):
+                raise TechniqueError(f"motion = 'gpu': {t.kind} technique {t.name!r} derives arrays from the items on "
+                                     "the host every frame (dynamic_arrays); use motion = 'host'")
         # one per-frame record per ring slot: the command buffer of slot s reads record s, so a
         # frame's write never touches the record a frame still in flight reads
         self.frames = [r.own(ctx.buffer(MOTION_FRAME.itemsize, host_visible=True)) for _ in range(SLOTS)]
@@ -121,10 +124,9 @@ class GpuMotion:
             params = np.zeros(1, MOTION_PARAMS)
             params["params"] = (len(items), 0, 0, 0)
             self.passes.append((pipeline, groups, params, len(items)))
+        self.host_bytes = 0
 
     def record(self, cmd, slot: int, ts):
-        if self.host is not None:
-            self.host.record(cmd, slot, ts)
         for pipeline, groups, params, n in self.passes:
             cmd.bind(pipeline, [groups[slot]])
             cmd.push(pipeline, params)
@@ -134,7 +136,7 @@ class GpuMotion:
 
     def prepare(self, frame: int) -> int:
         slot = frame % SLOTS
-        if self.host is not None:
-            self.host.prepare(frame)
-        self.frames[slot].write(motion_frame(frame))
+        record = motion_frame(frame)
+        self.frames[slot].write(record)
+        self.host_bytes = record.nbytes
         return slot

@@ -39,7 +39,7 @@ def cmd_doctor(a) -> int:
                   f"shading paths {', '.join(cls.shading_paths)}")
         if a.calibrate:
             from harness.calibrate import calibrate, format_calibration
-            from harness.run import parse_resolution
+            from harness.config import parse_resolution
             print("\n" + format_calibration(calibrate(ctx, *parse_resolution(a.calibrate))))
     return 0
 
@@ -82,7 +82,9 @@ def cmd_scenes(a) -> int:
 def cmd_render(a) -> int:
     from harness.metrics import save_heatmap, save_png
     from harness.measure import render
-    from harness.run import build_scene, check_output_path, parse_params
+    from harness.workload import build_scene
+    from harness.files import check_output_path
+    from harness.config import parse_params
     outputs = {}
     for flag, path in (("-o", a.output), ("--heatmap", a.heatmap), ("--error-map", a.error_map)):
         _check_not_empty(path, flag)
@@ -186,7 +188,9 @@ def cmd_techniques(a) -> int:
 def cmd_compare(a) -> int:
     from harness import compare as cmp
     from harness.metrics import save_png
-    from harness.run import build_scene, check_output_path, parse_params
+    from harness.workload import build_scene
+    from harness.files import check_output_path
+    from harness.config import parse_params
     _check_not_empty(a.json, "--json")
     _check_not_empty(a.csv, "--csv")
     paths = cmp.parse_shading(a.shading)

@@ -2,7 +2,7 @@
 and every key of a sweep's [protocol], each one harness.schema Knob with its type, default,
 allowed values, help, flag and where it goes (a SceneSpec field, a FrameConfig field). The
 command-line flags of `render` and `compare`, the sweep axes and their checks, the defaults of
-harness.run.SceneSpec, harness.render.frame_config.FrameConfig and harness.measure.Protocol,
+harness.workload.SceneSpec, harness.render.frame_config.FrameConfig and harness.measure.Protocol,
 the typed sweep point (harness.point.Point) and the spec reference (docs/specs.md) all come from
 here, so a knob is one declaration.
 
@@ -187,3 +187,33 @@ def add_arguments(p: argparse.ArgumentParser, names) -> None:
 
 def from_args(a: argparse.Namespace, names) -> dict:
     return {n: getattr(a, n) for n in names}
+
+
+def parse_params(items: list[str]) -> dict:
+    """KIND.TECHNIQUE.KEY=VALUE (VALUE as JSON, else a string) -> {(kind, tech): {key: value}},
+    every technique registered and every value checked against its declaration."""
+    import json
+    import re
+
+    import techniques
+    from techniques.base import TechniqueError
+    out: dict = {}
+    for it in items or []:
+        m = re.fullmatch(r"(decals|lights)\.([A-Za-z0-9_-]+)\.([A-Za-z0-9_]+)=(.*)", it)
+        if not m:
+            raise ValueError(f"--param {it!r}: expected KIND.TECHNIQUE.KEY=VALUE, e.g. decals.clustered.capacity=512")
+        kind, tech, key, val = m.groups()
+        if tech not in techniques.names(kind):
+            raise ValueError(f"--param {it!r}: unknown {kind} technique {tech!r}; registered: "
+                             f"{', '.join(techniques.names(kind))}")
+        try:
+            val = json.loads(val)
+        except json.JSONDecodeError:
+            pass
+        out.setdefault((kind, tech), {})[key] = val
+    for (kind, tech), d in out.items():
+        try:
+            techniques.get(kind, tech).checked_params(d)
+        except TechniqueError as exc:
+            raise ValueError(f"--param: {exc}") from None
+    return out

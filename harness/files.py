@@ -145,3 +145,50 @@ def _remove(path: Path):
         os.unlink(path)
     except OSError:
         pass
+
+
+def check_output_path(path, flag: str, folder: bool = False) -> Path:
+    """Before any work: `path` (a file the command writes, or with `folder` a directory it fills)
+    can be written. Tried for real (permissions alone miss read-only and pseudo file systems, and
+    say yes to root): the missing directories are made, a file is created and removed in the one
+    that will hold the output, and what the check made is removed again. ValueError naming the
+    flag and the path, else the Path."""
+    import tempfile
+    p = Path(path)
+    label = f"{flag} {p}"
+    what = "directory" if folder else "file"
+    made: list[Path] = []
+    try:
+        if p.exists() and folder != p.is_dir():
+            raise ValueError(f"{label}: is a {'file' if folder else 'directory'}, not a {what}; "
+                             f"name a {what} to write")
+        holder = p.absolute() if folder else p.absolute().parent
+        missing = []
+        d = holder
+        while not d.exists():
+            missing.append(d)
+            d = d.parent
+        if not d.is_dir():
+            raise ValueError(f"{label}: cannot be created: {d} is a file, not a directory; pick another path")
+        for m in reversed(missing):
+            m.mkdir()
+            made.append(m)
+        if p.is_file():
+            open(p, "ab").close()  # opened for appending, nothing written: the file is unchanged
+        else:
+            try:
+                fd, probe = tempfile.mkstemp(dir=holder, prefix=".write-test-")
+            except OSError as exc:
+                raise ValueError(f"{label}: cannot write in {holder} ({exc.strerror}); pick another path") from None
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        where = f": {exc.filename}" if exc.filename else ""
+        raise ValueError(f"{label}: cannot be written ({exc.strerror}{where}); pick another path") from None
+    finally:
+        for m in reversed(made):
+            try:
+                m.rmdir()
+            except OSError:
+                pass
+    return p

@@ -363,7 +363,7 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
 
 
 def cmd_paper(a) -> int:
-    from harness.run import check_output_path
+    from harness.files import check_output_path
     check_output_path(a.out, "--out", folder=True)
     t0 = time.perf_counter()
     only = tuple(a.only) if a.only else EXPERIMENTS

@@ -50,8 +50,8 @@ class _PointMethods:
         return point_id({f.name: getattr(self, f.name) for f in fields(self)})
 
     def scene_spec(self):
-        """The scene this point measures (harness.run.SceneSpec)."""
-        from harness.run import SceneSpec
+        """The scene this point measures (harness.workload.SceneSpec)."""
+        from harness.workload import SceneSpec
         return SceneSpec.of({f.name: getattr(self, f.name) for f in fields(self)})
 
     def frame_config(self, counters: bool, **override) -> dict:

@@ -83,7 +83,8 @@ def cmd_refit_decay(a) -> int:
 
     from harness import gpu
     from harness.scene_args import scene_spec
-    from harness.run import check_output_path, parse_params
+    from harness.files import check_output_path
+    from harness.config import parse_params
     out = check_output_path(a.out, "--out", folder=True)
     try:
         ks = [int(v) for v in a.rebuild_every.split(",") if v.strip()]
@@ -108,7 +109,7 @@ def cmd_refit_decay(a) -> int:
     if not (spec.decals if a.kind == "decals" else spec.lights) and not spec.scene.endswith((".gltf", ".glb", ".toml")):
         raise ValueError(f"refit-decay --kind {a.kind}: the scene has no {a.kind}: give --{a.kind} N")
     with gpu.Context(device=a.device) as ctx:
-        from harness.run import build_scene
+        from harness.workload import build_scene
         from techniques import get
         reason = get(a.kind, "ray-query").supports({}, ctx.info)
         if reason:

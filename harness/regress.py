@@ -259,7 +259,7 @@ def _report(rows: list[dict], verbose: bool, tol: float) -> int:
 
 
 def cmd_regress(a) -> int:
-    from harness.run import parse_params
+    from harness.config import parse_params
     matrix = "quick" if a.quick else "full"
     m = dict(MATRICES[matrix])
     for k in ("rounds", "frames"):

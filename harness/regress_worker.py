@@ -127,7 +127,7 @@ class Worker:
     def setup(self, matrix: dict, params: list, device: str | None = None) -> dict:
         from harness import gpu
         from harness.measure import References, evaluate, renderer
-        from harness.run import build_scene
+        from harness.workload import build_scene
         from harness.sweep import _frame_config, scene_spec
         t0 = time.perf_counter()
         self.ctx = ctx = gpu.Context(device=device)

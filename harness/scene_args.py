@@ -8,7 +8,7 @@ import argparse
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from harness.run import SceneSpec
+    from harness.workload import SceneSpec
 
 # The frame knobs every command that renders a scene takes beside the scene's own.
 SCENE_FRAME_KNOBS = ("tau", "falloff")
@@ -45,5 +45,5 @@ def add_scene_args(p: argparse.ArgumentParser):
 
 def scene_spec(a) -> "SceneSpec":
     """The scene a command's parsed flags describe."""
-    from harness.run import SceneSpec
+    from harness.workload import SceneSpec
     return SceneSpec.of(vars(a))

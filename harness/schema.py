@@ -105,7 +105,7 @@ class Knob:
     flag: str | None = None                     # command-line flag (default --name-with-dashes)
     since: int = 1                              # the axis schema version that added it (harness.config)
     frame: str | None = None                    # the FrameConfig field it sets, if any
-    scene: bool = False                         # a field of the scene (harness.run.SceneSpec)
+    scene: bool = False                         # a field of the scene (harness.workload.SceneSpec)
 
     @property
     def cli_flag(self) -> str:

@@ -97,7 +97,7 @@ def _sbatch(args: list[str]) -> str:
 
 
 def cmd_slurm(a) -> int:
-    from harness.run import check_output_path
+    from harness.files import check_output_path
     from harness.sweep import load_spec
     from harness.sweep.merge import check_merge_target
     _check(a)

@@ -9,7 +9,7 @@ import sys
 import techniques
 from harness import gpu
 from harness.measure import render
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from techniques.base import BLEND_MODES, FALLOFFS, TechniqueError
 
 

@@ -10,7 +10,7 @@ import argparse
 import numpy as np
 
 from harness.gpu import Context
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.render.frame import FrameConfig, Renderer
 
 

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from harness import gpu
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.render.frame import FrameConfig, Renderer
 from techniques.gpu_sort import GpuRadixSort
 

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 
 
 def _gpu_stats(samples: list[dict]) -> dict:

@@ -224,7 +224,7 @@ def test_a_flat_mesh_in_a_toml_scene_gets_its_decals_in_seconds(tmp_path):
     """The automatic camera of a flat mesh stood in its plane, seeing only edges: generated decals
     found no front-facing surface and the search drew points for minutes. (A declared scale: the
     decals are placed with no device, from the mesh's own camera.)"""
-    from harness.run import SceneSpec, build_scene
+    from harness.workload import SceneSpec, build_scene
     (tmp_path / "q.obj").write_text("v -5 0 -5\nv 5 0 -5\nv 5 0 5\nv -5 0 5\nf 1 3 2\nf 1 4 3\n")
     (tmp_path / "s.toml").write_text('mesh = "q.obj"\nscale = 1.0\n[decals]\ncount = 10\n')
     t0 = time.perf_counter()

@@ -6,7 +6,7 @@ import pytest
 
 import techniques
 from harness.measure import References, evaluate
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError
 from harness.scene.motion import EVAL_FRAME, TURN_FRAMES, decals_at, lights_at, scene_at, with_motion
 from harness.render.frame import FrameConfig, Renderer

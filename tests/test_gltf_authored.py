@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import render
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import Camera, SceneError, load_scene
 from harness.constants import PAPER_TAU
 

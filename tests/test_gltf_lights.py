@@ -6,7 +6,7 @@ import struct
 import numpy as np
 import pytest
 
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 from harness.constants import PAPER_TAU
 

@@ -10,7 +10,7 @@ from harness.gpu.accel import INSTANCE_DTYPE, instance_records
 from harness.gpu.resources import Buffer
 from harness.layout import DECAL, LIGHT
 from harness.render.frame import FrameConfig, Renderer
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from techniques.as_boxes import box_centres, decal_boxes, decal_transforms, light_boxes, morton_codes32, morton_order
 from techniques.base import TechniqueError
 from techniques.ray_query import PADS

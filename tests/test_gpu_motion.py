@@ -3,7 +3,7 @@ the same frames, the same work counters, the same images."""
 import numpy as np
 import pytest
 
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene.motion import scene_at
 from techniques.base import TechniqueError
 from harness.render.frame import FrameConfig, Renderer

@@ -122,7 +122,7 @@ def test_releases_what_it_made(ctx):
 
 @pytest.fixture(scope="module")
 def moving(ctx):
-    from harness.run import SceneSpec, build_scene
+    from harness.workload import SceneSpec, build_scene
     return build_scene(SceneSpec(decals=400, lights=50, width=96, height=64, moving=0.5, spawn_per_frame=4,
                                  travel=2.0), ctx)
 

@@ -1,4 +1,4 @@
-"""Placement on what the camera sees (harness.placement through harness.run.build_scene): no
+"""Placement on what the camera sees (harness.placement through harness.workload.build_scene): no
 item lands behind a wall, loaded levels get a viewpoint and a scale at which their items carry
 about the work they carry on the built-in floor, placement is deterministic, and a view with no
 surface is one clear error."""
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from harness.measure import render
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError
 
 from decal_coverage import covering_fraction

@@ -86,7 +86,7 @@ def test_every_stat_a_render_reports_is_a_stat(ctx):
     """The names the renderer gives (counter image, pipeline statistics, each technique's stats)
     are all classified as stats, so none is left behind as a results.csv column."""
     from harness.measure import render, visible_work
-    from harness.run import build_scene
+    from harness.workload import build_scene
     from harness.sweep.points import _frame_config, scene_spec
     p = sweep.parse_spec({**SPEC, "axes": {"decal_technique": ["clustered"]}, "fixed": {**SPEC["fixed"], "decals": 8}
                           }).points()[0]

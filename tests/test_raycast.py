@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from harness.placement import View, visibility_test
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 from harness.scene.scatter import box_lights
 

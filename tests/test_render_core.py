@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from harness.measure import one_frame, read_targets, render, renderer
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from techniques.base import TechniqueError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -276,7 +276,7 @@ def test_run_json_that_is_not_an_object_is_one_line(tmp_path, text):
 
 # -- outputs checked before the work -------------------------------------------------------------------------
 def _no_work(monkeypatch):
-    from harness import run
+    from harness import workload as run
     from harness.sweep import runner
     monkeypatch.setattr(run, "build_scene", lambda *a, **k: pytest.fail("work started before the check"))
     monkeypatch.setattr(runner, "run_sweep", lambda *a, **k: pytest.fail("work started before the check"))

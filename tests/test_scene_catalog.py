@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 from harness.scene.catalog import REPOSITORY, found_scenes
 from harness.constants import PAPER_TAU

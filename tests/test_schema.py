@@ -85,7 +85,7 @@ def test_a_point_is_typed_and_gives_its_scene_frame_and_label():
 def test_the_defaults_agree_where_they_are_used():
     from harness.measure import Protocol
     from harness.render.frame_config import FrameConfig
-    from harness.run import SceneSpec
+    from harness.workload import SceneSpec
     proto = Protocol()
     assert {k: getattr(proto, k) for k in Protocol.__dataclass_fields__} == \
         {k: config.PROTOCOL[k].default for k in Protocol.__dataclass_fields__}
@@ -158,7 +158,7 @@ def test_a_declared_knob_is_a_flag_a_checked_sweep_key_a_documented_key_and_a_po
 
 def test_a_declared_technique_parameter_is_checked_everywhere_and_documented(monkeypatch):
     import techniques
-    from harness.run import parse_params
+    from harness.config import parse_params
     from techniques.base import Param
     cls = techniques.get("decals", "brute-force")
     monkeypatch.setitem(cls.params, "spread", Param(0.5, "a throwaway parameter for the test", low=0, high=1))

@@ -6,7 +6,7 @@ import pytest
 import techniques
 from harness import compare as cmp
 from harness import sweep
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from techniques.base import TechniqueError
 from harness.render.frame import FrameConfig, Renderer
 

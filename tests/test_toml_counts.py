@@ -1,5 +1,5 @@
 """A TOML scene's generated `[decals] count` / `[lights] count` are placed when the scene is
-built (harness.run.build_scene), after the viewpoint and the scale, like `--decals N` /
+built (harness.workload.build_scene), after the viewpoint and the scale, like `--decals N` /
 `--lights N`: on a mesh with no declared scale or camera they carry the work the command line's
 carry, they land where the camera (the automatic one, or --camera NAME) sees them, a count asked
 for replaces them, and without a device a measured scale is refused by name."""
@@ -10,7 +10,7 @@ import pytest
 
 from harness.measure import render
 from harness.placement import View, visibility_test
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
 
 from decal_coverage import covering_fraction

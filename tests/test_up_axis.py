@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, builtin_scene, load_scene
 from harness.scene.loader import resolve_scene_path
 from harness.scene.up_axis import ROTATIONS, UP_CHOICES

@@ -11,7 +11,7 @@ import pytest
 from harness.cli import main as cli
 from harness.measure import render
 from harness.placement import View
-from harness.run import SceneSpec, build_scene
+from harness.workload import SceneSpec, build_scene
 from harness.scene import load_scene
 from harness.viewpoint import openness
 

@@ -275,7 +275,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from harness import gpu
     if a.out:  # before minutes of rendering: an output that cannot be written fails now
-        from harness.run import check_output_path
+        from harness.files import check_output_path
         try:
             check_output_path(a.out, "--out")
         except ValueError as exc:

@@ -43,7 +43,7 @@ def _out_folder(out: Path, given: bool):
     if out.exists() and not out.is_dir():
         raise PlotError(f"--out {out}: is a file, not a folder; name a folder for the figures")
     if given:
-        from harness.run import check_output_path
+        from harness.files import check_output_path
         try:
             check_output_path(out, "--out", folder=True)
         except ValueError as exc:

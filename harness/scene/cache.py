@@ -107,7 +107,7 @@ def record_file(path: Path, **facts) -> None:
 
 
 class Framing:
-    """The cache around one run's viewpoint and scale (harness.run.build_scene): what a previous
+    """The cache around one run's viewpoint and scale (harness.workload.build_scene): what a previous
     run computed for the same file and options (`cached`), and what this run computed or took
     (`computed`), stored when something new was computed. `note` says when it was all cached."""
 

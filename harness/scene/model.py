@@ -46,7 +46,7 @@ class Scene:
     # scene's own recipe (TOML [decals] placement / [lights] box; harness.raycast), e.g.
     # {"decals": {"placement": "raycast", "extents": [..]}, "lights": {"box": [lo, hi], ...}}; and
     # under "own" a file's generated [decals] / [lights] counts (toml_scene.OWN_ITEMS), placed by
-    # harness.run.build_scene once the viewpoint and the scale are known.
+    # harness.workload.build_scene once the viewpoint and the scale are known.
     placement: dict = dataclasses.field(default_factory=dict)
     # How the decals and lights move from frame to frame (harness.scene.motion); None: static.
     # Set last (with_motion), after the decals and lights: it keeps frame 0's arrays.

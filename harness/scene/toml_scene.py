@@ -23,7 +23,7 @@ or ``normal``, ``spin_deg`` and ``rotation_deg``.
 ``[lights]`` likewise: generated, ``count`` with ``height``, ``intensity``, ``intensity_jitter``,
 ``seed``, ``visible_only``; or explicit, ``position`` (N x 3) with ``color`` and ``intensity``.
 
-Generated items are placed when the scene is built (harness.run.build_scene), not when the file
+Generated items are placed when the scene is built (harness.workload.build_scene), not when the file
 loads: this function checks the table and keeps it as a recipe (``Scene.placement[OWN_ITEMS]``),
 and the scene it returns has none of them. They are placed like the command line's ``--decals N``
 / ``--lights N``, after the viewpoint (``--camera``, or the automatic one of a mesh without a
@@ -79,7 +79,7 @@ _DECAL_RAYCAST_KEYS = {"placement", "extents", "seed"}
 DECAL_PLACEMENTS = ("raycast",)
 # The Scene.placement key of a file's generated [decals] / [lights] tables: {"source": the file,
 # "decals": {"count": N, scatter_decals' options}, "lights": {"count": N, scatter_lights' options}},
-# placed by harness.run.build_scene, which knows the viewpoint, the scale and what is visible.
+# placed by harness.workload.build_scene, which knows the viewpoint, the scale and what is visible.
 OWN_ITEMS = "own"
 _LIGHT_BOX_KEYS = {"box", "count", "intensity", "seed"}
 _DECAL_EXPLICIT_KEYS = {"center", "half_extents", "normal", "spin_deg", "rotation_deg", "rotation",
@@ -327,7 +327,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     # decals
     dt = t.table(doc, "decals")
     recipe: dict[str, Any] = {}
-    own: dict[str, dict] = {}  # generated [decals] / [lights] counts, placed by harness.run.build_scene
+    own: dict[str, dict] = {}  # generated [decals] / [lights] counts, placed by harness.workload.build_scene
     if dt:
         if "placement" in dt:
             t.check_keys(dt, _DECAL_RAYCAST_KEYS, "decals")

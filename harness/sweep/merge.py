@@ -246,7 +246,7 @@ def _write_merged_run_json(out: Path, parts: list[Part], points: list[dict], sha
 
 # -- CLI -----------------------------------------------------------------------------------------------
 def cmd_merge(a) -> int:
-    from harness.run import check_output_path
+    from harness.files import check_output_path
     out = Path(a.out)
     check_output_path(out, "OUT", folder=True)
     path = merge(out, a.dirs)

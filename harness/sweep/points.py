@@ -8,7 +8,7 @@ from harness.provenance import git_commit  # noqa: F401  (re-exported: the sweep
 
 # -- what a point needs: the typed Point (harness.point) of the sweep's point dict ----------------
 def scene_spec(p: dict):
-    """The point's scene (harness.run.SceneSpec)."""
+    """The point's scene (harness.workload.SceneSpec)."""
     return Point.of(p).scene_spec()
 
 
@@ -24,7 +24,7 @@ def label(p: dict) -> str:
 
 def brute_force_work(p: dict, decal_technique: str, light_technique: str) -> float:
     """Pixel x item evaluations of the brute-force parts of a configuration."""
-    from harness.run import parse_resolution
+    from harness.config import parse_resolution
     w, h = parse_resolution(p["resolution"])
     n = (p["decals"] if decal_technique == "brute-force" else 0) + \
         (p["lights"] if light_technique == "brute-force" else 0)

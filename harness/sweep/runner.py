@@ -68,7 +68,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
         calibration = None
         if proto["calibrate"] and points:
             from harness.calibrate import calibrate, format_calibration
-            from harness.run import parse_resolution
+            from harness.config import parse_resolution
             calibration = calibrate(ctx, *parse_resolution(points[0]["resolution"]))
             log(format_calibration(calibration))
         _write_run_json(out, spec, points, meta, calibration, shard_info)
@@ -202,7 +202,7 @@ def _raise_if_all_failed(spec: Spec, points, runnable, state: State, failed: dic
 
 def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     from harness.measure import Protocol, timed
-    from harness.run import build_scene, key_label
+    from harness.workload import build_scene, key_label
     pid = p["point_id"]
     sspec = scene_spec(p)
     key = astuple(sspec)
@@ -260,7 +260,7 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
 
 # -- CLI -----------------------------------------------------------------------------------------------
 def cmd_sweep(a) -> int:
-    from harness.run import check_output_path
+    from harness.files import check_output_path
     spec = load_spec(a.spec)
     for k in ("rounds", "frames"):  # a shorter protocol for a lent machine's budget
         v = getattr(a, k)

@@ -212,7 +212,7 @@ def _read_samples(path: Path):
 
 # -- results -----------------------------------------------------------------------------------------
 def point_columns(p: dict) -> dict:
-    from harness.run import parse_resolution
+    from harness.config import parse_resolution
     w, h = parse_resolution(p["resolution"])
     row = {"point_id": p["point_id"]}
     row.update({k: p[k] for k in AXES})

@@ -1,17 +1,16 @@
-"""Building scenes from command-line style parameters: the shared core of `decalbench render`
-and `decalbench compare` (harness.compare) and of the tests."""
+"""The workload: a generated benchmark scene declared by its knobs (SceneSpec) and built from
+them (build_scene: the loaded scene, its viewpoint and scale, the decals and lights placed on what
+the camera sees, the motion); the shared core of `render`, `compare`, sweeps and the tests."""
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import os
 from dataclasses import field, fields, make_dataclass
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from harness.config import KNOB, parse_resolution  # noqa: F401 (callers import parse_resolution from here too)
+from harness.config import KNOB, parse_resolution
 from harness.scene import Scene, SceneError, load_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.scene.budget import check_scatter_memory
 from harness.scene.motion import check_motion, with_motion
@@ -51,83 +50,6 @@ SceneSpec = make_dataclass("SceneSpec", _scene_fields(), bases=(_SceneSpecMethod
                           namespace={"__module__": __name__})
 SceneSpec.__doc__ = ("Everything that defines a generated benchmark scene; a plain record so it is data. Its "
                      "fields and defaults are the scene knobs of harness.config.")
-
-
-def check_output_path(path, flag: str, folder: bool = False) -> Path:
-    """Before any work: `path` (a file the command writes, or with `folder` a directory it fills)
-    can be written. Tried for real (permissions alone miss read-only and pseudo file systems, and
-    say yes to root): the missing directories are made, a file is created and removed in the one
-    that will hold the output, and what the check made is removed again. ValueError naming the
-    flag and the path, else the Path."""
-    import tempfile
-    p = Path(path)
-    label = f"{flag} {p}"
-    what = "directory" if folder else "file"
-    made: list[Path] = []
-    try:
-        if p.exists() and folder != p.is_dir():
-            raise ValueError(f"{label}: is a {'file' if folder else 'directory'}, not a {what}; "
-                             f"name a {what} to write")
-        holder = p.absolute() if folder else p.absolute().parent
-        missing = []
-        d = holder
-        while not d.exists():
-            missing.append(d)
-            d = d.parent
-        if not d.is_dir():
-            raise ValueError(f"{label}: cannot be created: {d} is a file, not a directory; pick another path")
-        for m in reversed(missing):
-            m.mkdir()
-            made.append(m)
-        if p.is_file():
-            open(p, "ab").close()  # opened for appending, nothing written: the file is unchanged
-        else:
-            try:
-                fd, probe = tempfile.mkstemp(dir=holder, prefix=".write-test-")
-            except OSError as exc:
-                raise ValueError(f"{label}: cannot write in {holder} ({exc.strerror}); pick another path") from None
-            os.close(fd)
-            os.unlink(probe)
-    except OSError as exc:
-        where = f": {exc.filename}" if exc.filename else ""
-        raise ValueError(f"{label}: cannot be written ({exc.strerror}{where}); pick another path") from None
-    finally:
-        for m in reversed(made):
-            try:
-                m.rmdir()
-            except OSError:
-                pass
-    return p
-
-
-def parse_params(items: list[str]) -> dict:
-    """KIND.TECHNIQUE.KEY=VALUE (VALUE as JSON, else a string) -> {(kind, tech): {key: value}},
-    every technique registered and every value checked against its declaration."""
-    import json
-    import re
-
-    import techniques
-    from techniques.base import TechniqueError
-    out: dict = {}
-    for it in items or []:
-        m = re.fullmatch(r"(decals|lights)\.([A-Za-z0-9_-]+)\.([A-Za-z0-9_]+)=(.*)", it)
-        if not m:
-            raise ValueError(f"--param {it!r}: expected KIND.TECHNIQUE.KEY=VALUE, e.g. decals.clustered.capacity=512")
-        kind, tech, key, val = m.groups()
-        if tech not in techniques.names(kind):
-            raise ValueError(f"--param {it!r}: unknown {kind} technique {tech!r}; registered: "
-                             f"{', '.join(techniques.names(kind))}")
-        try:
-            val = json.loads(val)
-        except json.JSONDecodeError:
-            pass
-        out.setdefault((kind, tech), {})[key] = val
-    for (kind, tech), d in out.items():
-        try:
-            techniques.get(kind, tech).checked_params(d)
-        except TechniqueError as exc:
-            raise ValueError(f"--param: {exc}") from None
-    return out
 
 
 def _camera(scene: Scene, text: str, label):

@@ -186,7 +186,9 @@ class Technique:
         which the frame's upload pass copies from the upload ring into the buffers: what the
         technique derives on the host from the items, e.g. AABBs (same buffers and sizes every
         frame). The packed decal and light buffers themselves are uploaded for every technique;
-        a technique that builds everything on the GPU from them needs nothing here."""
+        a technique that builds everything on the GPU from them needs nothing here. With
+        motion = "gpu" nothing comes from the host: a technique that returns arrays here is
+        refused on that path (say how to derive them on the GPU instead, as ray-query does)."""
         return []
 
     def release(self):

@@ -286,7 +286,7 @@ class Renderer:
             cmd.begin_statistics(self.statistics)
         cmd.timestamp(ts, "frame/begin")
         if slot is not None:
-            self.updates.record(cmd, slot, ts)  # frame/upload, and frame/motion with motion = "gpu"
+            self.updates.record(cmd, slot, ts)  # frame/upload (motion = "host") or frame/motion ("gpu")
         if self.cfg.counters:
             cmd.fill(self.counters, 0)
         for t in self.techniques.values():

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.constants import BOUNDED_FALLOFFS
 from harness.gpu.accel import IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instance_records, instance_tlas
 
 from . import register
@@ -297,7 +298,7 @@ class RayQueryLights(_RayQueryBase):
     name, kind = "ray-query", "lights"
     description = ("light bounding cubes in an acceleration structure, enumerated by a zero-length ray "
                    "query at each shading point (Hansen & Peters 2021)")
-    falloffs = ("paper", "windowed")
+    falloffs = BOUNDED_FALLOFFS
     gather_shader = "lights/ray_query.glsl"
     params = {"paper_cube": Param(False, "test the paper's light cube (half size r) instead of the exact "
                                          "cut-off sphere: the poster's rule, more candidates"),

@@ -30,16 +30,21 @@ _RT_EXTENSIONS = ("GL_EXT_ray_tracing",)
 _REQUIRES = ("acceleration_structure", "ray_tracing_pipeline")
 
 
-@register
-class RtPipelineDecals(RayQueryDecals):
-    name, kind = "ray-tracing-pipeline", "decals"
-    description = ("decal boxes in an acceleration structure, enumerated from a ray-generation shading pass "
-                   "by a zero-length ray whose any-hit shader blends every candidate (Hansen & Peters 2021, "
-                   "ray-tracing-pipeline flavour)")
+class _RayTracingPipeline:
+    """What the ray-tracing-pipeline flavour changes of a ray-query technique (listed first in
+    the bases, so these win): the name, the device features, the ray-generation shading pass."""
+    name = "ray-tracing-pipeline"
     requires = _REQUIRES
     glsl_extensions = _RT_EXTENSIONS
     shading_stage = "raygen"
     shading_paths = ("deferred", "visibility-buffer")  # no traceRayEXT in fragment shaders: no forward
+
+
+@register
+class RtPipelineDecals(_RayTracingPipeline, RayQueryDecals):
+    description = ("decal boxes in an acceleration structure, enumerated from a ray-generation shading pass "
+                   "by a zero-length ray whose any-hit shader blends every candidate (Hansen & Peters 2021, "
+                   "ray-tracing-pipeline flavour)")
     gather_shader = "rt/decals_gather.glsl"
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/decals_anyhit.glsl"}
 
@@ -49,15 +54,10 @@ class RtPipelineDecals(RayQueryDecals):
 
 
 @register
-class RtPipelineLights(RayQueryLights):
-    name, kind = "ray-tracing-pipeline", "lights"
+class RtPipelineLights(_RayTracingPipeline, RayQueryLights):
     description = ("light bounding cubes in an acceleration structure, enumerated from a ray-generation "
                    "shading pass by a zero-length ray whose any-hit shader lights every candidate "
                    "(Hansen & Peters 2021, ray-tracing-pipeline flavour)")
-    requires = _REQUIRES
-    glsl_extensions = _RT_EXTENSIONS
-    shading_stage = "raygen"
-    shading_paths = ("deferred", "visibility-buffer")  # no traceRayEXT in fragment shaders: no forward
     gather_shader = "rt/lights_gather.glsl"
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/lights_anyhit.glsl"}
 

@@ -62,10 +62,15 @@ CLUSTER_GRID = _struct(_vec4("fwd_near"), _vec4("slicing"), _vec4("dims", U4), _
 SORT_PARAMS = _struct(_vec4("params", U4))  # the radix sort's push constants: shaders/radix_sort_common.glsl
 GATHER_PARAMS = _struct(_vec4("params", U4))  # push constants of shaders/gather_records.comp
 # The motion pass (shaders/motion.comp, harness/render/gpu_motion.py): its push constants, the one
-# record the host writes per frame, and one record per moving item written once at set-up.
+# record the host writes per frame, the table of the frames' angles, and one record per moving
+# item written once at set-up; with re-placement, one record per decal slot and one per placement
+# (the slots' own, then the pool's).
 MOTION_PARAMS = _struct(_vec4("params", U4))
-MOTION_FRAME = _struct(_vec4("circle"))
+MOTION_FRAME = _struct(_vec4("frame", U4))
+MOTION_TURN = _struct(_vec4("circle"))
 MOTION_ITEM = _struct(_vec4("base_hi"), _vec4("base_lo"), _vec4("x"), _vec4("y"))
+MOTION_SLOT = _struct(_vec4("phase"))
+MOTION_PLACEMENT = _struct(_vec4("base_hi"), _vec4("base_lo"), _vec4("x"), _vec4("y"), _vec4("z"))
 # Push constants of the acceleration-structure techniques' build input on the GPU
 # (shaders/as_boxes.comp, techniques/as_boxes.py).
 AS_BOX_PARAMS = _struct(_vec4("pads"), _vec4("params", U4))
@@ -81,7 +86,8 @@ GLSL_STRUCTS = {"FrameUniforms": FRAME_UNIFORMS, "Vertex": VERTEX, "Material": M
                 "DecalMaterial": DECAL_MATERIAL, "Light": LIGHT, "IgDims": IG_DIMS, "ZbDims": ZB_DIMS,
                 "ClusterGrid": CLUSTER_GRID, "SortParams": SORT_PARAMS,
                 "GatherParams": GATHER_PARAMS, "MotionParams": MOTION_PARAMS, "MotionFrame": MOTION_FRAME,
-                "MotionItem": MOTION_ITEM, "AsBoxParams": AS_BOX_PARAMS}
+                "MotionTurn": MOTION_TURN, "MotionItem": MOTION_ITEM, "MotionSlot": MOTION_SLOT,
+                "MotionPlacement": MOTION_PLACEMENT, "AsBoxParams": AS_BOX_PARAMS}
 # #define prefix and GLSL file of each state header.
 STATE_HEADERS = {"IG": (IG_STATE_HEADER, "implicit_grid_common.glsl"),
                  "ZB": (ZB_STATE_HEADER, "zbinning_common.glsl")}

@@ -1,27 +1,34 @@
 #version 460
-// The closed-form motion of harness/scene/motion.py, evaluated per moving item from the frame
-// index: writes the moving items' records of the packed decal (ITEM_KIND 0) or light (1) array
-// in place; the items that do not move keep the records uploaded at set-up. Host side:
-// harness/render/gpu_motion.py (why the arithmetic is as it is) and harness/layout.py (MOTION_*).
+// The closed-form motion of harness/scene/motion.py, evaluated per item from the frame index:
+// writes the records of the packed decal (ITEM_KIND 0) or light (1) array in place. Without
+// re-placement (REPLACE 0) it runs over the moving items and the others keep the records
+// uploaded at set-up; with re-placement from the pool (REPLACE 1, decals only) it runs over every
+// decal slot: picks the slot's own frame-0 placement or the pool placement of its latest
+// re-placement, then moves it if the slot moves. Host side: harness/render/gpu_motion.py (why
+// the arithmetic is as it is) and harness/layout.py (MOTION_*).
 layout(local_size_x = 64) in;
 
+#ifndef REPLACE
+#define REPLACE 0
+#endif
+
 layout(push_constant) uniform MotionParams {
-    uvec4 params;  // x: moving items, yzw unused
+    uvec4 params;  // x: items (REPLACE: the decal slots n), y: n mod P, z: P (the pool's size), w unused
 } pc;
 
-// The one record the host writes per frame (w = 2 pi frame / TURN_FRAMES, spin = SPIN_TURNS w).
+// The one record the host writes per frame. Re-placement: frame f has made E = f k
+// re-placements, E = a n + b with 0 <= b < n; slot i's latest is event e = i + n a (i < b) or
+// i + n (a - 1) (i >= b), none where that is negative.
 layout(std430, set = 0, binding = 0) readonly buffer MotionFrame {
-    vec4 circle;  // x cos(w) - 1, y sin(w), z cos(spin), w sin(spin)
+    uvec4 frame;  // x the frame's row of MotionTurns, y b, z (n a) mod P, w 1 where a >= 1 (every slot re-placed)
 } motion;
 
-// One moving item, written once at set-up.
-struct MotionItem {
-    vec4 base_hi;  // xyz camera-relative position at frame 0 rounded to float32, w = circle radius
-    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w = cos(phase)
-    vec4 x;        // xyz the circle's first axis (a decal's local x at frame 0), w = sin(phase)
-    vec4 y;        // xyz the circle's second axis (a decal's local y), w = the packed slot (uint bits)
+// The frames' angles, one row per frame of a period of the motion, written once at set-up
+// (w = 2 pi frame / TURN_FRAMES, spin = SPIN_TURNS w).
+struct MotionTurn {
+    vec4 circle;  // x cos(w) - 1, y sin(w), z cos(spin), w sin(spin)
 };
-layout(std430, set = 0, binding = 1) readonly buffer MotionItems { MotionItem items[]; };
+layout(std430, set = 0, binding = 3) readonly buffer MotionTurns { MotionTurn turns[]; };
 
 #if ITEM_KIND == 0
 struct Decal { vec4 center; vec4 x; vec4 y; vec4 z; uvec4 info; };  // as shaders/include/frame.glsl
@@ -31,28 +38,45 @@ struct Light { vec4 pos_radius; vec4 color_intensity; };  // as shaders/include/
 layout(std430, set = 0, binding = 2) buffer Lights { Light lights[]; };
 #endif
 
+// base (hi + lo: a camera-relative float64 position) moved r along a circle spanned by ax, ay
+// from the start at phase (cos cp, sin sp), rounded once to float32 as the host's float64 sum.
+vec3 circled(vec3 hi, vec3 lo, float r, float cp, float sp, vec3 ax, vec3 ay, vec4 circle) {
+    // `precise` everywhere: the host does these float32 products and sums one rounding at a
+    // time; a fused multiply-add here would differ from it in the last bit.
+    // cos(phase + w) - cos(phase) by the angle-sum rule with cos(w) - 1 (no cancellation).
+    precise float c = cp * circle.x - sp * circle.y;
+    precise float s = sp * circle.x + cp * circle.y;
+    precise float rc = r * c;
+    precise float rs = r * s;
+    precise vec3 off = rc * ax + rs * ay;
+    // Knuth's two-sum of hi and off, then the small parts.
+    precise vec3 sum = hi + off;
+    precise vec3 bv = sum - hi;
+    precise vec3 err = (hi - (sum - bv)) + (off - bv);
+    precise vec3 pos = sum + (err + lo);
+    return pos;
+}
+
+#if REPLACE == 0
+// One moving item, written once at set-up.
+struct MotionItem {
+    vec4 base_hi;  // xyz camera-relative position at frame 0 rounded to float32, w = circle radius
+    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w = cos(phase)
+    vec4 x;        // xyz the circle's first axis (a decal's local x at frame 0), w = sin(phase)
+    vec4 y;        // xyz the circle's second axis (a decal's local y), w = the packed slot (uint bits)
+};
+layout(std430, set = 0, binding = 1) readonly buffer MotionItems { MotionItem items[]; };
+
 void main() {
     uint k = gl_GlobalInvocationID.x;
     if (k >= pc.params.x) return;
     MotionItem it = items[k];
     uint slot = floatBitsToUint(it.y.w);
-    float r = it.base_hi.w, cp = it.base_lo.w, sp = it.x.w;
-    // `precise` everywhere: the host does these float32 products and sums one rounding at a
-    // time; a fused multiply-add here would differ from it in the last bit.
-    // cos(phase + w) - cos(phase) by the angle-sum rule with cos(w) - 1 (no cancellation).
-    precise float c = cp * motion.circle.x - sp * motion.circle.y;
-    precise float s = sp * motion.circle.x + cp * motion.circle.y;
-    precise float rc = r * c;
-    precise float rs = r * s;
-    precise vec3 off = rc * it.x.xyz + rs * it.y.xyz;
-    // base (hi + lo, float64's precision) + off rounded once to float32, as the host's float64
-    // sum is: Knuth's two-sum of hi and off, then the small parts.
-    precise vec3 sum = it.base_hi.xyz + off;
-    precise vec3 bv = sum - it.base_hi.xyz;
-    precise vec3 err = (it.base_hi.xyz - (sum - bv)) + (off - bv);
-    precise vec3 pos = sum + (err + it.base_lo.xyz);
+    vec4 circle = turns[motion.frame.x].circle;
+    vec3 pos = circled(it.base_hi.xyz, it.base_lo.xyz, it.base_hi.w, it.base_lo.w, it.x.w, it.x.xyz, it.y.xyz,
+                       circle);
 #if ITEM_KIND == 0
-    float cs = motion.circle.z, sn = motion.circle.w;
+    float cs = circle.z, sn = circle.w;
     precise vec3 x = cs * it.x.xyz + sn * it.y.xyz;  // turned about local z
     precise vec3 y = cs * it.y.xyz - sn * it.x.xyz;
     decals[slot].center.xyz = pos;
@@ -62,3 +86,54 @@ void main() {
     lights[slot].pos_radius.xyz = pos;
 #endif
 }
+#else
+// One decal slot (the packed index), written once at set-up.
+struct MotionSlot {
+    vec4 phase;  // x cos(phase), y sin(phase), z 1 where the slot moves (else 0), w the decal's scene index (uint bits)
+};
+layout(std430, set = 0, binding = 1) readonly buffer MotionSlots { MotionSlot slots[]; };
+
+// One placement: the n slots' own (frame 0, in packed order), then the pool's P.
+struct MotionPlacement {
+    vec4 base_hi;  // xyz camera-relative centre rounded to float32, w = circle radius (travel x half size)
+    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w unused
+    vec4 x;        // xyz local x axis, w its half extent (as Decal.x)
+    vec4 y;        // as Decal.y
+    vec4 z;        // as Decal.z
+};
+layout(std430, set = 0, binding = 4) readonly buffer MotionPlacements { MotionPlacement placements[]; };
+
+void main() {
+    uint i = gl_GlobalInvocationID.x;  // the packed slot
+    uint n = pc.params.x, pool = pc.params.z;
+    if (i >= n) return;
+    MotionSlot s = slots[i];
+    uint d = floatBitsToUint(s.phase.w);  // the decal's index in the scene: the order re-placement goes in
+    // the event's pool placement e mod P with no product that can overflow: (n a) mod P comes
+    // from the host, one pass fewer subtracts n mod P (all terms < n + 2P)
+    bool this_pass = d < motion.frame.y;
+    uint src = i;
+    if (this_pass || motion.frame.w != 0u) {
+        uint back = this_pass ? 0u : pool - pc.params.y;
+        src = n + (d + motion.frame.z + back) % pool;
+    }
+    MotionPlacement p = placements[src];
+    if (s.phase.z != 0.0) {
+        vec4 circle = turns[motion.frame.x].circle;
+        decals[i].center.xyz = circled(p.base_hi.xyz, p.base_lo.xyz, p.base_hi.w, s.phase.x, s.phase.y,
+                                       p.x.xyz, p.y.xyz, circle);
+        float cs = circle.z, sn = circle.w;
+        precise vec3 x = cs * p.x.xyz + sn * p.y.xyz;  // turned about local z
+        precise vec3 y = cs * p.y.xyz - sn * p.x.xyz;
+        decals[i].x = vec4(x, p.x.w);
+        decals[i].y = vec4(y, p.y.w);
+    } else {
+        // hi + lo rounds to hi: the float64 centre rounded once, as the host's
+        precise vec3 pos = p.base_hi.xyz + p.base_lo.xyz;
+        decals[i].center.xyz = pos;
+        decals[i].x = p.x;
+        decals[i].y = p.y;
+    }
+    decals[i].z = p.z;
+}
+#endif

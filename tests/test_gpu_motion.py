@@ -3,11 +3,12 @@ the same frames, the same work counters, the same images."""
 import numpy as np
 import pytest
 
+from harness.gpu.resources import Buffer
 from harness.workload import SceneSpec, build_scene
 from harness.scene.motion import scene_at
 from techniques.base import TechniqueError
 from harness.render.frame import FrameConfig, Renderer
-from harness.render.gpu_motion import decal_items, light_items
+from harness.render.gpu_motion import PERIOD, decal_items, light_items, motion_frame
 
 W, H = 96, 64
 FRAMES = (1, 9, 119)
@@ -66,10 +67,65 @@ def test_items_are_the_moving_ones_in_packed_order(moving):
     assert np.abs(base - want).max() < 1e-12 * max(1.0, np.abs(want).max())
 
 
-def test_gpu_motion_refuses_replacement(ctx):
-    sc = build_scene(SceneSpec(decals=50, width=W, height=H, moving=0.5, spawn_per_frame=2), ctx)
-    with pytest.raises(TechniqueError, match="spawn_per_frame = 2.*motion = 'host'"):
-        Renderer(ctx, sc, FrameConfig(decals="clustered", motion="gpu"))
+@pytest.fixture(scope="module", params=[0.0, 0.5, 1.0], ids=lambda m: f"moving {m:g}")
+def spawning(request, ctx):
+    """Floor: 300 decals, 7 re-placed a frame from the pool (frame 119: every slot re-placed,
+    most twice or more), and a `moving` fraction of them moving; 100 lights."""
+    return build_scene(SceneSpec(decals=300, lights=100, width=W, height=H, moving=request.param, travel=2.0,
+                                 spawn_per_frame=7), ctx)
+
+
+@pytest.mark.parametrize("cfg", [dict(decals="clustered", lights="clustered", blend="ordered"),
+                                 dict(decals="ray-query", lights="clustered", blend="layered-wboit",
+                                      decal_params={"update": "refit", "rebuild_every": 2})],
+                         ids=lambda c: c["decals"])
+def test_gpu_motion_replaces_decals_from_the_pool(ctx, spawning, cfg, monkeypatch):
+    host = _frames(ctx, spawning, FrameConfig(**cfg))
+    dev = _frames(ctx, spawning, FrameConfig(**cfg, motion="gpu"))
+    for f in FRAMES:
+        (hc, hi, hd, hl, _), (gc, gi, gd, gl, gt) = host[f], dev[f]
+        for k in COUNTERS:
+            assert hc[k] == gc[k], (f, k)
+        assert np.abs(hi - gi).max() < 1e-5, f
+        assert np.abs(hd - gd).max() < 1e-5 and np.abs(hl - gl).max() < 1e-5, f
+        assert "frame/motion" in gt and "frame/upload" not in gt
+    # re-placed: frame 119's boxes are not frame 1's, also where nothing moves; where nothing
+    # moves, frame 1 has re-placed the scene's first 7 decals only
+    assert np.abs(dev[1][2][:, :3] - dev[119][2][:, :3]).max() > 1e-3
+    with Renderer(ctx, spawning, FrameConfig(**cfg, motion="gpu")) as r:
+        frame0 = r.decals.read(np.float32).reshape(-1, 20)
+        if not spawning.motion.decal_moves.any():
+            changed = r.decal_order[np.any(dev[1][2][:, :3] != frame0[:, :3], axis=1)]
+            assert sorted(changed) == list(range(7)), changed
+        # the host writes the one record a frame, whatever the frame re-places
+        written, reported, write = [], [], Buffer.write
+
+        def counting(self, data, offset=0):
+            written.append(np.asarray(data).nbytes)
+            return write(self, data, offset)
+
+        monkeypatch.setattr(Buffer, "write", counting)
+        for f in FRAMES:
+            r.seek(f)
+            r.render(1)
+            reported.append(r.updates.host_bytes)
+        monkeypatch.setattr(Buffer, "write", write)
+    assert reported == [16] * len(FRAMES) and sum(written) == 16 * len(FRAMES), (reported, written)
+
+
+@pytest.mark.parametrize("frame", [0, 1, 42, 43, 85, 86, 500, 10**9])
+def test_the_frame_record_finds_each_slots_latest_replacement(frame):
+    """The shader's integer selection from the frame record, run in numpy, against motion.py's
+    floor division: slot i's latest event mod P, or its own placement."""
+    n, k, pool = 7, 3, 8
+    rec = motion_frame(frame, n, k, pool)["frame"][0].astype(np.int64)
+    i = np.arange(n)
+    this_pass = i < rec[1]
+    back = np.where(this_pass, 0, pool - n % pool)
+    picked = np.where(this_pass | (rec[3] != 0), (i + rec[2] + back) % pool, -1)
+    last = i + n * np.floor_divide(frame * k - 1 - i, n)
+    assert np.array_equal(picked, np.where(last >= 0, last % pool, -1))
+    assert rec[0] == frame % PERIOD
 
 
 def test_unknown_motion_is_refused(ctx, moving):

@@ -46,6 +46,7 @@ def modules() -> dict:
         out[name] = reflect(gpu.compile_file(name))
     for kind in (0, 1):
         out[f"{gpu_motion.SHADER} kind {kind}"] = reflect(gpu.compile_file(gpu_motion.SHADER, {"ITEM_KIND": kind}))
+    out[f"{gpu_motion.SHADER} re-placing"] = reflect(gpu.compile_file(gpu_motion.SHADER, {"ITEM_KIND": 0, "REPLACE": 1}))
     for kind, layout_id in ((0, 0), (0, 1), (1, 0)):
         for stage in range(len(as_boxes.STAGES)):
             defs = {**BASE, "ITEM_KIND": kind, "LAYOUT": layout_id, "STAGE": stage}

@@ -54,6 +54,9 @@ SHADER = "motion.comp"
 GROUP = 64  # local_size_x of shaders/motion.comp
 # Frames after which circles and spins are where they started: the rows of the table of angles.
 PERIOD = int(TURN_FRAMES * Fraction(SPIN_TURNS).limit_denominator().denominator)
+# A period only if the spin is a whole number of turns over it: a table of angles would be wrong
+# past its first period for a spin that is no simple fraction of a turn per circle.
+assert (PERIOD * SPIN_TURNS / TURN_FRAMES).is_integer(), "SPIN_TURNS must be a simple fraction"
 
 
 def motion_turns() -> np.ndarray:

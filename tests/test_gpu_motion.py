@@ -5,7 +5,6 @@ import pytest
 
 from harness.gpu.resources import Buffer
 from harness.workload import SceneSpec, build_scene
-from harness.scene.motion import scene_at
 from techniques.base import TechniqueError
 from harness.render.frame import FrameConfig, Renderer
 from harness.render.gpu_motion import PERIOD, decal_items, light_items, motion_frame
@@ -32,22 +31,30 @@ def _frames(ctx, scene, cfg):
     return out
 
 
-@pytest.mark.parametrize("cfg", [dict(decals="clustered", lights="clustered", blend="ordered"),
-                                 dict(decals="z-binning", lights="implicit-grid", blend="layered-wboit"),
-                                 dict(decals="brute-force", lights="brute-force")],
-                         ids=lambda c: f"{c['decals']}+{c['lights']}")
-def test_gpu_motion_renders_the_host_frames(ctx, moving, cfg):
-    host = _frames(ctx, moving, FrameConfig(**cfg))
-    dev = _frames(ctx, moving, FrameConfig(**cfg, motion="gpu"))
+def _host_and_gpu(ctx, scene, cfg: dict):
+    """The FRAMES of `scene` with motion host and gpu, checked equal: counters identical, images
+    and the packed arrays themselves within 1e-5 (positions a float32 ulp or two from the
+    host's), the GPU path with its motion pass and no upload. (host, gpu) as _frames gives them."""
+    host = _frames(ctx, scene, FrameConfig(**cfg))
+    dev = _frames(ctx, scene, FrameConfig(**cfg, motion="gpu"))
     for f in FRAMES:
         (hc, hi, hd, hl, ht), (gc, gi, gd, gl, gt) = host[f], dev[f]
         for k in COUNTERS:
             assert hc[k] == gc[k], (f, k)
         assert np.abs(hi - gi).max() < 1e-5, f
-        # the packed arrays themselves: positions within a float32 ulp or two of the host's
         assert np.abs(hd - gd).max() < 1e-5 and np.abs(hl - gl).max() < 1e-5, f
         assert "frame/motion" in gt and "frame/motion" not in ht and "frame/upload" not in gt
-        assert gt["host/update"] < ht["host/update"]
+    return host, dev
+
+
+@pytest.mark.parametrize("cfg", [dict(decals="clustered", lights="clustered", blend="ordered"),
+                                 dict(decals="z-binning", lights="implicit-grid", blend="layered-wboit"),
+                                 dict(decals="brute-force", lights="brute-force")],
+                         ids=lambda c: f"{c['decals']}+{c['lights']}")
+def test_gpu_motion_renders_the_host_frames(ctx, moving, cfg):
+    host, dev = _host_and_gpu(ctx, moving, cfg)
+    for f in FRAMES:
+        assert dev[f][4]["host/update"] < host[f][4]["host/update"]
     # the frames moved: decals and lights are elsewhere on frame 9 than on frame 1
     assert np.abs(dev[1][2] - dev[9][2]).max() > 1e-3 and np.abs(dev[1][3] - dev[9][3]).max() > 1e-3
     assert dev[1][0]["decal_overlaps"] != dev[9][0]["decal_overlaps"]
@@ -80,15 +87,7 @@ def spawning(request, ctx):
                                       decal_params={"update": "refit", "rebuild_every": 2})],
                          ids=lambda c: c["decals"])
 def test_gpu_motion_replaces_decals_from_the_pool(ctx, spawning, cfg, monkeypatch):
-    host = _frames(ctx, spawning, FrameConfig(**cfg))
-    dev = _frames(ctx, spawning, FrameConfig(**cfg, motion="gpu"))
-    for f in FRAMES:
-        (hc, hi, hd, hl, _), (gc, gi, gd, gl, gt) = host[f], dev[f]
-        for k in COUNTERS:
-            assert hc[k] == gc[k], (f, k)
-        assert np.abs(hi - gi).max() < 1e-5, f
-        assert np.abs(hd - gd).max() < 1e-5 and np.abs(hl - gl).max() < 1e-5, f
-        assert "frame/motion" in gt and "frame/upload" not in gt
+    _, dev = _host_and_gpu(ctx, spawning, cfg)
     # re-placed: frame 119's boxes are not frame 1's, also where nothing moves; where nothing
     # moves, frame 1 has re-placed the scene's first 7 decals only
     assert np.abs(dev[1][2][:, :3] - dev[119][2][:, :3]).max() > 1e-3

@@ -102,7 +102,7 @@ def _fullscreen_ms(ctx, width: int, height: int, iters: int, frames: int) -> flo
 
 def calibrate(ctx, width: int = 1920, height: int = 1017, frames: int = 30, iters: int = 2000) -> dict:
     """The calibration record (see the module docstring); times in ms, rates as named."""
-    from harness.measure import Protocol, render
+    from harness.measure import Protocol, timed
     from harness.scene import load_scene
     y = Yardstick(ctx, iters)
     try:
@@ -113,8 +113,8 @@ def calibrate(ctx, width: int = 1920, height: int = 1017, frames: int = 30, iter
     frag_ms = _fullscreen_ms(ctx, width, height, iters, frames)
     fill_ms = _fullscreen_ms(ctx, width, height, 0, frames)
     scene = load_scene("floor", width=width, height=height)
-    empty = render(ctx, scene, protocol=Protocol(warmup=0, frames=frames), decals="none", lights="none", counters=False)
-    g = [f["frame/gbuffer"] for f in empty.samples]
+    empty = timed(ctx, scene, dict(decals="none", lights="none"), Protocol(warmup=0, frames=frames))
+    g = [f["frame/gbuffer"] for f in empty["samples"]]
     gb_ms = float(np.median(g[len(g) // 2:]))
     px = width * height
     return {"resolution": f"{width}x{height}", "frames": frames, "alu_iters": iters,

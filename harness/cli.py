@@ -156,8 +156,8 @@ def _write_error_maps(ctx, scene, res, a):
     """The error against brute force in the same mode: |difference| and FLIP maps as PNGs."""
     import numpy as np
     from harness.metrics import flip_error, image_error, save_heatmap, tonemap
-    from harness.measure import render
-    ref = render(ctx, scene, frames=1, decals="brute-force", lights="brute-force", blend=a.blend,
+    from harness.measure import one_frame
+    ref = one_frame(ctx, scene, decals="brute-force", lights="brute-force", blend=a.blend,
                  falloff=a.falloff, tau=a.tau, shading="deferred", reflections=a.reflections,
                  reflection_roughness=a.reflection_roughness, reflection_bounces=a.reflection_bounces)
     err = image_error(res.image, ref.image)

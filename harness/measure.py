@@ -6,9 +6,11 @@ the CLI are thin drivers of what is here.
 Every render goes through `renderer`, the one place a Renderer is built (a test holds the rest
 of the code to it), released on leaving, error or not:
   renderer(ctx, scene, **cfg)       the Renderer itself, for callers that step frames
-  render / one_frame                frames under a protocol / one untimed frame: RenderResult
+  timed                             timed frames, counters off, with the code version: the one
+                                    timing path (every command that prints a time uses it)
+  render                            `timed`, then one untimed frame for image and counters
+  one_frame                         one untimed frame: image, counters, masks (no times)
   read_targets                      one untimed frame's render targets (G-buffer, triangle ids)
-  timed                             timed frames, counters off, with the code version
 
 References: brute force on the deferred path, with the configuration's reflections,
   same mode   the configuration's blend mode / falloff (what the technique approximates);
@@ -90,28 +92,38 @@ def renderer(ctx, scene, **cfg):
         r.release()
 
 
-def render(ctx, scene, frames: int = 5, warmup: int = 1, protocol: Protocol | None = None, first_frame: int = 1,
-           **cfg) -> RenderResult:
-    """Render `scene` with FrameConfig(**cfg) from frame `first_frame` on (warm-up included):
-    median pass times (each over the frames that ran the pass: a refit frame builds nothing),
-    counters, the last image."""
-    from harness.render.frame import FrameConfig
-    asked = FrameConfig(**cfg)  # reflections asked for: a mask, all False where the scene left them out
+def render(ctx, scene, frames: int = PROTOCOL["frames"].default, warmup: int = PROTOCOL["warmup"].default,
+           protocol: Protocol | None = None, first_frame: int = 1, **cfg) -> RenderResult:
+    """Timed frames of `scene` with FrameConfig(**cfg) from frame `first_frame` on (`timed`:
+    counters off, like every sweep), then one untimed frame `first_frame` with the configuration's
+    counters for the image, the counters and the masks. Times are medians per pass, each over the
+    frames that ran the pass (a refit frame builds nothing)."""
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
-    with renderer(ctx, scene, **cfg) as r:
-        r.seek(first_frame)
-        samples, _, _ = time_frames(r, protocol)
-        passes = dict.fromkeys(k for s in samples for k in s)
-        times = {k: float(np.median([s[k] for s in samples if k in s])) for k in passes}
-        return RenderResult(r.image(), times, samples, r.counter_totals(),
-                            r.counter_image() if asked.counters else None, config=cfg,
-                            reflective_mask=r.reflective_mask() if asked.reflections else None,
-                            frame=r.frame_index, left_out=list(r.left_out))
+    t = timed(ctx, scene, cfg, protocol, first_frame=first_frame)
+    res = one_frame(ctx, scene, first_frame=first_frame, **cfg)
+    res.samples = t["samples"]
+    res.times = pass_medians(t["samples"])
+    return res
+
+
+def pass_medians(samples: list[dict]) -> dict[str, float]:
+    """The median of every pass over the frames that ran it."""
+    passes = dict.fromkeys(k for s in samples for k in s)
+    return {k: float(np.median([s[k] for s in samples if k in s])) for k in passes}
 
 
 def one_frame(ctx, scene, first_frame: int = 1, **cfg) -> RenderResult:
-    """Frame `first_frame` of `scene` alone, no warm-up: its image and counters."""
-    return render(ctx, scene, frames=1, warmup=0, first_frame=first_frame, **cfg)
+    """Frame `first_frame` of `scene` alone, no warm-up, untimed: its image, counters and masks.
+    It carries no times (its frame may run the counters passes): a time comes only from `timed`."""
+    from harness.render.frame import FrameConfig
+    asked = FrameConfig(**cfg)  # reflections asked for: a mask, all False where the scene left them out
+    with renderer(ctx, scene, **cfg) as r:
+        r.seek(first_frame)
+        r.render(1)
+        return RenderResult(r.image(), {}, [], r.counter_totals(),
+                            r.counter_image() if asked.counters else None, config=cfg,
+                            reflective_mask=r.reflective_mask() if asked.reflections else None,
+                            frame=r.frame_index, left_out=list(r.left_out))
 
 
 def read_targets(ctx, scene, names: tuple[str, ...], **cfg) -> dict[str, np.ndarray]:
@@ -229,11 +241,15 @@ def visible_work_warnings(scene, rec: dict) -> list[str]:
             if k in rec and rec[k] < MIN_VISIBLE_WORK]
 
 
-def timed(ctx, scene, cfg: dict, protocol: Protocol) -> dict:
-    """Timed frames of one configuration, counters off: samples, warm-up and set-up cost."""
+def timed(ctx, scene, cfg: dict, protocol: Protocol, first_frame: int = 1) -> dict:
+    """Timed frames of one configuration, counters off: samples, warm-up and set-up cost. The one
+    timing path: `render`, `compare`, sweeps, the paper and the regression gate's workers all take
+    their times from `time_frames` on a Renderer built here (or, for the gate, built the same way:
+    counters off), never from a frame that ran the counters passes."""
     from harness.gpu.shaders import recording_sources
     t0 = time.perf_counter()
     with recording_sources() as shader_keys, renderer(ctx, scene, **dict(cfg, counters=False)) as r:
+        r.seek(first_frame)
         build_s = time.perf_counter() - t0
         samples, n_warm, converged = time_frames(r, protocol)
     return {"samples": samples, "warmup_frames": n_warm, "converged": converged, "build_s": build_s,

@@ -38,7 +38,35 @@ def image_error(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | Non
     per_pixel = d.reshape(-1, d.shape[-1]).max(-1) if d.ndim > 1 else d
     return {"rmse": mse ** 0.5, "max_abs": float(d.max()),
             "psnr": float("inf") if mse == 0 else float(-10 * np.log10(mse)),
-            "bad_pixels": int((per_pixel > 1 / 255).sum())}
+            "bad_pixels": int((per_pixel > BAD_STEP).sum())}
+
+
+# Agreement with the reference, declared once: the tests, the hard cases and `compare` judge an
+# image by this rule. Display values (tone-mapped); 2/255 because lavapipe's bilinear weights are
+# 8-bit, and a few pixels on box edges may round the other way.
+MAX_ABS_TOL = 2 / 255
+BAD_STEP = 1 / 255           # a pixel is "bad" when off by more than this (image_error's bad_pixels)
+BAD_FRACTION = 0.005         # at most this share of bad pixels
+
+
+def agrees(err: dict, pixels: int) -> bool:
+    """Does an image_error record (max_abs, bad_pixels) of `pixels` pixels pass the rule?"""
+    return err["max_abs"] <= MAX_ABS_TOL and err["bad_pixels"] <= BAD_FRACTION * pixels
+
+
+def agreement(rec: dict, pixels: int, mode: str) -> str:
+    """The verdict of a row with errors against the same-mode reference (max_abs, bad_pixels) and
+    the exact one (max_abs_vs_exact): `agrees`; `approximate (MODE)` when it matches brute force in
+    its own mode but that mode is not the exact picture (layered-wboit, a falloff with a cut-off);
+    `differs (N px over the tolerance)`; `not checked` without a reference."""
+    if rec.get("max_abs") is None or rec.get("bad_pixels") is None:
+        return "not checked"
+    if not agrees(rec, pixels):
+        return f"differs ({int(rec['bad_pixels'])} px over the tolerance)"
+    exact = rec.get("max_abs_vs_exact")
+    if exact is not None and exact > MAX_ABS_TOL:
+        return f"approximate ({mode})"
+    return "agrees"
 
 
 def save_png(path, linear: np.ndarray):

@@ -21,13 +21,13 @@ import numpy as np
 import pytest
 
 from conftest import render
+from harness.metrics import BAD_FRACTION as DECAL_BAD_FRACTION
+from harness.metrics import MAX_ABS_TOL as DECAL_MAX_ABS
 from harness.metrics import image_error
 from harness.scene import (Decals, Lights, builtin_scene, decal_frames, scatter_decals, scatter_lights,
                            with_decals, with_lights)
 
 W, H = 128, 72
-DECAL_MAX_ABS = 2 / 255
-DECAL_BAD_FRACTION = 0.005
 
 
 def _floor(w=W, h=H):

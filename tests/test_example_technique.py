@@ -9,9 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from harness.metrics import MAX_ABS_TOL as TOL  # the agreement rule
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "adding-a-technique.md"
-TOL = 2 / 255  # harness.hardcases MAX_ABS_TOL: display values
 
 
 def doc_steps() -> list[str]:

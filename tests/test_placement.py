@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.measure import render
+from harness.measure import one_frame
 from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError
 
@@ -23,7 +23,7 @@ def _spec(scene, **kw):
 
 
 def _work_per_decal(ctx, scene):
-    res = render(ctx, scene, frames=1, warmup=0, decals="brute-force", lights="none")
+    res = one_frame(ctx, scene, decals="brute-force", lights="none")
     return res.counters["decal_overlaps"] / len(scene.decals)
 
 

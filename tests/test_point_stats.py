@@ -85,13 +85,13 @@ def test_a_sweep_writes_its_stats_long_form(ctx, tmp_path):
 def test_every_stat_a_render_reports_is_a_stat(ctx):
     """The names the renderer gives (counter image, pipeline statistics, each technique's stats)
     are all classified as stats, so none is left behind as a results.csv column."""
-    from harness.measure import render, visible_work
+    from harness.measure import one_frame, visible_work
     from harness.workload import build_scene
     from harness.sweep.points import _frame_config, scene_spec
     p = sweep.parse_spec({**SPEC, "axes": {"decal_technique": ["clustered"]}, "fixed": {**SPEC["fixed"], "decals": 8}
                           }).points()[0]
     scene = build_scene(scene_spec(p), ctx)
-    res = render(ctx, scene, frames=1, warmup=0, **_frame_config(p, counters=True))
+    res = one_frame(ctx, scene, **_frame_config(p, counters=True))
     names = set(res.counters) | set(visible_work(scene, res.counters))
     assert names and all(point_stats.is_stat(n) for n in names), [n for n in names if not point_stats.is_stat(n)]
 

@@ -20,13 +20,12 @@ import pytest
 
 from conftest import render
 from harness.hardcases import translate
-from harness.metrics import image_error
+from harness.metrics import BAD_FRACTION, image_error
 from harness.scene import builtin_scene, scatter_decals, with_decals
 from techniques.base import TechniqueError
 
 W, H = 160, 90
 D32_MAX_ABS = 8 / 255
-BAD_FRACTION = 0.005
 
 
 @pytest.fixture(scope="module")

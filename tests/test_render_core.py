@@ -80,7 +80,7 @@ def test_one_frame_is_the_renderers_first_frame(ctx, scene):
         assert np.array_equal(res.image, r.image())
         assert res.counters == r.counter_totals() and res.counters["decal_overlaps"] > 0
         assert np.array_equal(res.counter_image, r.counter_image())
-    assert res.frame == 1 and len(res.samples) == 1 and "frame/shading" in res.times
+    assert res.frame == 1 and res.samples == [] and res.times == {}  # untimed: no time to print
 
 
 def test_read_targets_reads_the_gbuffer_and_the_triangle_ids(ctx, scene):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.measure import render
+from harness.measure import one_frame
 from harness.placement import View, visibility_test
 from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
@@ -50,7 +50,7 @@ def _toml(path: Path, text: str) -> Path:
 def _work(ctx, scene, kind: str) -> float:
     """True overlaps per item of one kind (brute force finds every one)."""
     other = "lights" if kind == "decals" else "decals"
-    res = render(ctx, scene, frames=1, warmup=0, **{kind: "brute-force", other: "none"})
+    res = one_frame(ctx, scene, **{kind: "brute-force", other: "none"})
     return res.counters[f"{kind[:-1]}_overlaps"] / len(getattr(scene, kind))
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main as cli
-from harness.measure import render
+from harness.measure import one_frame
 from harness.placement import View
 from harness.workload import SceneSpec, build_scene
 from harness.scene import load_scene
@@ -93,7 +93,7 @@ def test_a_plain_object_is_framed_from_outside_quickly_with_visible_work(ctx, tm
     # framed whole: every corner of the bounds projects into the image
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     assert sc.camera.in_frustum(corners).all()
-    res = render(ctx, sc, frames=1, warmup=0, decals="brute-force", lights="none")
+    res = one_frame(ctx, sc, decals="brute-force", lights="none")
     # the floor's work at this height is 14.7 * (90 / 180)^2 = 3.7 pixels a decal (harness.placement)
     assert res.counters["decal_overlaps"] / len(sc.decals) >= 2
 

@@ -14,12 +14,10 @@ import time
 import numpy as np
 
 from harness.hardcases.cases import CASE_BY_KEY, CASES, H, W, Case, Variant
-from harness.metrics import image_error
+from harness.metrics import BAD_FRACTION, MAX_ABS_TOL, agrees, image_error  # noqa: F401 (re-exported)
 from harness.reference64 import flip_available, flip_error, read_gbuffer, shade64
 from harness.scene import Decals, Lights, with_decals, with_lights
 
-MAX_ABS_TOL = 2 / 255        # display values (tone-mapped): lavapipe's bilinear weights are 8-bit
-BAD_FRACTION = 0.005         # at most this share of pixels off by more than 1/255
 
 
 # -- runner -------------------------------------------------------------------------------------------
@@ -149,7 +147,7 @@ def _run_variant(ctx, var: Variant, base: dict, keep_images: bool, flip: bool) -
             problems = []
             if row["nan_inf"]:
                 problems.append("NaN/inf in the output")
-            if e["max_abs"] > MAX_ABS_TOL or e["bad_pixels"] > BAD_FRACTION * npix:
+            if not agrees(e, npix):
                 problems.append(f"image differs from brute force (max_abs {e['max_abs']:.3g}, "
                                 f"{e['bad_pixels']} px > 1/255)")
             if row["overlap_mismatch"]:

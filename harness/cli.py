@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import gpu
+from harness import gpu, provenance
 from harness.scene import SceneError
 from harness.scene_args import add_scene_args, scene_spec
 
@@ -127,6 +127,8 @@ def cmd_render(a) -> int:
               f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights "
               f"(built in {t_scene * 1e3:.0f} ms; scale {scene.scale:.3g}; camera at "
               f"{np.array2string(scene.camera.position, precision=2)})")
+        for line in provenance.machine_lines(provenance.machine_info(ctx)):
+            print(line)
         for note in scene.notes:
             print(note)
         if scene.motion is not None:
@@ -135,7 +137,8 @@ def cmd_render(a) -> int:
               f"shading path {a.shading}{', reflections' if a.reflections else ''}")
         for line in res.left_out:
             print(f"left out: {line}")
-        print(f"GPU time per pass, median of {a.frames} frames:")
+        print(f"GPU time per pass, median of {len(res.samples)} frames timed with the counters off "
+              "(counters from one more, untimed frame):")
         for k, v in res.times.items():
             print(f"  {k:28s} {v:10.3f} ms")
         for k, v in res.counters.items():
@@ -221,18 +224,23 @@ def cmd_compare(a) -> int:
         rows = cmp.compare(ctx, scene, frames=a.frames, tau=a.tau, falloff=a.falloff, shading=paths,
                            reflections=a.reflections, technique_params=params, other=a.other, motion=a.motion,
                            on_image=on_image if a.images else None)
+        machine = provenance.machine_info(ctx)
         header = (f"{ctx.info.name} ({ctx.info.driver_info}), scene {scene.name} {scene.camera.width}x"
                   f"{scene.camera.height}, {len(scene.decals)} decals, {len(scene.lights)} lights\nother kind: "
                   + (f"{a.other} (decal rows with lights {a.other}, light rows with decals {a.other})"
                      if a.other != "none" else "none (decal rows render no lights, light rows no decals)"))
+        header += "".join("\n" + line for line in provenance.machine_lines(machine))
         for line in scene.notes + ((scene.motion.describe(),) if scene.motion is not None else ()):
             header += "\n" + line
+        warnings = cmp.sub_pixel_warnings(scene, rows)
     import textwrap
     for line in header.splitlines():
         print(textwrap.fill(line, cmp.WIDTH, subsequent_indent="    ", break_on_hyphens=False))
     print(cmp.format_table(rows))
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
     if a.json:
-        cmp.write_json(a.json, header, a.other, rows)
+        cmp.write_json(a.json, header, a.other, rows, machine=machine, warnings=warnings)
         print(f"wrote {a.json}")
     if a.csv:
         cmp.write_csv(a.csv, rows)

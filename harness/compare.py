@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.config import KNOB
-from harness.constants import SHADING_PATHS
+from harness.config import KNOB, PROTOCOL
+from harness.constants import SHADING_PATHS, SPREAD_MARK
+from harness.metrics import BAD_FRACTION, BAD_STEP, MAX_ABS_TOL, agreement
 
 # Version of the --json document; bumped when a key changes meaning or goes away.
 SCHEMA_VERSION = 1
@@ -89,7 +90,7 @@ def time_stats(samples: list[dict], kind: str) -> dict:
     return out
 
 
-def compare(ctx, scene, frames: int = 3, tau: float = KNOB["tau"].default, falloff: str = KNOB["falloff"].default,
+def compare(ctx, scene, frames: int = PROTOCOL["frames"].default, warmup: int = PROTOCOL["warmup"].default, tau: float = KNOB["tau"].default, falloff: str = KNOB["falloff"].default,
             technique_params: dict | None = None, shading=("deferred",), reflections: bool = False,
             other: str = "none", on_image=None, motion: str = KNOB["motion"].default) -> list[dict]:
     """Every technique that can run here against the reference: one row per technique x mode x
@@ -105,7 +106,8 @@ def compare(ctx, scene, frames: int = 3, tau: float = KNOB["tau"].default, fallo
     partner = other_techniques(other, scene)
     refs = References(ctx, size=16)
     common = dict(falloff=falloff, tau=tau, reflections=reflections, motion=motion)
-    protocol = Protocol(warmup=1, frames=frames)
+    protocol = Protocol(warmup=warmup, frames=frames)
+    pixels = scene.camera.width * scene.camera.height
     rows = []
 
     def run_row(row, cls, **cfg):
@@ -122,7 +124,8 @@ def compare(ctx, scene, frames: int = 3, tau: float = KNOB["tau"].default, fallo
             rec = evaluate(ctx, scene, cfg, refs, "scene", result=res, flip=True, focus=row["kind"])
         except (gpu.UnsupportedError, TechniqueError) as exc:
             return {**row, "status": f"unsupported: {exc}"}
-        out = {**row, "status": "ok", **time_stats(res.samples, row["kind"]), **rec}
+        out = {**row, "status": "ok", **time_stats(res.samples, row["kind"]), **rec,
+               "agreement": agreement(rec, pixels, row["mode"]), "frame_ms": [s["frame/total"] for s in res.samples]}
         if on_image is not None:
             on_image(out, res.image)
         return out
@@ -147,7 +150,41 @@ def compare(ctx, scene, frames: int = 3, tau: float = KNOB["tau"].default, fallo
                        "other": partner["lights"], "decals": partner["lights"], "lights": cls.name}
                 rows.append(run_row(row, cls, decals=row["decals"], lights=cls.name,
                                     light_params=technique_params.get(("lights", cls.name))))
-    return rows
+    return rank(rows)
+
+
+def rank(rows: list[dict]) -> list[dict]:
+    """Within each kind, the rows that ran by median frame/total, fastest first, then the others.
+    Each gets its ratio to the kind's fastest with a bootstrap interval (the frames resampled as
+    harness.resample draws them, each row on its own draws: rows are measured one after the
+    other, not paired); `same_as_fastest` when that interval holds 1: the two cannot be told
+    apart within this run's noise. The raw frame times (frame_ms) stay in the row."""
+    from harness.resample import interval, resample
+    out = []
+    for kind in dict.fromkeys(r["kind"] for r in rows):
+        ok = sorted((r for r in rows if r["kind"] == kind and r["status"] == "ok"), key=lambda r: r["total:median"])
+        if ok:
+            boots = [resample([[r["frame_ms"]]], "median", frames=True, seed=i)[1][0] for i, r in enumerate(ok)]
+            fastest = ok[0]["total:median"]
+            for r, boot in zip(ok, boots):
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    value, lo, hi = interval(r["total:median"] / fastest if fastest > 0 else math.nan, boot / boots[0])
+                r.update({"ratio_to_fastest": round(value, 4), "ratio_lo": round(lo, 4), "ratio_hi": round(hi, 4),
+                          "same_as_fastest": bool(lo <= 1.0) if math.isfinite(lo) else r is ok[0]})
+        out += ok + [r for r in rows if r["kind"] == kind and r["status"] != "ok"]
+    return out
+
+
+def sub_pixel_warnings(scene, rows: list[dict]) -> list[str]:
+    """The sub-pixel work warnings of `render`, once per table: every row of a kind sees the same
+    items, so the first row that counted them speaks for the kind."""
+    from harness.measure import visible_work_warnings
+    out = []
+    for key in ("decal_work_per_item", "light_work_per_item"):
+        row = next((r for r in rows if r.get("status") == "ok" and key in r), None)
+        if row is not None:
+            out += visible_work_warnings(scene, {key: row[key]})
+    return out
 
 
 # -- output ----------------------------------------------------------------------------------------
@@ -164,13 +201,33 @@ def _err(v) -> str:
     return "0" if v == 0 else f"{v:.2g}"
 
 
+def _time(r: dict, group: str, spread: bool = False) -> str:
+    """A time cell: the median, `(p5–p95)` where asked, † where the frames disagree."""
+    if f"{group}:median" not in r:
+        return "-"
+    med, p95 = r[f"{group}:median"], r[f"{group}:p95"]
+    cell = _num(med) + (f" ({_num(r[group + ':p5'])}–{_num(p95)})" if spread else "")
+    return cell + ("†" if med > 0 and p95 / med > SPREAD_MARK else "")
+
+
+def _verdict(r: dict) -> str:
+    """The agreement verdict as short as a table cell (the row's `agreement` has it whole)."""
+    v = r.get("agreement", "not checked")
+    if v.startswith("differs"):
+        return "differs " + v[v.index("(") + 1:].split(" over")[0].replace(" ", "")
+    return v.split(" (")[0]
+
+
 def format_table(rows: list[dict], width: int = WIDTH) -> str:
-    """The rows as a table a terminal shows: no column that no row filled, times as
-    `median p5-p95`, and the reasons of unsupported rows as numbered notes below it."""
+    """The rows as a table a terminal shows, fastest first within a kind: no column that no row
+    filled, each pass group's median (the total with p5–p95), † on noisy cells, the ratio to the
+    kind's fastest (≈: the same within noise), the verdict against the reference, and the reasons
+    of unsupported rows as numbered notes below it."""
     ok = [r for r in rows if r.get("status") == "ok"]
     groups = [g for g in GROUPS if any(f"{g}:median" in r for r in ok)]
     ident = ["kind", "technique", "mode"] + (["shading"] if len({r["shading"] for r in rows}) > 1 else []) + ["other"]
-    head = ident + [g if g != "own" else "own passes" for g in groups] + ["cand/ovl", "max_abs", "rmse"]
+    head = ident + [g if g != "own" else "own passes" for g in groups] + ["×fastest", "cand/ovl", "max_abs", "rmse",
+                                                                          "verdict"]
     reasons: list[str] = []
     body = []
     for r in rows:
@@ -181,13 +238,14 @@ def format_table(rows: list[dict], width: int = WIDTH) -> str:
                 reasons.append(reason)
             body.append(cells + [f"unsupported [{reasons.index(reason) + 1}]"])
             continue
-        for g in groups:
-            cells.append(f"{_num(r[g + ':median'])} {_num(r[g + ':p5'])}-{_num(r[g + ':p95'])}"
-                         if f"{g}:median" in r else "-")
+        cells += [_time(r, g, spread=g == "total") for g in groups]
+        ratio = r.get("ratio_to_fastest")
+        cells.append("-" if ratio is None or not math.isfinite(ratio)
+                     else f"{ratio:.2f}" + (" ≈" if r.get("same_as_fastest") else "  "))
         short = "decal" if r["kind"] == "decals" else "light"
         cand, ovl = r.get(f"{short}_candidates"), r.get(f"{short}_overlaps")
         cells.append(_num(cand / ovl) if cand is not None and ovl else "-")
-        cells += [_err(r.get("max_abs")), _err(r.get("rmse"))]
+        cells += [_err(r.get("max_abs")), _err(r.get("rmse")), _verdict(r)]
         body.append(cells)
     widths = [max(len(h), *(len(b[i]) for b in body if i < len(b) and len(b) == len(head))) if body else len(h)
               for i, h in enumerate(head)]
@@ -209,13 +267,20 @@ def format_table(rows: list[dict], width: int = WIDTH) -> str:
     for r in ok:
         if r.get("own:passes"):
             own.setdefault(r["technique"], set()).update(p.split("/", 1)[1] for p in r["own:passes"].split())
-    notes = [f"GPU ms, median p5-p95 of {'/'.join(map(str, frames)) or '?'} frames: geometry = frame/gbuffer "
+    notes = [f"GPU ms, median of {'/'.join(map(str, frames)) or '?'} frames timed with the counters off (the "
+             "total with p5–p95): geometry = frame/gbuffer "
              "(depth_prepass, vbuffer on the other paths), own passes = the row technique's frame/KIND/* summed "
              "per frame, shading = frame/shading, "
-             + ("rest = every other GPU pass, " if "rest" in groups else "") + "total = frame/total.",
+             + ("rest = every other GPU pass, " if "rest" in groups else "") + "total = frame/total. "
+             f"†: p95 more than {SPREAD_MARK:.2f}x the median (frames that disagree).",
+             "×fastest: median frame/total over the fastest of its kind; ≈: the same as the fastest within noise "
+             "(the 95 % bootstrap interval of the ratio, frames resampled, holds 1).",
              "other: the technique of the other kind in the row (--other). cand/ovl: candidates tested per true "
              "overlap. max_abs, rmse: display values against brute force in the same mode with the same other.",
-             "The full rows (every pass, counter and error) go to --json / --csv."]
+             f"verdict: agrees = max_abs <= {MAX_ABS_TOL * 255:.0f}/255 and at most {BAD_FRACTION:.1%} of the pixels "
+             f"off by more than {BAD_STEP * 255:.0f}/255 (the rule of the suite's tests); differs N px = N pixels "
+             "over it; approximate = agrees with brute force in its own mode, a mode that is not the exact picture.",
+             "The full rows (every pass, counter, error, the raw frame times) go to --json / --csv."]
     if own:
         notes.append("own passes (under frame/decals/ or frame/lights/): "
                      + "; ".join(f"{k} {'+'.join(sorted(v))}" for k, v in own.items()) + ".")
@@ -242,12 +307,19 @@ def finite(obj):
     return obj
 
 
-def write_json(path, header: str, other: str, rows: list[dict]) -> None:
+def write_json(path, header: str, other: str, rows: list[dict], machine: dict | None = None,
+               warnings: list[str] = ()) -> None:
     from harness.files import atomic_write
-    doc = {"schema_version": SCHEMA_VERSION, "header": header, "other": other,
+    doc = {"schema_version": SCHEMA_VERSION, "header": header, "other": other, "machine": machine or {},
+           "commit": (machine or {}).get("commit"), "dirty": (machine or {}).get("dirty"), "warnings": list(warnings),
            "notes": {"times": "GPU milliseconds; PASS:median, PASS:p5, PASS:p95 per pass and per group "
                               "(geometry, own, shading, rest, total)",
-                     "null": "a non-finite number: psnr null means the images are identical (infinite PSNR)"},
+                     "null": "a non-finite number: psnr null means the images are identical (infinite PSNR)",
+                     "agreement": "agrees / differs (N px over the tolerance) / approximate (mode) / not checked: "
+                                  "against brute force by harness.metrics' rule",
+                     "ratio_to_fastest": "median frame/total over the fastest of the kind; ratio_lo, ratio_hi: its "
+                                         "95 % bootstrap interval; same_as_fastest: the interval holds 1",
+                     "frame_ms": "frame/total of every timed frame (counters off)"},
            "rows": finite(rows)}
     Path(path).parent.mkdir(parents=True, exist_ok=True)  # checked writable before the work
     atomic_write(Path(path), json.dumps(doc, indent=1, allow_nan=False) + "\n")
@@ -258,7 +330,8 @@ def write_csv(path, rows: list[dict]) -> None:
 
     from harness.files import atomic_write
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(Path(path), pd.DataFrame(rows).to_csv(index=False))
+    flat = [{k: (" ".join(map(repr, v)) if isinstance(v, list) else v) for k, v in r.items()} for r in rows]
+    atomic_write(Path(path), pd.DataFrame(flat).to_csv(index=False))
 
 
 def image_name(row: dict) -> str:

@@ -20,3 +20,6 @@ PAPER_TAU = 5 / 256
 D2_CLAMP = 1e-4
 # shade_main.glsl sky_color() at sky brightness 1.
 SKY = (0.55, 0.65, 0.8)
+# A time whose p95 is this far above its median is marked noisy (†): its frames disagree (other
+# load, a clock change), so its median moves more from run to run than its neighbours'.
+SPREAD_MARK = 1.10

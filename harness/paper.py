@@ -24,6 +24,7 @@ import numpy as np
 from harness import claims as claims_mod
 from harness import paper_rounds, provenance, sweep
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
+from harness.constants import SPREAD_MARK
 from harness.scene.loader import resolve_scene_path
 from harness.plots import PLOT_STATS, prepare
 from harness.point_stats import attach
@@ -69,9 +70,6 @@ def paper_specs(quick: bool = False, resolution: str | None = None, frames: int 
 
 
 # -- tables ---------------------------------------------------------------------------------------------------
-# A cell whose p95 is this far above its median is marked: its frames disagree (other load, a
-# clock change), so its median moves more from run to run than its neighbours'.
-SPREAD_MARK = 1.10
 
 
 def _cell(r):

@@ -34,3 +34,70 @@ def git_commit() -> str:
     """The commit as one string, `-dirty` appended when the tree differs from it."""
     t = tree_state()
     return t["commit"] + ("-dirty" if t["dirty"] else "")
+
+
+def _cpu_model() -> str:
+    import platform
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _os_name() -> str:
+    import platform
+    try:
+        for line in Path("/etc/os-release").read_text().splitlines():
+            if line.startswith("PRETTY_NAME="):
+                return line.split("=", 1)[1].strip().strip('"') + f" ({platform.release()})"
+    except OSError:
+        pass
+    return platform.platform()
+
+
+def _package(name: str) -> str:
+    from importlib import metadata
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def machine_info(ctx=None) -> dict:
+    """What measured a result, beside the commit (pytest-benchmark's machine_info and
+    commit_info, asv's machine.json): the device and driver, the host's CPU, OS and Python, the
+    numpy and `vulkan` package versions, the Vulkan loader and layers, and the tree state."""
+    import os
+    import platform
+    import socket
+    import sys
+
+    import numpy as np
+
+    from harness import gpu
+    info = {"host": socket.gethostname(), "cpu": _cpu_model(), "cpu_count": os.cpu_count(), "os": _os_name(),
+            "python": sys.version.split()[0], "numpy": np.__version__, "vulkan_package": _package("vulkan"),
+            "machine": platform.machine()}
+    stack = gpu.stack_versions()
+    info["vulkan_loader"] = stack["loader"]
+    info["vulkan_layers"] = stack["layers"]
+    if ctx is not None:
+        i = ctx.info
+        info.update(device=i.name, driver=f"{i.driver_name} {i.driver_info}".strip(), api_version=i.api_version,
+                    device_type=i.device_type, validation=bool(ctx.validation))
+    tree = tree_state()
+    info.update(commit=tree["commit"], dirty=tree["dirty"], changed=tree["changed"])
+    return info
+
+
+def machine_lines(info: dict) -> list[str]:
+    """The identity of a run in two lines a table carries at its head."""
+    tree = info["commit"][:12] + (" (dirty: " + ", ".join(info["changed"][:4])
+                                  + (" ..." if len(info["changed"]) > 4 else "") + ")" if info["dirty"] else "")
+    layers = ", ".join(f"{k} {v.split(' /')[0]}" for k, v in info["vulkan_layers"].items()) or "no layers"
+    return [f"machine: {info['host']}, {info['cpu']} x{info['cpu_count']}, {info['os']}; Python {info['python']}, "
+            f"numpy {info['numpy']}, vulkan {info['vulkan_package']}; Vulkan loader {info['vulkan_loader']} ({layers})",
+            f"code: commit {tree}"]

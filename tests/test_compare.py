@@ -1,6 +1,7 @@
 """`decalbench compare`: which technique ran for the other kind, a table a terminal shows, strict
 JSON, CSV, images per row, and shading paths checked before any work."""
 import json
+import re
 
 import numpy as np
 import pandas as pd
@@ -56,10 +57,47 @@ def test_table_fits_a_terminal_with_spread(default_run):
     head = next(s for s in lines if s.startswith("kind"))
     for col in ("other", "geometry", "own passes", "shading", "total", "cand/ovl", "max_abs"):
         assert col in head
+    for col in ("×fastest", "verdict"):
+        assert col in head
     row = next(s for s in lines if s.startswith("lights") and "clustered" in s)
-    # median p5-p95: three numbers per time, the other kind named
-    assert " none " in row and len([c for c in row.split() if "-" in c and c[0].isdigit()]) >= 3
+    # the total as median (p5–p95), the other kind named, a verdict
+    assert " none " in row and re.search(r"\d \([\d.]+–[\d.]+\)", row), row
+    assert re.search(r"\b(agrees|approximate|differs \d+px)$", row), row
     assert "frame/gbuffer" in text and "frame/total" in text  # the README's pass names
+    assert "machine: " in text and "code: commit " in text
+
+
+def test_rows_are_ranked_and_judged(default_run):
+    _, text, d = default_run
+    doc = _strict((d / "c.json").read_text())
+    for key in ("device", "driver", "cpu", "os", "python", "numpy", "vulkan_package", "vulkan_loader", "commit"):
+        assert doc["machine"].get(key), key
+    assert doc["commit"] == doc["machine"]["commit"]
+    for kind in ("decals", "lights"):
+        ok = [r for r in doc["rows"] if r["kind"] == kind and r["status"] == "ok"]
+        medians = [r["total:median"] for r in ok]
+        assert medians == sorted(medians), kind  # fastest first
+        assert ok[0]["ratio_to_fastest"] == 1.0 and ok[0]["same_as_fastest"]
+        assert all(r["ratio_lo"] <= r["ratio_to_fastest"] <= r["ratio_hi"] for r in ok)
+        assert all(len(r["frame_ms"]) == r["frames"] for r in ok)
+    verdicts = {r["technique"] + "/" + r["mode"]: r["agreement"] for r in doc["rows"] if r["status"] == "ok"}
+    assert verdicts["brute-force/ordered"] == "agrees"  # the reference against itself
+
+
+def test_the_verdict_follows_the_tests_rule():
+    from harness.metrics import MAX_ABS_TOL, agreement
+    px = 1000
+    assert agreement({"max_abs": MAX_ABS_TOL, "bad_pixels": 5, "max_abs_vs_exact": 0.0}, px, "ordered") == "agrees"
+    assert agreement({"max_abs": 0.5, "bad_pixels": 7}, px, "ordered") == "differs (7 px over the tolerance)"
+    assert agreement({"max_abs": 0.0, "bad_pixels": 6}, px, "ordered").startswith("differs")  # > 0.5 % of 1000
+    assert agreement({"max_abs": 0.0, "bad_pixels": 0, "max_abs_vs_exact": 0.2}, px, "paper") == "approximate (paper)"
+    assert agreement({}, px, "ordered") == "not checked"
+
+
+def test_sub_pixel_work_is_warned_once_per_table(capsys):
+    assert cli(["compare", "--decals", "4", "--decal-size", "0.01", "--resolution", "32x18", "--frames", "1"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("true overlaps per decal") == 1, err
 
 
 def test_json_keeps_the_full_row_and_null_for_infinite_psnr(default_run):

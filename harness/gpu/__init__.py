@@ -9,7 +9,7 @@ accel, accel_triangles and rt_pipeline (ray tracing).
 """
 from .commands import Commands
 from .context import Context
-from .device import DeviceInfo, list_devices
+from .device import DeviceInfo, list_devices, stack_versions
 from .errors import GpuError, UnsupportedError, ValidationError
 from .pipelines import BindGroup, ComputePipeline, GraphicsPipeline, SetLayout
 from .queries import StatisticsPool, TimestampPool

@@ -153,6 +153,19 @@ def probe(phys) -> DeviceInfo:
         rt_properties=rt)
 
 
+def stack_versions() -> dict:
+    """The Vulkan loader's instance version and the installed layers (name: spec version /
+    implementation version): what ran between the suite and the driver."""
+    out = {"loader": "unknown", "layers": {}}
+    try:
+        out["loader"] = _version(vk.vkEnumerateInstanceVersion())
+        out["layers"] = {lp.layerName: f"{_version(lp.specVersion)} / {lp.implementationVersion}"
+                         for lp in vk.vkEnumerateInstanceLayerProperties()}
+    except Exception as exc:  # a missing loader is reported by the Context; this only describes
+        out["error"] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
 def create_instance(validation: bool):
     """A Vulkan 1.3 instance; with `validation`, with the Khronos layer and debug utils enabled."""
     layers, exts = [], []

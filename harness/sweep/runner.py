@@ -19,6 +19,7 @@ from .points import _frame_config, git_commit, label, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
+from harness.provenance import machine_info
 from .state import RESULTS_SCHEMA, State, write_tables
 
 
@@ -63,7 +64,8 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
     try:
         info = ctx.info
         meta = {"device": info.name, "driver": f"{info.driver_name} {info.driver_info}".strip(),
-                "api_version": info.api_version, "commit": git_commit(), "host": socket.gethostname()}
+                "api_version": info.api_version, "commit": git_commit(), "host": socket.gethostname(),
+                "machine": machine_info(ctx)}
         proto = spec.protocol
         calibration = None
         if proto["calibrate"] and points:
@@ -241,6 +243,8 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     run = {"date": now, "commit": meta["commit"], "device": meta["device"], "driver": meta["driver"],
            "host": meta.get("host", "")}
+    if meta.get("machine"):  # every run of the folder keeps the machine and tree that measured it
+        run["machine"] = meta["machine"]
     if calibration:
         run["calibration"] = calibration
     runs = old.get("runs", []) + [run]

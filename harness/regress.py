@@ -258,10 +258,31 @@ def _report(rows: list[dict], verbose: bool, tol: float) -> int:
     return 0
 
 
+def spec_matrix(path: str) -> tuple[str, dict]:
+    """(name, matrix) of a user's sweep spec for the A/B run: its points (each named by its label),
+    its protocol's frames, warm-up, rounds (at least 2: an interval needs them) and work limit."""
+    from harness.sweep import load_spec
+    from harness.sweep.points import label
+    spec = load_spec(path)
+    proto = spec.protocol
+    points = []
+    for p in spec.points():
+        points.append(dict(p, key=f"{label(p)} [{p['point_id']}]"))
+    return f"spec {spec.name}", {"points": points, "rounds": max(int(proto["rounds"]), 2),
+                                 "frames": int(proto["frames"]), "warmup": int(proto["warmup"]),
+                                 "max_work": proto.get("max_work")}
+
+
 def cmd_regress(a) -> int:
     from harness.config import parse_params
-    matrix = "quick" if a.quick else "full"
-    m = dict(MATRICES[matrix])
+    if a.spec:
+        if a.update:
+            raise RegressError("--update with --spec: the committed baseline belongs to the gate's matrix; "
+                               "name the baseline of a spec run with --compare REV")
+        matrix, m = spec_matrix(a.spec)
+    else:
+        matrix = "quick" if a.quick else "full"
+        m = dict(MATRICES[matrix])
     for k in ("rounds", "frames"):
         v = getattr(a, k)
         if v is not None:
@@ -297,7 +318,8 @@ def cmd_regress(a) -> int:
                                    indent=1) + "\n")
         print(f"wrote {path}: baseline commit {head[:12]} ({subject}); commit this file")
         return 0
-    print(f"decalbench regress ({matrix} matrix): baseline {base_rev[:12]} vs candidate {cand_label}")
+    print(f"decalbench regress ({matrix}{'' if a.spec else ' matrix'}): baseline {base_rev[:12]} "
+          f"vs candidate {cand_label}")
     if params:
         print("  injected into the candidate: "
               + ", ".join(f"{k}/{t}.{p}={v!r}" for (k, t), d in params.items() for p, v in d.items()))
@@ -343,6 +365,10 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
                    help="pytest-benchmark JSON of the candidate ('' for none)")
     p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--quick", action="store_true", help="the reduced matrix (the gate's own tests)")
+    p.add_argument("--spec", default=None, metavar="SPEC",
+                   help="A/B on the points of a sweep spec (a file or a name in harness/specs, FILE#SECTION) "
+                        "instead of the gate's matrix: a verdict per point; its protocol's rounds (at least 2) "
+                        "and frames, unless --rounds / --frames")
     p.add_argument("--rounds", type=int, default=None, help="override the matrix's interleaved rounds")
     p.add_argument("--frames", type=int, default=None, help="override the measured frames per point and round")
     p.add_argument("--time-tolerance", type=float, default=None,

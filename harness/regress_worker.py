@@ -66,11 +66,33 @@ def point_key(p: dict) -> str:
     return "frame/empty"
 
 
+def spec_points(m: dict, info, params: dict) -> tuple[list[dict], list[str]]:
+    """A user's spec (`regress --spec`): its points as the sweep made them, each named by its
+    key; the candidate's injected parameters on the points of that technique."""
+    from harness.sweep import why_not
+    pts, notes = [], []
+    for p in m["points"]:
+        p = dict(p)
+        for kind, tkey, pkey in (("decals", "decal_technique", "decal_params"), ("lights", "light_technique",
+                                                                                  "light_params")):
+            if (kind, p[tkey]) in params:
+                p[pkey] = {**(p.get(pkey) or {}), **params[(kind, p[tkey])]}
+        reason = why_not(p, info, {"max_work": m.get("max_work")})
+        if reason:
+            notes.append(f"{p['key']}: {reason}")
+        else:
+            pts.append(p)
+    return pts, notes
+
+
 def matrix_points(m: dict, info, params: dict | None = None) -> tuple[list[dict], list[str]]:
-    """(points that run here, notes on registered techniques that cannot)."""
+    """(points that run here, notes on registered techniques that cannot): the gate's matrix, or
+    the points of a user's spec when `m` carries them."""
     import techniques
     from harness.sweep import why_not
     params = params or {}
+    if "points" in m:
+        return spec_points(m, info, params)
     res = m["resolution"]
     pts = [_point(resolution=res, decal_technique="none", light_technique="none")]
     notes = []
@@ -138,7 +160,7 @@ class Worker:
         refs = References(ctx, size=16)
         out = {}
         for p in points:
-            key = point_key(p)
+            key = p.get("key") or point_key(p)
             skey = astuple(scene_spec(p))
             if skey not in scenes:
                 scenes[skey] = build_scene(scene_spec(p), ctx)

@@ -93,19 +93,48 @@ def test_unchanged_tree_passes(repo, tmp_path):
         assert res.returncode == 0, res.stderr
 
 
+SLOW_BRUTE_FORCE = {"shaders/decals/brute_force.glsl": (
+    "        DecalSample x;\n",
+    "        DecalSample x;\n        float w = p.x + float(i);\n"
+    "        for (int k = 0; k < 2; ++k) w = sin(w) * 1.0001 + 0.5;\n"
+    "        if (w == 12345.0) continue;\n")}
 def test_slower_shader_fails(repo):
     # two extra transcendental steps per pixel and decal in brute force's loop (about x1.3-1.4
     # of its frame here); the result is unchanged, so only its time may fail
-    slow = _commit(repo, "slower brute force", {"shaders/decals/brute_force.glsl": (
-        "        DecalSample x;\n",
-        "        DecalSample x;\n        float w = p.x + float(i);\n"
-        "        for (int k = 0; k < 2; ++k) w = sin(w) * 1.0001 + 0.5;\n"
-        "        if (w == 12345.0) continue;\n")})
+    slow = _commit(repo, "slower brute force", SLOW_BRUTE_FORCE)
     rc, out = _gate(repo, "--compare", "HEAD", "--candidate", slow, "--json-out", "")
     failed = _failed(out)
     assert rc == 1, out
     assert failed == [f"{BF} :: time"], out
     assert "SLOWER" in out
+
+
+MY_SPEC = """name = "mine"
+[protocol]
+frames = 3
+rounds = 10
+[fixed]
+resolution = "96x64"
+decals = 100
+lights = 0
+light_technique = "none"
+[axes]
+decal_technique = ["brute-force", "deferred-decals"]
+"""
+
+
+def test_a_users_spec_gets_a_verdict_per_point(repo, tmp_path):
+    """`regress --spec`: the same A/B on a user's own points; the slowed shader is flagged on the
+    brute-force point and nowhere else."""
+    spec = tmp_path / "mine.toml"
+    spec.write_text(MY_SPEC)
+    slow = _commit(repo, "slower brute force", SLOW_BRUTE_FORCE)
+    rc, out = _gate(repo, "--spec", str(spec), "--compare", "HEAD", "--candidate", slow, "--json-out", "")
+    assert rc == 1, out
+    assert "(spec mine)" in out
+    failed = _failed(out)
+    assert len(failed) == 1 and "brute-force" in failed[0] and failed[0].endswith(":: time"), out
+    assert re.search(r"deferred-decals.* :: time", out), out  # the other point was measured and passed
 
 
 def test_doubled_candidates_fail(repo):

@@ -98,6 +98,8 @@ SLOW_BRUTE_FORCE = {"shaders/decals/brute_force.glsl": (
     "        DecalSample x;\n        float w = p.x + float(i);\n"
     "        for (int k = 0; k < 2; ++k) w = sin(w) * 1.0001 + 0.5;\n"
     "        if (w == 12345.0) continue;\n")}
+
+
 def test_slower_shader_fails(repo):
     # two extra transcendental steps per pixel and decal in brute force's loop (about x1.3-1.4
     # of its frame here); the result is unchanged, so only its time may fail

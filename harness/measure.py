@@ -256,24 +256,37 @@ def timed(ctx, scene, cfg: dict, protocol: Protocol, first_frame: int = 1) -> di
             "code_version": code_version(cfg, shader_keys)}
 
 
-def code_version(cfg: dict, shader_keys) -> str:
-    """A short hash of the code a measurement ran: every shader source it compiled (with its
-    includes) and the Python modules of its techniques and of the renderer. Rows of one point with
-    two code versions come from two versions of the code."""
-    import hashlib
+def code_files(cfg: dict) -> list[Path]:
+    """The Python files whose code a measurement of `cfg` ran: its techniques' modules and every
+    module of their bases (ray-tracing-pipeline runs ray-query's code), the techniques' shared
+    modules, the renderer, the Vulkan door (harness/gpu), the measuring and timing loops, the
+    constants and the layout. Another registered plug-in is not in it: adding a technique leaves
+    the others' versions alone."""
     import inspect
 
     import techniques
-    from harness import constants, layout, render
+    from harness import constants, gpu, layout, render, timing
+    used = [techniques.get(kind, cfg.get(kind) or "none") for kind in ("decals", "lights")]
+    mods = {Path(inspect.getsourcefile(base)) for cls in used for base in inspect.getmro(cls)
+            if base.__module__.split(".")[0] == "techniques"}
+    plugins = {Path(inspect.getsourcefile(c)) for c in techniques.all_techniques()}
+    framework = [p for p in Path(techniques.__file__).parent.glob("*.py") if p not in plugins]
+    for pkg in (render, gpu):
+        framework += Path(pkg.__file__).parent.glob("*.py")
+    framework += [Path(m.__file__) for m in (constants, layout, timing)] + [Path(__file__)]
+    return sorted(mods | set(framework))
+
+
+def code_version(cfg: dict, shader_keys) -> str:
+    """A short hash of the code a measurement ran: every shader source it compiled (keyed with its
+    includes) and the Python files of `code_files`. Rows of one point with two code versions come
+    from two versions of the code."""
+    import hashlib
+    root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     for k in sorted(shader_keys):
         h.update(k.encode())
-    mods = {Path(inspect.getsourcefile(techniques.get(kind, cfg.get(kind) or "none")))
-            for kind in ("decals", "lights")}
-    plugins = {Path(inspect.getsourcefile(c)) for c in techniques.all_techniques()}
-    # The renderer, the techniques' shared modules (base, helpers) and what lies below both.
-    framework = [p for p in Path(techniques.__file__).parent.glob("*.py") if p not in plugins]
-    framework += [*Path(render.__file__).parent.glob("*.py"), Path(constants.__file__), Path(layout.__file__)]
-    for p in sorted(mods | set(framework)):
-        h.update(p.name.encode() + b"\0" + p.read_bytes())
+    for p in code_files(cfg):
+        rel = p.resolve().relative_to(root) if p.resolve().is_relative_to(root) else Path(p.name)
+        h.update(str(rel).encode() + b"\0" + p.read_bytes())
     return h.hexdigest()[:12]

@@ -250,6 +250,10 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
     L = [f"# The poster's experiments reproduced{' (quick)' if quick else ''}", "",
          f"Device **{dev}**, driver {drv}, Vulkan {run_info.get('vulkan', '?')}; resolution {res}; "
          f"commit {run_info.get('commit', 'unknown')}; {run_info.get('date', '')}.", ""]
+    hosts = dict.fromkeys(provenance.machine_lines(r["machine"])[0] for info in infos.values()
+                          for r in info.get("runs", []) if r.get("machine"))
+    if hosts:  # what measured it beside the device: one line per distinct host set-up
+        L += [f"- {h}" for h in hosts] + [""]
     L += protocol_lines(proto, run_info.get("calibration"))
     L += ["GPU time per frame (`frame/total`, ms): median (p5–p95) over all measured frames of every round. "
           f"†: p95 more than {SPREAD_MARK:.2f}x the median (frames that disagree). "

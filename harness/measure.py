@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.config import PROTOCOL
-from harness.metrics import flip_error, image_error
+from harness.metrics import display_error, flip_error, tonemap
 from harness.timing import frame_budget, warm_up
 
 ERROR_KEYS = ("rmse", "max_abs", "psnr", "bad_pixels")
@@ -45,6 +45,14 @@ class RenderResult:
     reflective_mask: np.ndarray | None = None  # pixels that traced a reflection ray
     frame: int = 1                   # the frame index of `image` (moving scenes: which frame it shows)
     left_out: list = field(default_factory=list)  # what the frame did not build for this scene, and why
+    _display: np.ndarray | None = field(default=None, repr=False)
+
+    def display(self) -> np.ndarray:
+        """The image tone-mapped (harness.metrics.tonemap), made once: a reference is compared with
+        every technique of its workload."""
+        if self._display is None:
+            self._display = tonemap(self.image)
+        return self._display
 
 
 @dataclass(frozen=True)
@@ -93,14 +101,19 @@ def renderer(ctx, scene, **cfg):
 
 
 def render(ctx, scene, frames: int = PROTOCOL["frames"].default, warmup: int = PROTOCOL["warmup"].default,
-           protocol: Protocol | None = None, first_frame: int = 1, **cfg) -> RenderResult:
+           protocol: Protocol | None = None, first_frame: int = 1, image_frame: int | None = None,
+           **cfg) -> RenderResult:
     """Timed frames of `scene` with FrameConfig(**cfg) from frame `first_frame` on (`timed`:
-    counters off, like every sweep), then one untimed frame `first_frame` with the configuration's
-    counters for the image, the counters and the masks. Times are medians per pass, each over the
-    frames that ran the pass (a refit frame builds nothing)."""
+    counters off, like every sweep), then one untimed frame with the configuration's counters for
+    the image, the counters and the masks: frame `image_frame`, by default the frame a sweep
+    judges (motion.EVAL_FRAME in a moving scene, else `first_frame`). Times are medians per pass,
+    each over the frames that ran the pass (a refit frame builds nothing)."""
+    from harness.scene.motion import EVAL_FRAME
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
     t = timed(ctx, scene, cfg, protocol, first_frame=first_frame)
-    res = one_frame(ctx, scene, first_frame=first_frame, **cfg)
+    if image_frame is None:
+        image_frame = EVAL_FRAME if scene.motion is not None else first_frame
+    res = one_frame(ctx, scene, first_frame=image_frame, **cfg)
     res.samples = t["samples"]
     res.times = pass_medians(t["samples"])
     return res
@@ -120,8 +133,8 @@ def one_frame(ctx, scene, first_frame: int = 1, **cfg) -> RenderResult:
     with renderer(ctx, scene, **cfg) as r:
         r.seek(first_frame)
         r.render(1)
-        return RenderResult(r.image(), {}, [], r.counter_totals(),
-                            r.counter_image() if asked.counters else None, config=cfg,
+        counts = r.counter_image() if asked.counters else None  # read back once: totals and image
+        return RenderResult(r.image(), {}, [], r.counter_totals(counts), counts, config=cfg,
                             reflective_mask=r.reflective_mask() if asked.reflections else None,
                             frame=r.frame_index, left_out=list(r.left_out))
 
@@ -205,16 +218,17 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     else:
         ref_scene, ref_key = scene, scene_key
     ref = res if not moving and _is_reference(cfg, same) else refs.get(ref_scene, ref_key, same)
-    e = image_error(res.image, ref.image)
+    e = display_error(res.display(), ref.display())
     rec.update({k: e[k] for k in ERROR_KEYS})
     ex = res if not moving and _is_reference(cfg, exact) else refs.get(ref_scene, ref_key, exact)
-    e = image_error(res.image, ex.image)
+    e = display_error(res.display(), ex.display())
     rec.update({"rmse_vs_exact": e["rmse"], "max_abs_vs_exact": e["max_abs"], "psnr_vs_exact": e["psnr"]})
     if flip:
         rec["flip"] = flip_error(res.image, ref.image)[0]
     mask = ref.reflective_mask
     if mask is not None:
-        refl, prim = image_error(res.image, ref.image, mask), image_error(res.image, ref.image, ~mask)
+        shown, wanted = res.display(), ref.display()
+        refl, prim = display_error(shown, wanted, mask), display_error(shown, wanted, ~mask)
         rec.update({"reflective_pixels": int(mask.sum()), "rmse_reflective": refl["rmse"],
                     "max_abs_reflective": refl["max_abs"], "rmse_primary": prim["rmse"]})
     return rec

@@ -27,8 +27,15 @@ def image_error(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | Non
     """RMSE, max abs error and PSNR (dB, peak 1) of display values; `mask` restricts the pixels."""
     if image.shape != reference.shape:
         raise ValueError(f"image shape {image.shape} != reference shape {reference.shape}")
-    d = tonemap(image)
-    d -= tonemap(reference)
+    return display_error(tonemap(image), tonemap(reference), mask)
+
+
+def display_error(shown: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> dict[str, float]:
+    """image_error of two images already tone-mapped (tonemap): a reference compared with many
+    images is tone-mapped once (at 1920x1017 a tonemap costs a few hundred ms of host time)."""
+    if shown.shape != reference.shape:
+        raise ValueError(f"image shape {shown.shape} != reference shape {reference.shape}")
+    d = np.subtract(shown, reference, dtype=np.float32)
     np.abs(d, out=d)
     if mask is not None:
         d = d[mask]

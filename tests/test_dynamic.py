@@ -213,10 +213,11 @@ def test_cli_on_a_moving_scene(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "moving 0.5:" in text and "rest passes: upload" in text
     rows = [r for r in json.loads(out.read_text())["rows"] if r["status"] == "ok"]
-    # compare measures the error on the frame it timed last (1 warm-up + 1 frame): a moving one
-    assert rows and all(r["eval_frame"] == 2 for r in rows)
+    # compare judges the moving frame a sweep judges, rendered untimed after the timed ones
+    from harness.scene.motion import EVAL_FRAME
+    assert rows and all(r["eval_frame"] == EVAL_FRAME for r in rows)
     assert all(r["rmse"] < 1e-4 for r in rows if r["technique"] == "brute-force")
     assert cli(["render", "--decals", "30", "--resolution", "48x32", "--frames", "2", "--moving", "1",
                 "--technique", "clustered", "-o", str(tmp_path / "r.png")]) == 0
     text = capsys.readouterr().out
-    assert "the image is frame 3" in text and "frame/upload" in text and "host/update" in text
+    assert f"the image is frame {EVAL_FRAME}" in text and "frame/upload" in text and "host/update" in text

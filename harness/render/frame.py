@@ -416,10 +416,13 @@ class Renderer:
             raise TechniqueError("counters were switched off for this render (counters=False)")
         return self.counters.read(np.uint32).reshape(self.height, self.width, 4)
 
-    def counter_totals(self) -> dict[str, int]:
+    def counter_totals(self, counts: np.ndarray | None = None) -> dict[str, int]:
+        """The frame's work counters summed, and the techniques' stats; `counts`: the counter
+        image when the caller has read it already (at 1080p it is 33 MB)."""
         out = {}
         if self.cfg.counters:
-            c = self.counter_image().reshape(-1, 4).astype(np.int64).sum(0)
+            counts = self.counter_image() if counts is None else counts
+            c = counts.reshape(-1, 4).sum(0, dtype=np.int64)
             out = {"decal_candidates": int(c[0]), "decal_overlaps": int(c[1]),
                    "decal_false_positives": int(c[0] - c[1]),
                    "light_candidates": int(c[2]), "light_overlaps": int(c[3]),

@@ -71,11 +71,13 @@ def atomic_write_with(path: Path, write):
         raise
 
 
-def append(path: Path, text: str):
+def append(path: Path, text: str | bytes):
     """Append whole lines, starting on a fresh line whatever the file ends with (a write torn by a
     kill must not glue onto the next record). A failed append is cut back to where it began.
-    Unbuffered, so nothing of a failed write is left in a buffer to reach the file later."""
+    Unbuffered, so nothing of a failed write is left in a buffer to reach the file later. Bytes
+    are written as they are (a line kept aside keeps its bytes, UTF-8 or not)."""
     path = Path(path)
+    raw = text.encode() if isinstance(text, str) else bytes(text)
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
     except OSError as exc:
@@ -83,8 +85,8 @@ def append(path: Path, text: str):
     try:
         start = os.lseek(fd, 0, os.SEEK_END)
         if start > 0 and os.pread(fd, 1, start - 1) != b"\n":
-            text = "\n" + text
-        data = memoryview(text.encode())
+            raw = b"\n" + raw
+        data = memoryview(raw)
         try:
             while data:
                 data = data[os.write(fd, data):]
@@ -130,6 +132,41 @@ def read_bytes(path: Path) -> bytes:
         raise FileError(f"{path}: is a folder, not a file: move it away (it is not this tool's)") from None
     except OSError as exc:
         raise FileError(f"{path}: cannot be read ({exc.strerror})") from None
+
+
+def whole_rows(path: Path, **read_csv) -> tuple:
+    """A folder's CSV table read from its whole rows only: (the table, what was left out, in
+    words). A last line without its newline (a cut copy, a kill) and a row with another number of
+    fields than the header are not rows of the table; read as if whole, a cut number reads as a
+    smaller one and a cut row as empty cells. Unreadable or not UTF-8: FileError naming the file."""
+    import csv
+    import io
+    import pandas as pd
+    path = Path(path)
+    try:
+        text = read_bytes(path).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FileError(f"{path}: not a text file (byte {exc.start} is not UTF-8): not a CSV table") from None
+    left = []
+    if text and not text.endswith("\n"):
+        cut = text.rfind("\n") + 1
+        left.append(f"its last line, cut short ({text[cut:][:40]!r})")
+        text = text[:cut]
+    rows = [r for r in csv.reader(io.StringIO(text, newline="")) if r]
+    if not rows:
+        raise FileError(f"{path}: empty file (no header, no rows): not a CSV table")
+    width = len(rows[0])
+    bad = [i + 2 for i, r in enumerate(rows[1:]) if len(r) != width]
+    if bad:
+        left.append(f"{len(bad)} row(s) without the header's {width} fields (row {bad[0]}"
+                    f"{', ...' if len(bad) > 1 else ''})")
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(r for r in rows if len(r) == width)
+    buf.seek(0)
+    try:
+        return pd.read_csv(buf, **read_csv), left
+    except pd.errors.ParserError as exc:
+        raise FileError(f"{path}: not a readable CSV table ({str(exc).strip().splitlines()[0]})") from None
 
 
 def json_default(v):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 import tomllib
 from pathlib import Path
@@ -294,8 +295,13 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
 def read_table(folder: Path):
     """An experiment's results.csv with the stats the claims and figures read (their true overlaps
     decide the work a row lost) from its stats.csv."""
-    import pandas as pd
-    return attach(pd.read_csv(Path(folder) / "results.csv", dtype={"point_id": str}), folder, PLOT_STATS)
+    from harness.files import whole_rows
+    path = Path(folder) / "results.csv"
+    table, left = whole_rows(path, dtype={"point_id": str})
+    if left:  # a damaged table is not reported as if whole
+        print(f"warning: {path}: left out {'; '.join(left)}; rerun the experiment to rebuild it from the samples",
+              file=sys.stderr)
+    return attach(table, folder, PLOT_STATS)
 
 
 def _claims_now(out: Path, tables: dict, only) -> list:

@@ -26,7 +26,7 @@ import json
 import math
 from pathlib import Path
 
-from harness.files import FileError, atomic_write
+from harness.files import FileError, atomic_write, whole_rows
 
 STATS_FILE = "stats.csv"
 COLUMNS = ("point_id", "kind", "stat", "value")
@@ -111,16 +111,11 @@ def read_stats(path: Path):
     and what is wrong where it is not one."""
     import pandas as pd
     path = Path(path)
-    try:
-        df = pd.read_csv(path, dtype={"point_id": str, "kind": str, "stat": str}, keep_default_na=False,
-                         na_values={"value": ["", "nan"]})
-    except OSError as exc:
-        raise FileError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, pd.errors.ParserError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise FileError(f"{path}: not a readable CSV table of stats ({first})") from None
-    except pd.errors.EmptyDataError:
-        raise FileError(f"{path}: empty file (a stats table has the header {','.join(COLUMNS)})") from None
+    df, left = whole_rows(path, dtype={"point_id": str, "kind": str, "stat": str}, keep_default_na=False,
+                          na_values={"value": ["", "nan"]})
+    if left:  # a stat of a cut row would read as another value: the table is not used
+        raise FileError(f"{path}: damaged: {'; '.join(left)}; rerun the sweep (or the merge) that wrote the folder "
+                        "to rebuild it from points.jsonl")
     if tuple(df.columns) != COLUMNS:
         raise FileError(f"{path}: columns {','.join(map(str, df.columns))}, expected {','.join(COLUMNS)}")
     bad = df[~df["kind"].isin(KINDS)]

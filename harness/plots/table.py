@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -65,14 +66,16 @@ def load(path) -> "pd.DataFrame":
         raise PlotError(f"{p}: empty file, not a results table (no header, no rows)")
     if b"\0" in raw[:65536]:
         raise PlotError(f"{p}: binary data, not a CSV results table")
-    try:
-        df = pd.read_csv(p, dtype={"point_id": str})
-    except (UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise PlotError(f"{p}: not a readable CSV results table ({first})") from None
-    check_columns(df, p)
-    from harness.files import FileError
+    from harness.files import FileError, whole_rows
     from harness.point_stats import attach
+    try:
+        df, left = whole_rows(p, dtype={"point_id": str})
+    except FileError as exc:
+        raise PlotError(str(exc)) from None
+    if left:  # a damaged table is not shown as if whole
+        print(f"warning: {p}: left out {'; '.join(left)}: not plotted; rerun the sweep (or merge) that wrote "
+              "it to rebuild it from the samples", file=sys.stderr)
+    check_columns(df, p)
     try:
         df = attach(df, p.parent, PLOT_STATS)
     except FileError as exc:

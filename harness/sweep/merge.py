@@ -169,12 +169,13 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
     remove_temporaries(out)  # a killed merge's half-written files (we hold the lock)
     parts = [read_part(d, out) for d in dirs]
     check_parts(parts)
-    samples, done, info = [], [], {}
+    samples, done, info, damaged = [], [], {}, []
     for part in parts:
         check_not_in_use(part.path)  # not a folder a sweep still writes; inputs are only read
         st = State(part.path, frames=part.spec.protocol["frames"], writable=False)
         if st.dropped:
-            log(f"{part.path}: dropped {'; '.join(st.dropped)}")
+            log(f"{part.path}: read as it is (nothing in it changed): {'; '.join(st.dropped)}")
+            damaged.append(str(part.path))
         meta = {} if part.run.get("merged") else folder_meta(part.run)
         samples += [s for s in st.samples if s[0] in part.covered]
         done += sorted((pid, r) for pid, r in st.done if pid in part.covered)
@@ -202,7 +203,8 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
         log(mixed)
     n_ok = len({pid for pid, _ in done})
     log(f"merged {len(parts)} folder(s) of sweep {spec.name} ({parts[0].hash}): {n_ok} of {len(points)} points "
-        f"measured" + (f", {len(missing)} in no folder given (pending rows)" if missing else "") + f" -> {out}")
+        f"measured" + (f", {len(missing)} in no folder given (pending rows)" if missing else "")
+        + (f"; what {', '.join(damaged)} could not count is left out (said above)" if damaged else "") + f" -> {out}")
     return out / "results.csv"
 
 

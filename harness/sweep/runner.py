@@ -14,6 +14,7 @@ from pathlib import Path
 
 from . import shards as _shards
 from . import summary
+from .records import check_spec_recorded
 from .run_json import read_run_json
 from .points import _frame_config, git_commit, label, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
@@ -48,6 +49,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
     from harness import gpu
     from harness.measure import References
     prev = read_run_json(out / "run.json")  # a foreign or broken run.json stops the run before any work
+    check_spec_recorded(out, prev)
     _shards.check_folder_shard(out, prev, shard)
     _check_same_sweep(out, prev, spec)
     remove_temporaries(out)  # a killed run's half-written files (we hold the lock)

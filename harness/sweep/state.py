@@ -11,6 +11,7 @@ from pathlib import Path
 
 from harness.files import append, append_jsonl, atomic_write, atomic_write_with, read_bytes, read_jsonl, rewrite_jsonl
 from harness.point_stats import LONG_FORM_SCHEMA, is_stat, rows_of, write_stats
+from .records import take_back
 from .lock import LOCK_NAME, FolderLock, check_not_in_use  # noqa: F401  (the folder's lock, re-exported)
 from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS
 
@@ -74,13 +75,21 @@ class State:
             del done[k]
         if lost:
             self.dropped.append(f"{len(lost)} (point, round)(s) in done.jsonl without their samples "
-                                "(measured again)")
+                                + ("(measured again)" if writable else "(left out)"))
         recovered = _whole_rounds(df, set(done), frames)
         if recovered:
             done.update(recovered)
             self.dropped.append(f"{len(recovered)} (point, round)(s) whose samples are whole but whose record "
-                                "was missing: taken back into done.jsonl")
+                                "was missing: " + ("taken back into done.jsonl" if writable else "counted"))
         self.done: set[tuple[str, int]] = set(done)
+        # a measured point without its record: points.jsonl lost or cut; never left to read as pending
+        unrecorded = sorted({pid for pid, _ in self.done} - {pid for pid, rec in self.info.items() if "status" in rec})
+        taken = take_back(self.out, unrecorded) if unrecorded else {}
+        for pid, rec in taken.items():
+            self.info[pid] = {**rec, **self.info.get(pid, {})}
+        if taken:
+            self.dropped.append(f"{len(taken)} point record(s) missing from points.jsonl: taken back from "
+                                "results.csv and stats.csv" + ("" if writable else " (points.jsonl left as it is)"))
         keep = ([(pid, r) in self.done for pid, r in zip(df["point_id"], df["round"])] if len(df) else [])
         n_partial = len(df) - sum(keep)
         if n_partial:
@@ -88,7 +97,9 @@ class State:
             self.dropped.append(f"{n_partial} sample(s) of (point, round)s that are neither committed nor whole")
         df = df[keep] if len(df) else df
         if aside:
-            self.dropped.append(f"{len(aside)} line(s) kept in {SET_ASIDE}")
+            # a reader changes nothing: what a resume would move aside is only left out here
+            self.dropped.append(f"{len(aside)} line(s) " + (f"kept in {SET_ASIDE}" if writable
+                                                             else "left out (the folder is unchanged)"))
         self.samples: list[tuple] = list(df[SAMPLE_COLUMNS].itertuples(index=False, name=None))
         if not writable:
             return
@@ -96,6 +107,8 @@ class State:
             self._set_aside(aside)
         if not has_header or torn is not None or aside:
             self._rewrite_samples()
+        for rec in taken.values():
+            append_jsonl(self.out / "points.jsonl", rec)
         if lost or recovered:
             rewrite_jsonl(self.out / "done.jsonl", [{"point_id": pid, "round": r, **({"samples": n} if n else {}),
                                                      **({"recovered": True} if (pid, r) in recovered else {})}
@@ -121,8 +134,7 @@ class State:
         have = set(read_bytes(path).split(b"\n")) if path.exists() else set()
         new = [ln for ln in lines if ln not in have]
         if new:
-            append(path, ("" if path.exists() else SAMPLE_HEADER)
-                   + "".join(ln.decode("utf-8", "replace") + "\n" for ln in new))
+            append(path, (b"" if path.exists() else SAMPLE_HEADER.encode()) + b"".join(ln + b"\n" for ln in new))
 
     def _rewrite_samples(self):
         atomic_write(self.out / "samples.csv", SAMPLE_HEADER + "".join(

@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +54,30 @@ def atomic_write(path: Path, data: str | bytes):
     atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(raw))
 
 
+def not_regular(path) -> str | None:
+    """What `path` is when it is there but not a regular file ('a directory', 'a FIFO', 'a
+    character device'...); None for a regular file or nothing. A rename over it would replace
+    what is not ours (a device node, a pipe another program reads), so writers refuse it."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:  # absent, or not even looked at: the write itself says why it fails
+        return None
+    for test, name in ((stat.S_ISREG, None), (stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
 def atomic_write_with(path: Path, write):
     """Replace `path` with what `write(tmp)` writes to a file beside it (pandas' to_csv, savefig):
-    flushed to disk, renamed over it; nothing left behind if it fails."""
+    flushed to disk, renamed over it; nothing left behind if it fails. Only a regular file is
+    replaced (FileError otherwise, before anything is written)."""
     path = Path(path)
+    kind = not_regular(path)
+    if kind:
+        raise FileError(f"{path}: is {kind}, not a regular file: not written over; name a file to write")
     tmp = path.with_name(path.name + ".tmp")
     try:
         write(tmp)
@@ -195,6 +216,9 @@ def check_output_path(path, flag: str, folder: bool = False) -> Path:
     label = f"{flag} {p}"
     what = "directory" if folder else "file"
     made: list[Path] = []
+    kind = None if folder else not_regular(p)
+    if kind and kind != "a directory":
+        raise ValueError(f"{label}: is {kind}, not a regular file: not written over; name a file to write")
     try:
         if p.exists() and folder != p.is_dir():
             raise ValueError(f"{label}: is a {'file' if folder else 'directory'}, not a {what}; "

@@ -7,7 +7,7 @@ content (SHA-256), the options the answer depends on (up axis, placement mode, -
 image's aspect ratio) and the source of the code that computes it, so an edited file, another
 option or a changed algorithm is a miss, never a stale answer. Like the SPIR-V cache
 (harness.gpu.shaders): a directory outside the repository ($DECALBENCH_SCENE_CACHE, default
-~/.cache/decalbench/scenes), one JSON file per entry, written atomically.
+~/.cache/decalbench/scenes), one JSON file per entry with the SHA-256 of its content, written atomically.
 """
 from __future__ import annotations
 
@@ -63,12 +63,36 @@ def _entry(key: str) -> Path:
 
 
 def read(key: str) -> dict | None:
-    """The stored entry, or None (missing, or unreadable: recomputed and written again)."""
+    """The stored entry, or None (missing, or not what this module wrote: see `read_checked`)."""
+    return read_checked(key)[0]
+
+
+def read_checked(key: str) -> tuple[dict | None, str | None]:
+    """(the stored entry or None, what was wrong with the one there). An entry is kept with the
+    SHA-256 of its content: one that does not match (edited to another scale or camera, cut short,
+    garbage) is not an answer; it is named, removed, and computed again by the caller."""
+    path = _entry(key)
     try:
-        entry = json.loads(_entry(key).read_text())
-        return entry if isinstance(entry, dict) else None
-    except (OSError, ValueError):
-        return None
+        raw = path.read_bytes()
+    except OSError:
+        return None, None
+    try:
+        doc = json.loads(raw)
+        ok = isinstance(doc, dict) and isinstance(doc.get("content"), dict) and doc.get("sha256") == _digest(doc["content"])
+        what = "its content does not match its checksum"
+    except ValueError:
+        ok, what = False, "not a JSON entry"
+    if ok:
+        return doc["content"], None
+    try:
+        path.unlink()
+    except OSError:
+        pass
+    return None, f"scene cache: {path}: {what} (edited or damaged): discarded, computed again"
+
+
+def _digest(content: dict) -> str:
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
 def write(key: str, entry: dict) -> None:
@@ -78,7 +102,7 @@ def write(key: str, entry: dict) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(entry, sort_keys=True))
+        tmp.write_text(json.dumps({"content": entry, "sha256": _digest(entry)}, sort_keys=True))
         os.replace(tmp, path)
     except OSError:
         pass
@@ -109,17 +133,18 @@ def record_file(path: Path, **facts) -> None:
 class Framing:
     """The cache around one run's viewpoint and scale (harness.workload.build_scene): what a previous
     run computed for the same file and options (`cached`), and what this run computed or took
-    (`computed`), stored when something new was computed. `note` says when it was all cached."""
+    (`computed`), stored when something new was computed. `note` says when it was all cached, or
+    names an entry that was discarded."""
 
     def __init__(self, path: Path | None, scene, *, up: str, mode: str, camera: str):
         """path: the mesh file the scene was loaded from (harness.scene.loader.scene_file), None
         for a built-in or .toml scene (nothing cached)."""
         self.path = path
         self.key = None if self.path is None else framing_key(self.path, up, mode, camera, scene.camera.aspect)
-        self.cached = read(self.key) if self.key else None
+        self.cached, discarded = read_checked(self.key) if self.key else (None, None)
         self.computed: dict = {}
         self.viewpoint_line: str | None = None  # what `render` says about an automatic viewpoint
-        self.note = None
+        self.note = discarded
 
     def camera(self, template: Camera) -> Camera | None:
         """The cached camera, or None where there is none or it is malformed (a hand-edited or

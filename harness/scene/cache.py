@@ -78,7 +78,8 @@ def read_checked(key: str) -> tuple[dict | None, str | None]:
         return None, None
     try:
         doc = json.loads(raw)
-        ok = isinstance(doc, dict) and isinstance(doc.get("content"), dict) and doc.get("sha256") == _digest(doc["content"])
+        ok = (isinstance(doc, dict) and isinstance(doc.get("content"), dict)
+              and doc.get("sha256") == _digest(doc["content"]))
         what = "its content does not match its checksum"
     except ValueError:
         ok, what = False, "not a JSON entry"

@@ -44,7 +44,8 @@ def take_back(out: Path, pids: list[str]) -> dict[str, dict]:
     if lost:
         raise FileError(f"{out / 'points.jsonl'}: no record of {len(lost)} measured point(s) (e.g. {lost[0]}) and "
                         "results.csv holds no copy of it: their status, counters, image error and code version are "
-                        "recorded nowhere else; restore points.jsonl (a copy of the folder has it) or use another --out")
+                        "recorded nowhere else; restore points.jsonl (a copy of the folder has it) or use another "
+                        "--out")
     return found
 
 

@@ -124,7 +124,10 @@ def report(folder: Path) -> list[Path]:
     d = plots.ok_rows(df)
     kind = _kind(d)
     made = []
-    text = [f"# {folder.name}: the cost of following a moving scene", "",
+    from harness import table_head
+    device = str(d["device"].iloc[0]) if "device" in d and len(d) else ""
+    head = table_head.head_lines(device, table_head.folder_completeness(folder))
+    text = [f"# {folder.name}: the cost of following a moving scene", "", *(line + "\n" for line in head),
             "Medians over every measured frame of every round (`results.csv`); `update` is what following the "
             "items costs the GPU: frame/upload (motion host) or frame/motion (motion gpu) plus the technique's "
             "structure passes (build, refit, binning, sort, boxes), of which upload, motion, sort and boxes are "

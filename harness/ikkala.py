@@ -135,7 +135,10 @@ def write_report(out: Path, quick: bool) -> Path:
         n = int(df[kind].max())
         plot_vs(df, kind, path=out / f"{kind}-count.png")
         plot_breakdown(df, at={kind: n}, path=out / f"{kind}-breakdown-{n}.png")
-        parts += [f"## {kind} ({device}, {res})", "", "frame/total, median ms:", "", count_table(df, kind), "",
+        from harness import table_head
+        head = table_head.head_lines(device, table_head.folder_completeness(out / kind))
+        parts += [f"## {kind} ({device}, {res})", "", *(line + "\n" for line in head),
+                  "frame/total, median ms:", "", count_table(df, kind), "",
                   comparison(df, kind, device), "",
                   f"Plots: `{kind}-count.png` (frame/total against the count), `{kind}-breakdown-{n}.png` "
                   f"(per-pass times at {n} {kind}).", ""]

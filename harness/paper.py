@@ -22,7 +22,7 @@ import numpy as np
 
 
 from harness import claims as claims_mod
-from harness import paper_rounds, provenance, sweep
+from harness import paper_rounds, provenance, sweep, table_head
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
 from harness.scene.loader import resolve_scene_path
 from harness.plots import PLOT_STATS, prepare
@@ -33,6 +33,18 @@ EXPERIMENTS = ("decals", "lights", "real")
 # map beside the repository, when it is there), checked against the same claims.
 KIND = {"decals": "decals", "lights": "lights", "real": "decals"}
 TOTAL = "frame/total"
+# A GPU run keeps each experiment as a folder of its device folder (results/gpu/DEVICE/paper-decals,
+# scripts/gpu_session.sh); `--report-only --out results/gpu/DEVICE` reads those.
+GPU_PREFIX = "paper-"
+
+
+def experiment_folder(out: Path, exp: str) -> Path:
+    """Where an experiment's sweep folder is: OUT/EXPERIMENT, or OUT/paper-EXPERIMENT in a GPU run's
+    device folder."""
+    own, gpu = Path(out) / exp, Path(out) / f"{GPU_PREFIX}{exp}"
+    return gpu if not (own / "results.csv").exists() and (gpu / "results.csv").exists() else own
+
+
 # -- specs ---------------------------------------------------------------------------------------------
 def paper_specs(quick: bool = False, resolution: str | None = None, frames: int | None = None,
                 rounds: int | None = None) -> tuple[dict[str, sweep.Spec], list[str]]:
@@ -252,6 +264,12 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
     L = [f"# The poster's experiments reproduced{' (quick)' if quick else ''}", "",
          f"Device **{dev}**, driver {drv}, Vulkan {run_info.get('vulkan', '?')}; resolution {res}; "
          f"commit {run_info.get('commit', 'unknown')}; {run_info.get('date', '')}.", ""]
+    for exp, t in tables.items():  # how much of each experiment the numbers are
+        if t is not None and len(t):
+            planned = infos.get(exp, {}).get("spec", {}).get("protocol", {}).get("rounds")
+            done = table_head.table_completeness(t, rounds.get(exp, {}), planned, experiment_folder(out, exp))
+            L += table_head.head_lines("", done, f"- {exp}")
+    L += [""] + [line + "\n" for line in table_head.device_notes(dev)]
     L += protocol_lines(proto, run_info.get("calibration"))
     L += ["GPU time per frame (`frame/total`, ms): median (p5–p95) over all measured frames of every round. "
           f"†: p95 more than {SPREAD_MARK:.2f}x the median (frames that disagree). "
@@ -344,20 +362,20 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
                 paper_rounds.write_record(out, {**paper_rounds.read_record(out), "max_rounds": record["max_rounds"]})
                 paper_rounds.settle(ctx, ran, out, lambda: _claims_now(out, ran, only), cap=max_rounds, log=log)
     for exp in only:
-        path = out / exp / "results.csv"
-        if not path.exists():
+        folder = experiment_folder(out, exp)
+        if not (folder / "results.csv").exists():
             continue
-        tables[exp] = read_table(out / exp)
+        tables[exp] = read_table(folder)
         try:
-            plots[exp] = plotmod.make_plots(out / exp)
+            plots[exp] = plotmod.make_plots(folder)
         except Exception as exc:
             log(f"plots for {exp} failed: {type(exc).__name__}: {exc}")
-        infos[exp] = json.loads((out / exp / "run.json").read_text())
+        infos[exp] = json.loads((folder / "run.json").read_text())
     if not tables:
         raise sweep.SweepError(f"{out}: no results.csv under {', '.join(only)}: nothing to report")
     run_info = {**infos[list(infos)[-1]]}
     run_info["resolutions"] = sorted({r for t in tables.values() for r in t["resolution"].unique()})
-    rounds_by_exp = {e: paper_rounds.load_rounds(out / e) for e in tables}
+    rounds_by_exp = {e: paper_rounds.load_rounds(experiment_folder(out, e)) for e in tables}
     return write_report(out, tables, run_info, missing, plots, quick, registered, rounds_by_exp, infos,
                         paper_rounds.read_record(out))
 

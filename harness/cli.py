@@ -279,10 +279,11 @@ def main(argv=None) -> int:
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     config.add_arguments(p, ("motion",))
     p.set_defaults(fn=cmd_compare)
-    from harness import dynamic_report, ikkala, paper, plots, refit_decay, regress, slurm, sweep
+    from harness import dynamic_report, gpu_fold, ikkala, paper, plots, refit_decay, regress, slurm, sweep
     from harness.sweep import merge, migrate
     sweep.add_cli(sub)
     merge.add_cli(sub)
+    gpu_fold.add_cli(sub)
     migrate.add_cli(sub)
     slurm.add_cli(sub)
     plots.add_cli(sub)

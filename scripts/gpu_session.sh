@@ -25,8 +25,8 @@ within() {  # run "$@" in the time left, leaving 25 s to pack the results
   if [ "$t" -lt 15 ]; then echo "gpu_session: no time left for: $*"; return 0; fi
   timeout -s INT -k 20 "$t" "$@"
 }
-sweep() {  # sweep SPEC FOLDER: resume the folder in place
-  within bash "$root/scripts/run_offline.sh" decalbench sweep "$1" --out "$res/$2" --no-progress \
+sweep() {  # sweep SPEC FOLDER: resume the folder in place (plots are drawn by gpu-fold, not on GPU time)
+  within bash "$root/scripts/run_offline.sh" decalbench sweep "$1" --out "$res/$2" --no-progress --no-plots \
     2>&1 | tee -a "$res/logs/$2.log" | grep -v "^point " | tail -5
 }
 # Clocks, power and load once a second, to read the clock ramp beside the timings.

@@ -85,10 +85,11 @@ class Completeness:
         if not count:
             return "no rounds yet"
         known = {h: n for h, n in count.items() if h != UNRECORDED}
+        if not known:
+            return f"host not recorded for the {count[UNRECORDED]} round(s)"
         text = f"rounds from {len(known)} host{'s' * (len(known) != 1)}"
-        if known:
-            text += " (" + ", ".join(f"{h}: {n} round{'s' * (n != 1)}" for h, n in sorted(known.items())[:4]) + \
-                (", …" if len(known) > 4 else "") + ")"
+        named = [f"{h}: {n} round{'s' * (n != 1)}" for h, n in sorted(known.items())]
+        text += " (" + ", ".join(named[:4]) + (", …" if len(named) > 4 else "") + ")"
         if count.get(UNRECORDED):
             text += f"; host not recorded for {count[UNRECORDED]} round(s)"
         if len(known) > 1:

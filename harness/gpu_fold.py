@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import tarfile
 import tempfile
@@ -30,7 +31,7 @@ from pathlib import Path, PurePosixPath
 
 from harness import table_head
 from harness.files import append, append_jsonl, atomic_write, json_default, read_bytes, read_jsonl
-from harness.sweep.lock import LOCK_NAME, FolderLock
+from harness.sweep.lock import LOCK_NAME, FolderLock, check_not_in_use
 from harness.sweep.merge import Part, _code_versions, _spec_difference, folder_meta, read_part
 from harness.sweep.spec import SweepError
 from harness.sweep.state import SAMPLE_HEADER, SET_ASIDE, State, write_tables
@@ -191,9 +192,10 @@ def plan(src: Path, dst: Path, name: str) -> Fold:
         f.rounds = list(got)
         runs = new.run.get("runs", [])
     else:
+        check_not_in_use(dst)  # before anything is written: a sweep appending here would interleave
         old = read_part(dst, dst)
         _check_same_sweep(name, old, new, dst)
-        runs = [r for r in new.run.get("runs", []) if r not in old.run.get("runs", [])]
+        runs = [r for r in new.run.get("runs", []) if not any(_same(r, o) for o in old.run.get("runs", []))]
         _check_same_device(name, old.run, new.run, runs, dst)
         here = State(dst, frames=old.spec.protocol["frames"], writable=False)
         have = _by_round(here)
@@ -221,17 +223,29 @@ def plan(src: Path, dst: Path, name: str) -> Fold:
             f.run = new.run
     f.frames = {k: _frames(got[k], f"{name}: point {k[0]} round {k[1]}") for k in f.rounds}
     f.samples = sum(len(got[k]) for k in f.rounds)
-    recorded = _recorded(src) | (set() if f.whole else _recorded(dst))
+    # a host line of dst whose round is not there (a fold stopped before its samples) is written
+    # again by the fold that brings the round: the last line of a round is its host
+    recorded = _recorded(src) if f.whole else {k for k in _recorded(dst) if k in have}
     f.hosts = _host_lines(f.rounds, runs, new.run, recorded)
     return f
 
 
 def apply(f: Fold, log=print):
-    if f.whole:
-        shutil.copytree(f.src, f.dst, ignore=shutil.ignore_patterns(LOCK_NAME, "*.tmp"), dirs_exist_ok=True)
+    if f.whole:  # copied beside its place and renamed into it: a stopped copy is never half a folder
+        tmp = f.dst.with_name(f".{f.dst.name}.fold.tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.copytree(f.src, tmp, ignore=shutil.ignore_patterns(LOCK_NAME, "*.tmp"))
+        for line in f.hosts:
+            append_jsonl(tmp / table_head.HOSTS, line)
+        f.dst.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(tmp, f.dst)
     with FolderLock(f.dst, log=log):
         state = State(f.dst, frames=f.part.spec.protocol["frames"])
         if not f.whole:
+            # hosts first: a fold stopped after them is finished by folding again (a round is new
+            # until its samples are in)
+            for line in f.hosts:
+                append_jsonl(f.dst / table_head.HOSTS, line)
             for pid, r in f.rounds:
                 state.add_samples(pid, r, f.frames[(pid, r)])
             for pid, gain in f.info.items():
@@ -239,8 +253,6 @@ def apply(f: Fold, log=print):
             if f.aside:
                 path = f.dst / SET_ASIDE
                 append(path, ("" if path.exists() else SAMPLE_HEADER) + "".join(ln + "\n" for ln in f.aside))
-        for line in f.hosts:
-            append_jsonl(f.dst / table_head.HOSTS, line)
         if f.run is not None:  # last: a fold stopped before it is finished by folding again
             atomic_write(f.dst / "run.json", json.dumps(f.run, indent=1, default=json_default))
         run = f.run or f.part.run

@@ -3,8 +3,9 @@ the sweep they are (points measured of those that can run, rounds per point), ho
 measured their rounds, and what the device is where a reader could take it for something else.
 `decalbench paper`, `ikkala`, `dynamic-report` and `gpu-fold` all put these lines at their head.
 
-A round's host is recorded in a folder's hosts.jsonl (one line per (point, round): `gpu-fold`
-writes it for every round it brings in, from the run that measured it). Rounds without a line
+A round's host is recorded in a folder's hosts.jsonl (a line per (point, round), the last one
+counts): `gpu-fold` writes it for every round it brings in, from the run that measured it. Rounds
+without a line
 there take their folder's host where run.json names only one (a folder measured on one machine),
 the point's own host in a merged folder, else are counted as of an unrecorded host."""
 from __future__ import annotations

@@ -5,9 +5,8 @@ measured their rounds, and what the device is where a reader could take it for s
 
 A round's host is recorded in a folder's hosts.jsonl (a line per (point, round), the last one
 counts): `gpu-fold` writes it for every round it brings in, from the run that measured it. Rounds
-without a line
-there take their folder's host where run.json names only one (a folder measured on one machine),
-the point's own host in a merged folder, else are counted as of an unrecorded host."""
+without a line there take their folder's host where run.json names only one (a folder measured on
+one machine), the point's own host in a merged folder, else are counted as of an unrecorded host."""
 from __future__ import annotations
 
 from collections import Counter

@@ -190,8 +190,8 @@ def test_another_device_is_refused_by_the_command_and_its_table_says_what_the_gp
                           "--no-plots"], env=cli_env(), capture_output=True, text=True, timeout=300)
     err = res.stderr.strip()
     assert res.returncode == 2 and "\n" not in err, res.stderr
-    assert re.fullmatch(r"decalbench gpu-fold: error: testgpu/paper-decals: device 'NVIDIA H200' in the archive, '.+' in "
-                        r".*run\.json: a folder holds the rounds of one device name and driver", err), err
+    assert re.fullmatch(rf"decalbench gpu-fold: error: {DEVICE}/{EXP}: device 'NVIDIA H200' in the archive, '.+' "
+                        r"in .*run\.json: a folder holds the rounds of one device name and driver", err), err
     assert _snapshot(run.repo) == before
     # into a folder of its own it is taken, and its table says the H200 has no RT cores
     gpu_fold.fold(archive, tmp_path / "gpu", plots=False, log=lambda *a: None)

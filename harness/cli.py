@@ -28,6 +28,7 @@ def cmd_doctor(a) -> int:
         for feat, ok in info.features.items():
             print(f"  feature {feat:28s} {'yes' if ok else 'no'}")
         print(f"  timestamps: period {info.timestamp_period_ns} ns, {info.timestamp_valid_bits} valid bits")
+        print(f"  {gpu.shaders.compiler_status()}")
         for k in ("max_primitive_count", "max_instance_count", "max_storage_buffer_range"):
             if k in info.limits:
                 print(f"  {k}: {info.limits[k]}")

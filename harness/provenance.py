@@ -1,10 +1,13 @@
 """Which code measured a result: the commit, and whether the tree differed from it. Untracked
 files count where they change what is measured (a new technique is an untracked file until it is
-committed). A snapshot without .git (scripts/pack_offline.sh) names its commit in a COMMIT file."""
+committed). A snapshot without .git (scripts/pack_offline.sh) names its commit in a COMMIT file,
+and so does an installed wheel (harness.paths.build_commit)."""
 from __future__ import annotations
 
 import subprocess
 from pathlib import Path
+
+from harness import paths
 
 ROOT = Path(__file__).resolve().parent.parent
 CODE_DIRS = ("harness", "techniques", "shaders")
@@ -15,6 +18,13 @@ def tree_state() -> dict:
     under CODE_DIRS); dirty is None where it cannot be told."""
     if not (ROOT / ".git").exists() and (ROOT / "COMMIT").is_file():
         return {"commit": (ROOT / "COMMIT").read_text().strip() or "unknown", "dirty": False, "changed": []}
+    if paths.repository() is None:
+        # Installed: ROOT is site-packages, and git there would name whatever repository holds
+        # the venv. The build recorded its commit (a tree that differed from it as -dirty).
+        commit = paths.build_commit()
+        if commit is None:
+            return {"commit": "unknown", "dirty": None, "changed": []}
+        return {"commit": commit.removesuffix("-dirty"), "dirty": commit.endswith("-dirty"), "changed": []}
 
     def git(*a):
         return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True, timeout=20)

@@ -1,10 +1,15 @@
 """Compile every shader variant the registered techniques use into the SPIR-V cache, by
 rendering a tiny scene with every decal × light technique, blend mode and falloff that runs
-here. `scripts/pack_offline.sh` runs it to carry SPIR-V to machines without glslang."""
+here. `scripts/pack_offline.sh` runs it to carry SPIR-V to machines without glslang.
+
+`--defaults`: only the variants `decalbench render` and `compare` use at their defaults (every
+technique and mode, one partner of the other kind), by running those two commands on a tiny
+scene: what the wheel carries (`make spirv`), in a minute instead of several."""
 from __future__ import annotations
 
 import itertools
 import sys
+import tempfile
 
 import techniques
 from harness import gpu
@@ -13,7 +18,20 @@ from harness.workload import SceneSpec, build_scene
 from techniques.base import BLEND_MODES, FALLOFFS, TechniqueError
 
 
-def main() -> int:
+def defaults() -> int:
+    from harness import cli
+    tiny = ["--scene", "floor", "--decals", "8", "--lights", "8", "--resolution", "16x16", "--frames", "1"]
+    with tempfile.TemporaryDirectory() as tmp:
+        for argv in (["render", *tiny, "-o", f"{tmp}/x.png"], ["compare", *tiny]):
+            rc = cli.main(argv)
+            if rc:
+                return rc
+    return 0
+
+
+def main(argv=None) -> int:
+    if (sys.argv[1:] if argv is None else argv) == ["--defaults"]:
+        return defaults()
     scene = build_scene(SceneSpec(decals=4, lights=4, decal_size=2.0, width=16, height=16))
     done = failed = 0
     with gpu.Context() as ctx:

@@ -7,7 +7,7 @@ content (SHA-256), the options the answer depends on (up axis, placement mode, -
 image's aspect ratio) and the source of the code that computes it, so an edited file, another
 option or a changed algorithm is a miss, never a stale answer. Like the SPIR-V cache
 (harness.gpu.shaders): a directory outside the repository ($DECALBENCH_SCENE_CACHE, default
-~/.cache/decalbench/scenes), one JSON file per entry, written atomically.
+the user's cache dir: ~/.cache/decalbench/scenes), one JSON file per entry, written atomically.
 """
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import paths
+
 from .camera import Camera
 
 # The modules whose code decides the cached values: a change to any of them is a new key.
@@ -26,7 +28,7 @@ _CODE = ("placement.py", "viewpoint.py", "scene/mesh.py", "scene/up_axis.py", "s
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("DECALBENCH_SCENE_CACHE", Path.home() / ".cache" / "decalbench" / "scenes"))
+    return Path(os.environ.get("DECALBENCH_SCENE_CACHE") or paths.user_cache_dir() / "scenes")
 
 
 @functools.lru_cache(maxsize=32)

@@ -5,7 +5,7 @@ A found scene is a folder holding a mesh file, named by the folder (``zdm2/zdm2.
 ``zdm2``), or a mesh file directly in a scene folder, named by its stem. Where a folder holds
 several, a glTF is taken before an OBJ (it carries cameras, lights and its up axis). The
 folders are $DECALBENCH_SCENES (separated by the path separator) where set, else
-../shared/scenes beside the repository.
+../shared/scenes beside the repository (none for an installed package).
 
 The listing reads what each file says (the glTF JSON, the OBJ's face lines) without loading
 the mesh or placing anything, so it stays fast; the scale and an OBJ's up axis are measured
@@ -17,6 +17,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from harness import paths
+
 # The repository root: shared scene data lives beside it (../shared/scenes/...).
 REPOSITORY = Path(__file__).resolve().parents[2]
 MESH_PREFERENCE = (".glb", ".gltf", ".obj")
@@ -26,7 +28,9 @@ def scene_dirs() -> list[Path]:
     env = os.environ.get("DECALBENCH_SCENES")
     if env:
         return [Path(p) for p in env.split(os.pathsep) if p]
-    return [REPOSITORY.parent / "shared" / "scenes"]
+    repo = paths.repository()
+    # An installed package's parent is site-packages: nothing is shared beside that.
+    return [repo.parent / "shared" / "scenes"] if repo else []
 
 
 def _mesh_in(folder: Path) -> Path | None:

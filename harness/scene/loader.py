@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from harness import paths
+
 from .builtin import BUILTIN_SCENES, builtin_scene
 from .catalog import REPOSITORY, found_scenes
 from .mesh import MESH_SUFFIXES, load_mesh_scene
@@ -18,8 +20,14 @@ __all__ = ["REPOSITORY", "load_scene", "resolve_scene_path", "scene_file"]
 
 def resolve_scene_path(spec: str) -> Path:
     """A scene file's path; `../shared/...` names the shared data beside the repository
-    wherever the command runs from, and a found scene's name (harness.scene.catalog) its file."""
+    wherever the command runs from, `scenes/NAME.toml` a shipped scene recipe (the repository's
+    or the installed package's) unless such a file is here, and a found scene's name
+    (harness.scene.catalog) its file."""
     p = Path(spec)
+    if not p.exists() and p.parts[:1] == ("scenes",) and p.suffix == ".toml":
+        shipped = paths.scene_recipe_dir().joinpath(*p.parts[1:])
+        if shipped.is_file():
+            return shipped
     if not p.exists() and spec.startswith("../shared/"):
         q = (REPOSITORY / spec).resolve()
         if q.exists():

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The wheel as a user gets it: built from this checkout, installed into a fresh venv outside it
+# (dependencies from PyPI), then doctor, render and compare run from an empty directory with
+# no glslangValidator on PATH and an empty cache, so the SPIR-V the wheel carries has to do.
+#   WHEEL_CHECK_KEEP=1 keeps the work folder (printed) to look at afterwards.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+start=$(date +%s)
+PY=${DECALBENCH_VENV:-.venv}/bin/python
+work=$(mktemp -d "${TMPDIR:-/tmp}/decalbench-wheel.XXXXXX")
+[ "${WHEEL_CHECK_KEEP:-0}" = 1 ] && echo "wheel-check: work folder $work" || trap 'rm -rf "$work"' EXIT
+step() { echo "wheel-check: $* ($(( $(date +%s) - start )) s)"; }
+
+step "compiling the default variants' SPIR-V"
+DECALBENCH_SPIRV_CACHE="$work/spirv" "$PY" -m harness.warm_spirv --defaults > "$work/spirv.log" 2>&1 \
+  || { cat "$work/spirv.log" >&2; exit 1; }
+step "building the wheel"
+DECALBENCH_WHEEL_SPIRV="$work/spirv" "$PY" -m pip wheel -q --no-deps . -w "$work/whl"
+step "installing $(basename "$work"/whl/*.whl) into a fresh venv"
+# The checkout's pip installs into the new venv, and without byte-compiling: a venv's own pip
+# (ensurepip) and the .pyc of pandas and matplotlib would take most of this check's time.
+python3 -m venv --without-pip "$work/venv"
+"$PY" -m pip --python "$work/venv/bin/python" install -qq --no-compile --disable-pip-version-check "$work"/whl/*.whl
+
+mkdir "$work/run" && cd "$work/run"
+# PATH holds only the venv: no compiler, no checkout; the caches start empty.
+run() { env -u DECALBENCH_SPIRV_CACHE -u DECALBENCH_SCENE_CACHE -u DECALBENCH_SCENES -u PYTHONPATH \
+          PATH="$work/venv/bin" XDG_CACHE_HOME="$work/cache" "$work/venv/bin/decalbench" "$@"; }
+step "doctor"
+run doctor > doctor.txt || { cat doctor.txt; exit 1; }
+grep -q "shader compiler: none; [1-9][0-9]* prebuilt" doctor.txt \
+  || { echo "wheel-check: doctor does not report the prebuilt SPIR-V:" >&2; grep "shader compiler" doctor.txt >&2; exit 1; }
+step "render"
+run render --scene floor --decals 50 --resolution 64x36 -o x.png >/dev/null
+[ -s x.png ] || { echo "wheel-check: render wrote no x.png in the working directory" >&2; exit 1; }
+step "compare"
+run compare --scene floor --decals 20 --resolution 48x32 > compare.txt || { cat compare.txt; exit 1; }
+grep -q "ray-query" compare.txt || { echo "wheel-check: compare printed no ray-query row:" >&2; cat compare.txt >&2; exit 1; }
+step "done"

@@ -66,8 +66,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
     try:
         info = ctx.info
         meta = {"device": info.name, "driver": f"{info.driver_name} {info.driver_info}".strip(),
-                "api_version": info.api_version, "commit": git_commit(), "host": socket.gethostname(),
-                "machine": machine_info(ctx)}
+                "api_version": info.api_version, "commit": git_commit(), "host": socket.gethostname()}
         proto = spec.protocol
         calibration = None
         if proto["calibrate"] and points:
@@ -75,7 +74,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
             from harness.config import parse_resolution
             calibration = calibrate(ctx, *parse_resolution(points[0]["resolution"]))
             log(format_calibration(calibration))
-        _write_run_json(out, spec, points, meta, calibration, shard_info)
+        _write_run_json(out, spec, points, dict(meta, machine=machine_info(ctx)), calibration, shard_info)
         for p in points:  # status of points that cannot run here (recomputed: the device may differ)
             reason = why_not(p, info, proto)
             old = state.info.get(p["point_id"], {}).get("status")

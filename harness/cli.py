@@ -75,8 +75,13 @@ def _check_tau(scene, tau) -> None:
 
 def cmd_scenes(a) -> int:
     from harness.scene.catalog import catalog, format_catalog, scene_dirs
+    from harness.scene.fetch import fetch_cli, not_here_line
+    if a.fetch:
+        return fetch_cli(a.fetch)
     print(format_catalog(catalog()))
     print(f"(found in {', '.join(str(d) for d in scene_dirs())}; a file path works too)")
+    if line := not_here_line():
+        print(line)
     return 0
 
 
@@ -267,6 +272,9 @@ def main(argv=None) -> int:
     p.set_defaults(fn=cmd_techniques)
     p = sub.add_parser("scenes", help="the scenes --scene takes by name: built-in ones and those found beside "
                                       "the repository, with triangles, scale, up axis and cameras")
+    p.add_argument("--fetch", action="append", default=[], metavar="NAME|all",
+                   help="download a shared scene (or all) from its public source into the user's cache, "
+                        "hash checked, making it a --scene name (repeatable)")
     p.set_defaults(fn=cmd_scenes)
     p = sub.add_parser("render", help="render one scene with one technique; prints GPU time per pass")
     add_scene_args(p)

@@ -52,3 +52,9 @@ def user_cache_dir() -> Path:
     """$XDG_CACHE_HOME/decalbench, default ~/.cache/decalbench (the XDG base directory rule)."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "decalbench"
+
+
+def fetched_scene_dir() -> Path:
+    """Where `decalbench scenes --fetch` puts the scenes it downloads, one folder each (apart
+    from the scene cache's folder, whose JSON facts are rebuilt at will: these files are not)."""
+    return user_cache_dir() / "fetched-scenes"

@@ -5,7 +5,9 @@ A found scene is a folder holding a mesh file, named by the folder (``zdm2/zdm2.
 ``zdm2``), or a mesh file directly in a scene folder, named by its stem. Where a folder holds
 several, a glTF is taken before an OBJ (it carries cameras, lights and its up axis). The
 folders are $DECALBENCH_SCENES (separated by the path separator) where set, else
-../shared/scenes beside the repository (none for an installed package).
+../shared/scenes beside the repository (none for an installed package), and last the folder
+`decalbench scenes --fetch` downloads into (harness.scene.fetch): a fetched scene is a name
+wherever the command runs, and a folder before it that holds the same name wins.
 
 The listing reads what each file says (the glTF JSON, the OBJ's face lines) without loading
 the mesh or placing anything, so it stays fast; the scale and an OBJ's up axis are measured
@@ -27,10 +29,12 @@ MESH_PREFERENCE = (".glb", ".gltf", ".obj")
 def scene_dirs() -> list[Path]:
     env = os.environ.get("DECALBENCH_SCENES")
     if env:
-        return [Path(p) for p in env.split(os.pathsep) if p]
-    repo = paths.repository()
-    # An installed package's parent is site-packages: nothing is shared beside that.
-    return [repo.parent / "shared" / "scenes"] if repo else []
+        dirs = [Path(p) for p in env.split(os.pathsep) if p]
+    else:
+        repo = paths.repository()
+        # An installed package's parent is site-packages: nothing is shared beside that.
+        dirs = [repo.parent / "shared" / "scenes"] if repo else []
+    return dirs + [paths.fetched_scene_dir()]
 
 
 def _mesh_in(folder: Path) -> Path | None:

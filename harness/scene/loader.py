@@ -83,6 +83,7 @@ def load_scene(spec: str, seed: int = 0, width: int = 320, height: int = 180, up
     if suf in MESH_SUFFIXES:
         scene = load_mesh_scene(p, width=width, height=height, up=up)
         return _with_gltf_extras(scene, p, up) if suf in (".glb", ".gltf") else scene
+    from .fetch import fetch_hint
     found = ", ".join(found_scenes()) or "none found"
     raise SceneError(f"scene = {spec_s!r}: not a builtin ({', '.join(BUILTIN_SCENES)}), nor a scene found beside "
-                     f"the repository ({found}), nor a {'/'.join(MESH_SUFFIXES)}/.toml file")
+                     f"the repository ({found}), nor a {'/'.join(MESH_SUFFIXES)}/.toml file{fetch_hint(spec_s)}")

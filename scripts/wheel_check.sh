@@ -6,6 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 start=$(date +%s)
+repo=$PWD
 PY=${DECALBENCH_VENV:-.venv}/bin/python
 work=$(mktemp -d "${TMPDIR:-/tmp}/decalbench-wheel.XXXXXX")
 [ "${WHEEL_CHECK_KEEP:-0}" = 1 ] && echo "wheel-check: work folder $work" || trap 'rm -rf "$work"' EXIT
@@ -36,4 +37,21 @@ run render --scene floor --decals 50 --resolution 64x36 -o x.png >/dev/null
 step "compare"
 run compare --scene floor --decals 20 --resolution 48x32 > compare.txt || { cat compare.txt; exit 1; }
 grep -q "ray-query" compare.txt || { echo "wheel-check: compare printed no ray-query row:" >&2; cat compare.txt >&2; exit 1; }
+shared=$repo/../shared/scenes
+if [ -f "$shared/zdm2/zdm2.glb" ]; then
+  step "scenes --fetch zdm2 from a local server, then render it"
+  # The shared folder served over HTTP on 127.0.0.1 stands in for the scene's public source.
+  port=$("$work/venv/bin/python" -c "import socket; s=socket.socket(); s.bind(('127.0.0.1', 0)); print(s.getsockname()[1])")
+  "$work/venv/bin/python" -m http.server -b 127.0.0.1 -d "$shared" "$port" >/dev/null 2>&1 &
+  server=$!
+  trap 'kill $server 2>/dev/null; [ "${WHEEL_CHECK_KEEP:-0}" = 1 ] || rm -rf "$work"' EXIT
+  for _ in $(seq 50); do (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && break; sleep 0.1; done
+  DECALBENCH_SCENE_URL_BASE="http://127.0.0.1:$port" run scenes --fetch zdm2 > fetch.txt \
+    || { cat fetch.txt; exit 1; }
+  grep -q "SHA-256 checked" fetch.txt || { echo "wheel-check: scenes --fetch zdm2 said:" >&2; cat fetch.txt >&2; exit 1; }
+  run render --scene zdm2 --decals 50 --lights 20 --resolution 64x36 -o zdm2.png >/dev/null
+  [ -s zdm2.png ] || { echo "wheel-check: render --scene zdm2 wrote no zdm2.png" >&2; exit 1; }
+else
+  step "no shared scenes beside the checkout ($shared): the fetch step is left out"
+fi
 step "done"

@@ -51,7 +51,7 @@ def test_a_shipped_scene_recipe_resolves_from_any_directory(installed, tmp_path,
 
 def test_an_installed_package_looks_for_no_shared_scenes(installed, monkeypatch):
     monkeypatch.delenv("DECALBENCH_SCENES", raising=False)
-    assert catalog.scene_dirs() == []
+    assert catalog.scene_dirs() == [paths.fetched_scene_dir()]  # only what `scenes --fetch` downloaded
 
 
 def test_an_installed_package_names_the_commit_it_was_built_from(installed):

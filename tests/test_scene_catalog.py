@@ -98,6 +98,7 @@ def test_scenes_in_the_scene_folders_are_names(tmp_path, monkeypatch, capsys):
     _room(tmp_path / "scenes" / "room" / "room.gltf")
     _room(tmp_path / "scenes" / "bare.gltf", cameras=False, lights=False)
     monkeypatch.setenv("DECALBENCH_SCENES", str(tmp_path / "scenes"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))  # no scene this user fetched
     assert found_scenes() == {"bare": tmp_path / "scenes" / "bare.gltf", "room": tmp_path / "scenes" / "room" / "room.gltf"}
     sc = load_scene("room")
     assert sc.name == "room" and len(sc.lights) == 3

@@ -11,7 +11,7 @@ import pytest
 
 from harness import paths
 from harness.cli import main
-from harness.scene import SceneError, fetch, load_scene
+from harness.scene import SceneError, fetch, load_scene, openctm
 from harness.scene.catalog import REPOSITORY, found_scenes, scene_dirs
 from harness.scene.loader import resolve_scene_path
 
@@ -193,14 +193,62 @@ def test_no_network_is_one_line_per_scene(monkeypatch, capsys):
     assert _cached_files() == []
 
 
-def test_sponza_says_what_to_convert_and_downloads_nothing(monkeypatch, server, capsys):
-    monkeypatch.setenv("DECALBENCH_SCENE_URL_BASE", server.base)
-    assert main(["scenes", "--fetch", "sponza"]) == 2
+def _ctm_sources(tmp_path, monkeypatch, server, counts=None, sha=None):
+    """A sources file of one scene, 'tinyctm': a GLB made from an OpenCTM box served by `server`
+    (as sponza.glb is made from sponza.ctm); the recorded SHA-256 and counts are the ones the
+    conversion gives unless `sha`/`counts` say otherwise."""
+    import trimesh
+    box = trimesh.creation.box(extents=(4, 1, 4))
+    openctm.write(tmp_path / "box.ctm", box.vertices, box.faces)
+    expected = tmp_path / "expected.glb"
+    nv, nt = openctm.to_glb(tmp_path / "box.ctm", expected, "tinyctm")
+    nv, nt = counts or (nv, nt)
+    ctm = (tmp_path / "box.ctm").read_bytes()
+    server.files["/t/box.ctm"] = ctm
+    path = tmp_path / "ctm-sources.toml"
+    path.write_text(f'[tinyctm]\n[[tinyctm.files]]\nname = "tinyctm.glb"\n'
+                    f'sha256 = "{sha or hashlib.sha256(expected.read_bytes()).hexdigest()}"\n'
+                    f'source = "{server.base}/t/box.ctm"\nsource_sha256 = "{hashlib.sha256(ctm).hexdigest()}"\n'
+                    f'convert = "openctm"\nvertices = {nv}\ntriangles = {nt}\n')
+    monkeypatch.setenv("DECALBENCH_SCENE_SOURCES", str(path))
+    return expected
+
+
+def test_a_converted_scene_is_made_from_its_source_and_checked(tmp_path, monkeypatch, server, capsys):
+    expected = _ctm_sources(tmp_path, monkeypatch, server)
+    assert main(["scenes", "--fetch", "tinyctm"]) == 0
+    out = capsys.readouterr().out
+    assert "fetched box.ctm -> tinyctm.glb into" in out and "(SHA-256 checked)" in out and "not byte" not in out
+    mesh = paths.fetched_scene_dir() / "tinyctm" / "tinyctm.glb"
+    assert mesh.read_bytes() == expected.read_bytes()
+    sc = load_scene("tinyctm")
+    assert sc.geometry.num_triangles == 12  # the box: 6 faces of 2 triangles
+    assert main(["scenes", "--fetch", "tinyctm"]) == 0 and "already fetched in" in capsys.readouterr().out
+
+
+def test_other_bytes_with_the_recorded_counts_are_kept_and_said(tmp_path, monkeypatch, server, capsys):
+    _ctm_sources(tmp_path, monkeypatch, server, sha="0" * 64)
+    assert main(["scenes", "--fetch", "tinyctm"]) == 0
+    assert "not byte-identical to the recorded file" in capsys.readouterr().out
+
+
+def test_a_conversion_with_other_counts_keeps_no_mesh(tmp_path, monkeypatch, server, capsys):
+    _ctm_sources(tmp_path, monkeypatch, server, counts=(7, 3), sha="0" * 64)
+    assert main(["scenes", "--fetch", "tinyctm"]) == 2
     line = _one_error_line(capsys)
-    assert line.startswith("decalbench scenes: error: sponza: not fetched: sponza.glb is made from https://")
-    assert "crytek-sponza/sponza.ctm" in line and "libopenctm" in line
-    assert str(paths.fetched_scene_dir() / "sponza" / "sponza.glb") in line
-    assert server.hits == [] and _cached_files() == []
+    assert line.startswith("decalbench scenes: error: tinyctm: converting box.ctm gave 24 vertices and 12 "
+                           "triangles, not the recorded 7 and 3; nothing was kept")
+    assert _cached_files() == ["tinyctm/box.ctm"]  # the checked source stays; no mesh, no temporary
+
+
+def test_no_openctm_library_is_one_line_saying_what_to_install(tmp_path, monkeypatch, server, capsys):
+    _ctm_sources(tmp_path, monkeypatch, server)
+    monkeypatch.setattr(openctm.ctypes, "CDLL", lambda *a, **k: (_ for _ in ()).throw(OSError("gone")))
+    assert main(["scenes", "--fetch", "tinyctm"]) == 2
+    line = _one_error_line(capsys)
+    assert line.startswith("decalbench scenes: error: tinyctm: decoding OpenCTM needs the OpenCTM library "
+                           "(libopenctm.so.1), which is not installed: apt-get install libopenctm1")
+    assert "tinyctm/tinyctm.glb" not in _cached_files()
 
 
 def test_a_bad_name_or_sources_file_is_one_line(tmp_path, monkeypatch, capsys):

@@ -25,8 +25,11 @@ from pathlib import Path
 
 from harness import paths
 
+from . import openctm
 from .validation import SceneError
 
+# What a converted file can be made with: (source, out, mesh name) -> (vertices, triangles).
+CONVERSIONS = {"openctm": openctm.to_glb}
 SOURCES = Path(__file__).with_name("sources.toml")
 MESH_SUFFIXES = (".glb", ".gltf", ".obj")
 # A dropped connection or a cut-off download is usually passing: tried again after 1 s, then 2 s
@@ -45,10 +48,14 @@ class SceneFile:
     name: str
     sha256: str
     url: str | None = None
-    # A file made from a public one by a conversion this command does not do.
+    # A file made from a public one (`source`) by one of CONVERSIONS; when the bytes made here
+    # differ from the recorded ones (another trimesh writes other JSON), the geometry must
+    # still have the recorded vertex and triangle counts.
     source: str | None = None
     source_sha256: str | None = None
     convert: str | None = None
+    vertices: int | None = None
+    triangles: int | None = None
 
 
 @dataclass(frozen=True)
@@ -76,12 +83,23 @@ def _file(where: str, i: int, raw) -> SceneFile:
         raise SceneError(f"{at}: name {name!r} is not a plain file name")
     if not _HEX64.fullmatch(sha):
         raise SceneError(f"{at} ({name}): sha256 {raw.get('sha256')!r} is not 64 hex digits")
-    unknown = set(raw) - {"name", "sha256", "url", "source", "source_sha256", "convert"}
+    unknown = set(raw) - {"name", "sha256", "url", "source", "source_sha256", "convert", "vertices", "triangles"}
     if unknown:
         raise SceneError(f"{at} ({name}): unknown key(s) {', '.join(sorted(unknown))}")
     if not isinstance(raw.get("url"), str) and not isinstance(raw.get("convert"), str):
         raise SceneError(f"{at} ({name}): neither a url to fetch it from nor the conversion that makes it")
-    return SceneFile(name, sha, raw.get("url"), raw.get("source"), raw.get("source_sha256"), raw.get("convert"))
+    if "convert" in raw:
+        if raw["convert"] not in CONVERSIONS:
+            raise SceneError(f"{at} ({name}): convert = {raw['convert']!r}: not one of {', '.join(CONVERSIONS)}")
+        src_sha = str(raw.get("source_sha256", "")).lower()
+        if not isinstance(raw.get("source"), str) or not _HEX64.fullmatch(src_sha):
+            raise SceneError(f"{at} ({name}): a converted file needs source (a URL) and source_sha256 (64 hex digits)")
+        for k in ("vertices", "triangles"):
+            if not isinstance(raw.get(k), int) or isinstance(raw.get(k), bool) or raw[k] < 1:
+                raise SceneError(f"{at} ({name}): {k} = {raw.get(k)!r}: the converted mesh's count (a positive integer)")
+        raw = {**raw, "source_sha256": src_sha}
+    return SceneFile(name, sha, raw.get("url"), raw.get("source"), raw.get("source_sha256"), raw.get("convert"),
+                     raw.get("vertices"), raw.get("triangles"))
 
 
 def sources() -> dict[str, Source]:
@@ -105,9 +123,36 @@ def sources() -> dict[str, Source]:
     return out
 
 
-def url_of(src: Source, f: SceneFile) -> str | None:
+def url_of(src: Source, f: SceneFile) -> str:
+    """Where the file (or, for a converted one, its source) is downloaded from."""
     base = os.environ.get("DECALBENCH_SCENE_URL_BASE")
-    return f"{base.rstrip('/')}/{src.name}/{f.name}" if base and f.url else f.url
+    url = f.url or f.source
+    return f"{base.rstrip('/')}/{src.name}/{url.rsplit('/', 1)[-1]}" if base else url
+
+
+def source_name(f: SceneFile) -> str:
+    """The downloaded file's name in the scene's folder: the file itself, or its source."""
+    return f.source.rsplit("/", 1)[-1] if f.convert else f.name
+
+
+def _convert(src: Source, f: SceneFile, folder: Path) -> str:
+    """Makes f from its downloaded source: moved into place only when its SHA-256 is the
+    recorded one, or (bytes written by another library version) its counts are; '' or a note."""
+    made = folder / f".{f.name}.converting"
+    try:
+        try:
+            nv, nt = CONVERSIONS[f.convert](folder / source_name(f), made, Path(f.name).stem)
+        except SceneError as exc:  # the decoder library missing, or a source it cannot read
+            raise FetchError(f"{src.name}: {exc}") from None
+        sha = _sha256(made)
+        if sha != f.sha256 and (nv, nt) != (f.vertices, f.triangles):
+            raise FetchError(f"{src.name}: converting {source_name(f)} gave {nv} vertices and {nt} triangles, not the "
+                             f"recorded {f.vertices} and {f.triangles}; nothing was kept: report it")
+        made.replace(folder / f.name)
+    finally:
+        made.unlink(missing_ok=True)
+    return "" if sha == f.sha256 else (f" ({f.name}: not byte-identical to the recorded file, as another trimesh "
+                                       f"writes it, but the same {nv} vertices and {nt} triangles)")
 
 
 def _sha256(path: Path) -> str:
@@ -168,17 +213,16 @@ def fetch(src: Source, progress: bool = False) -> tuple[Path, str]:
         return here, f"already at {here} with the recorded SHA-256; nothing fetched"
     folder = paths.fetched_scene_dir() / src.name
     files = src.ordered()
-    had = [f.name for f in files if (folder / f.name).is_file() and _sha256(folder / f.name) == f.sha256]
-    for f in files:
-        if f.url is None and f.name not in had:
-            raise FetchError(f"{src.name}: not fetched: {f.name} is made from {f.source} (SHA-256 "
-                             f"{(f.source_sha256 or '?')[:16]}...), which this command cannot convert: {f.convert}, "
-                             f"then put it at {folder / f.name} (SHA-256 {f.sha256[:16]}...)")
+    # A converted file with other bytes was checked by its counts when it was made.
+    had = [f.name for f in files if (folder / f.name).is_file()
+           and (f.convert or _sha256(folder / f.name) == f.sha256)]
     todo = [f for f in files if f.name not in had]
+    notes = ""
     if todo:
         fetcher = pooch.create(path=folder, base_url="", retry_if_failed=RETRIES,
-                               registry={f.name: f"sha256:{f.sha256}" for f in todo},
-                               urls={f.name: url_of(src, f) for f in todo})
+                               registry={source_name(f): f"sha256:{f.source_sha256 if f.convert else f.sha256}"
+                                         for f in todo},
+                               urls={source_name(f): url_of(src, f) for f in todo})
         log = pooch.get_logger()
         level = log.level
         log.setLevel(logging.WARNING)  # pooch says each download at INFO; this command says what it did
@@ -186,14 +230,18 @@ def fetch(src: Source, progress: bool = False) -> tuple[Path, str]:
             for f in todo:
                 url = url_of(src, f)
                 try:
-                    fetcher.fetch(f.name, downloader=pooch.HTTPDownloader(progressbar=progress, timeout=TIMEOUT_S))
+                    fetcher.fetch(source_name(f),
+                                  downloader=pooch.HTTPDownloader(progressbar=progress, timeout=TIMEOUT_S))
                 except (ValueError, requests.exceptions.RequestException) as exc:
-                    raise _failure(src.name, url, exc, f.sha256) from None
+                    raise _failure(src.name, url, exc, f.source_sha256 if f.convert else f.sha256) from None
+                if f.convert:
+                    notes += _convert(src, f, folder)
         finally:
             log.setLevel(level)
     mesh = folder / files[-1].name
-    done = f"fetched {', '.join(f.name for f in todo)} into" if todo else "already fetched in"
-    return mesh, f"{done} {folder} (SHA-256 checked)"
+    done = (f"fetched {', '.join(source_name(f) + (f' -> {f.name}' if f.convert else '') for f in todo)} into"
+            if todo else "already fetched in")
+    return mesh, f"{done} {folder} (SHA-256 checked){notes}"
 
 
 def fetch_cli(names: list[str]) -> int:

@@ -1,17 +1,13 @@
 """`decalbench ikkala`: Ikkala et al., "Hierarchical Bitmask Implicit Grids for Efficient
 Point-in-Volume Queries on the GPU" (GRAPP 2024), on Sponza (scenes/sponza.toml): a count sweep
 for lights (uniformly in the atrium box, seed 0) and for decals (cast by camera rays onto the
-visible surface, (1.5, 1, 0.2) x 0.3 boxes), every technique that runs, the implicit grid with
-its bits unsorted (order = blend: bit i = item i) and Morton-sorted (order = morton).
+visible surface, (1.5, 1, 0.2) x 0.3 boxes), every technique that runs, and the implicit grid in
+the four variants of the paper's Table 2: bits unsorted (order = blend: bit i = item i) or
+Morton-sorted (order = morton), each with and without the coarse level (hierarchy = true/false).
 
-The grid here always has its coarse level (a bit per non-zero 32-item word, techniques/
-implicit_grid.py): there is no switch to turn it off, so the paper's "without hierarchy" rows
-have no counterpart; the comparison is sorted vs unsorted, both with the coarse level.
-
-Times cannot be compared across devices: the table puts the paper's Table 2 beside ours only to
-compare ratios that are dimensionless (sorted / unsorted render and total; grid build / ray-query
-TLAS build, both the `frame/<kind>/build` pass of their technique, GPU timestamps around it).
-Our grid builds in one pass; the paper reports four build stages, which it sums here.
+Times cannot be compared across devices: the table puts the paper's Table 2 (light culling) beside
+ours only to compare ratios, which are dimensionless. The paper gives no such table for decals:
+the decal section quotes its decal claims (build time, the TLAS comparison) and nothing else.
 """
 from __future__ import annotations
 
@@ -25,27 +21,51 @@ import numpy as np
 SPEC_QUICK = "ikkala-lavapipe.toml"
 SPEC_GPU = "ikkala-gpu.toml"
 KINDS = ("lights", "decals")
-# The paper's Table 2, 65,536 lights, ms (on the paper's own GPU: see the paper; this repository
-# records only these numbers). Build stages summed: 0.076 + 0.010 + 0.102 + 0.023.
-PAPER = {"device": "the paper's GPU (named in the paper, not here)", "items": 65536,
-         "sorted_hier": {"build": 0.076 + 0.010 + 0.102 + 0.023, "render": 8.9, "total": 9.1},
-         "unsorted_flat": {"render": 25.2, "total": 25.3},
-         "tlas_over_grid_build": 2.9}  # "the grid builds ~2.9x faster than the decal TLAS"
 TOTAL = "frame/total"
+SHADE = "frame/shading"
+# The implicit grid's variants as (order, hierarchy), in the order of the paper's Table 2 rows.
+VARIANTS = (("blend", False), ("blend", True), ("morton", False), ("morton", True))
+BASELINE = ("blend", True)  # the like-for-like denominator: unsorted, with hierarchy
+# The paper's Table 2: light culling with ray tracing, 65,536 lights, ms, on the paper's own GPU
+# (named in the paper; this repository records only these numbers). Build = the sum of its build
+# steps (sort, range, bitmask, hierarchy; "N/A" steps count 0).
+PAPER_LIGHTS = 65536
+PAPER_DEVICE = "the paper's GPU (named in the paper, not here)"
+PAPER_ROWS = {("blend", False): {"build": 0.012 + 0.098, "render": 25.2, "total": 25.3},
+              ("blend", True): {"build": 0.012 + 0.096 + 0.023, "render": 30.2, "total": 30.3},
+              ("morton", False): {"build": 0.071 + 0.010 + 0.097, "render": 28.4, "total": 28.6},
+              ("morton", True): {"build": 0.076 + 0.010 + 0.102 + 0.023, "render": 8.9, "total": 9.1}}
+# The paper's decal numbers (its abstract): the grid builds in 0.1-0.2 ms with tens of thousands
+# of entries, ~2.9x faster than the decal TLAS it is compared with.
+PAPER_DECALS = {"build_ms": "0.1–0.2", "tlas_over_grid_build": 2.9}
+RENDER_NOTE = (f"Their \"Render\" is the time spent ray tracing the frame: primary visibility, the lookup "
+               f"at each hit and its shading, one pass. Ours is the `{SHADE}` pass: the per-pixel lookup "
+               "and shading of a rasterized G-buffer; primary visibility is the `frame/gbuffer` raster pass, "
+               "in our total and not in our render. Work the same in every row (their ray traversal) "
+               "pulls their render ratios toward 1 more than it does ours; our total ratios carry the "
+               "G-buffer pass instead. Our Morton order is computed once on the host when the frame is set "
+               "up, so our build has no sort step (theirs sorts every frame) and is one pass, "
+               "`frame/<kind>/build`, where theirs is the sum of its steps.")
 
 
-def _order(params) -> str:
+def variant(params) -> tuple[str, bool]:
+    """(order, hierarchy) of an implicit-grid row's params column (defaults where absent)."""
     try:
-        return json.loads(params).get("order", "blend") if isinstance(params, str) and params else "blend"
+        p = json.loads(params) if isinstance(params, str) and params else {}
     except json.JSONDecodeError:
-        return "blend"
+        p = {}
+    return p.get("order", "blend"), bool(p.get("hierarchy", True))
 
 
-def _pass(df, kind: str, tech: str, n: int, pass_: str, order: str | None = None) -> float:
+def label(v: tuple[str, bool]) -> str:
+    return ("Morton-sorted" if v[0] == "morton" else "unsorted") + (", with hierarchy" if v[1] else ", without hierarchy")
+
+
+def _pass(df, kind: str, tech: str, n: int, pass_: str, var: tuple[str, bool] | None = None) -> float:
     tcol, pcol = f"{kind[:-1]}_technique", f"{kind[:-1]}_params"
     d = df[(df[tcol] == tech) & (df[kind] == n) & (df["pass"] == pass_) & (df["status"] == "ok")]
-    if order is not None:
-        d = d[d[pcol].map(_order) == order]
+    if var is not None:
+        d = d[d[pcol].map(variant) == var]
     return float(d["median"].iloc[0]) if len(d) else float("nan")
 
 
@@ -58,15 +78,15 @@ def _ms(v: float) -> str:
 
 
 def count_table(df, kind: str) -> str:
-    """Markdown: rows = count, columns = technique (grid by order), cells = frame/total median ms."""
+    """Markdown: rows = count, columns = technique (the grid by order, /flat without hierarchy),
+    cells = frame/total median ms."""
     tcol, pcol = f"{kind[:-1]}_technique", f"{kind[:-1]}_params"
     ok = df[(df["pass"] == TOTAL) & (df["status"] == "ok")]
-    cols = list(dict.fromkeys((t, _order(p) if t == "implicit-grid" else None)
-                              for t, p in zip(ok[tcol], ok[pcol])))
-    head = ["/".join(x for x in c if x) for c in cols]
+    cols = list(dict.fromkeys((t, variant(p) if t == "implicit-grid" else None) for t, p in zip(ok[tcol], ok[pcol])))
+    head = [t if v is None else f"{t}/{v[0]}" + ("" if v[1] else "/flat") for t, v in cols]
     lines = [f"| {kind} | " + " | ".join(head) + " |", "|---|" + "---|" * len(cols)]
     for n in sorted(df[kind].unique()):
-        cells = [_ms(_pass(df, kind, t, n, TOTAL, o)) for t, o in cols]
+        cells = [_ms(_pass(df, kind, t, n, TOTAL, v)) for t, v in cols]
         lines.append(f"| {int(n)} | " + " | ".join(cells) + " |")
     skipped = df[(df["pass"] == TOTAL) & (df["status"] != "ok")] if "status" in df else df[:0]
     if len(skipped):
@@ -76,38 +96,52 @@ def count_table(df, kind: str) -> str:
 
 
 def comparison(df, kind: str, device: str) -> str:
-    """The paper's Table 2 beside ours at the largest count, and the ratios both give."""
+    """Our four implicit-grid rows at the largest count, with the paper's Table 2 and its ratios
+    beside them (lights), or the paper's decal claims (decals)."""
     n = int(df[kind].max())
-    b = f"frame/{kind}/build"
-    shade = "frame/shading"
-    s_tot, u_tot = _pass(df, kind, "implicit-grid", n, TOTAL, "morton"), _pass(df, kind, "implicit-grid", n, TOTAL, "blend")
-    s_sh, u_sh = _pass(df, kind, "implicit-grid", n, shade, "morton"), _pass(df, kind, "implicit-grid", n, shade, "blend")
-    s_b, u_b = _pass(df, kind, "implicit-grid", n, b, "morton"), _pass(df, kind, "implicit-grid", n, b, "blend")
-    tlas = _pass(df, kind, "ray-query", n, b)
-    p = PAPER
-    L = [f"| row | device | {kind} | build (ms) | render (ms) | total (ms) |", "|---|---|---|---|---|---|",
-         f"| paper: sorted, with hierarchy | {p['device']} | {p['items']} lights | {p['sorted_hier']['build']:.3g} "
-         f"| {p['sorted_hier']['render']} | {p['sorted_hier']['total']} |",
-         f"| paper: unsorted, without hierarchy | {p['device']} | {p['items']} lights | — | {p['unsorted_flat']['render']} "
-         f"| {p['unsorted_flat']['total']} |",
-         f"| ours: Morton-sorted, with coarse level | {device} | {n} | {_ms(s_b)} | {_ms(s_sh)} | {_ms(s_tot)} |",
-         f"| ours: unsorted, with coarse level | {device} | {n} | {_ms(u_b)} | {_ms(u_sh)} | {_ms(u_tot)} |",
-         f"| ours: ray-query TLAS | {device} | {n} | {_ms(tlas)} | — | {_ms(_pass(df, kind, 'ray-query', n, TOTAL))} |",
-         "",
-         "Absolute times cannot be compared across devices; the ratios can be set side by side:",
-         "",
-         "| ratio | paper | ours |", "|---|---|---|",
-         f"| sorted / unsorted, render | {p['sorted_hier']['render'] / p['unsorted_flat']['render']:.3g} "
-         f"(with / without hierarchy too) | {_ratio(s_sh, u_sh)} (both with the coarse level) |",
-         f"| sorted / unsorted, total | {p['sorted_hier']['total'] / p['unsorted_flat']['total']:.3g} | "
-         f"{_ratio(s_tot, u_tot)} |",
-         f"| TLAS build / grid build | ~{p['tlas_over_grid_build']} (decal TLAS, tens of thousands) | "
-         f"{_ratio(tlas, s_b)} (sorted grid), {_ratio(tlas, u_b)} (unsorted) |",
-         "",
-         *([f"On {device} (a CPU driver) the ratios say nothing about a GPU: here the TLAS build pass takes "
-            f"{_ms(tlas)} ms against the grid's {_ms(s_b)} ms.", ""] if "llvmpipe" in device else []),
-         f"Render = our `{shade}` pass (the per-pixel lookup and shading; the G-buffer pass is apart), build = "
-         f"`{b}`, total = `{TOTAL}` (every pass of the frame, G-buffer included), medians."]
+    build = f"frame/{kind}/build"
+    ours = {v: {"build": _pass(df, kind, "implicit-grid", n, build, v),
+                "render": _pass(df, kind, "implicit-grid", n, SHADE, v),
+                "total": _pass(df, kind, "implicit-grid", n, TOTAL, v)} for v in VARIANTS}
+    lights = kind == "lights"
+    cols = ("build", "render", "total")
+    if lights:
+        L = [f"Paper: {PAPER_LIGHTS} lights on {PAPER_DEVICE}; ours: {n} lights on {device}.", "",
+             "| Table 2 row | paper build | paper render | paper total | our build | our render | our total |",
+             "|---|---|---|---|---|---|---|"]
+        L += [f"| {label(v)} | " + " | ".join(f"{PAPER_ROWS[v][c]:.3g}" for c in cols) + " | "
+              + " | ".join(_ms(ours[v][c]) for c in cols) + " |" for v in VARIANTS]
+    else:
+        L = [f"Ours: {n} decals on {device} (the paper has no per-row table for decals).", "",
+             "| implicit grid | our build | our render | our total |", "|---|---|---|---|"]
+        L += [f"| {label(v)} | " + " | ".join(_ms(ours[v][c]) for c in cols) + " |" for v in VARIANTS]
+    # Each row over the like-for-like row, and the hierarchy's effect on the sorted grid (on the
+    # unsorted one it is the inverse of the first ratio).
+    pairs = [(v, BASELINE) for v in VARIANTS if v != BASELINE] + [(("morton", True), ("morton", False))]
+    L += ["", "Absolute times cannot be compared across devices; ratios can:", ""]
+    if lights:
+        L += ["| ratio | paper render | our render | paper total | our total |", "|---|---|---|---|---|"]
+    else:
+        L += ["| ratio | our render | our total |", "|---|---|---|"]
+    for a, b in pairs:
+        name = f"{label(a)} / {label(b)}" + (" (like for like)" if lights and (a, b) == (("morton", True), BASELINE) else "")
+        cells = []
+        for c in ("render", "total"):
+            if lights:
+                cells.append(_ratio(PAPER_ROWS[a][c], PAPER_ROWS[b][c]))
+            cells.append(_ratio(ours[a][c], ours[b][c]))
+        L.append(f"| {name} | " + " | ".join(cells) + " |")
+    if not lights:
+        tlas = _pass(df, kind, "ray-query", n, build)
+        L += ["", f"The paper's decal numbers: the grid builds in {PAPER_DECALS['build_ms']} ms with tens of "
+              f"thousands of entries, ~{PAPER_DECALS['tlas_over_grid_build']}x faster than the decal TLAS. Ours "
+              f"at {n} decals: the ray-query TLAS build takes {_ms(tlas)} ms, "
+              f"{_ratio(tlas, ours[('morton', True)]['build'])}x the sorted grid's build and "
+              f"{_ratio(tlas, ours[BASELINE]['build'])}x the unsorted one's."]
+    if "llvmpipe" in device:
+        L += ["", f"On {device} (a CPU driver) these ratios say nothing about a GPU."]
+    L += ["", *([RENDER_NOTE] if lights else []), f"Build = `{build}`, render = `{SHADE}`, total = `{TOTAL}` (every pass of the "
+          "frame), medians."]
     return "\n".join(L)
 
 
@@ -120,8 +154,6 @@ def write_report(out: Path, quick: bool) -> Path:
              "(https://casual-effects.com/data), licensed under CC BY 3.0 (https://creativecommons.org/licenses/by/3.0/). "
              "Converted to geometry-only glTF (scaled to metres, normals recomputed, UVs and materials removed) by "
              "the decalbench project. The plots here show timings, not images of the scene.", "",
-             "The implicit grid has no switch for its coarse level (always on): the paper's \"without hierarchy\" "
-             "rows have no counterpart here.", "",
              "Decals take the scene's extents (0.45 x 0.3 x 0.06 m, scenes/sponza.toml), not the rows' `decal_size` "
              "column (the knob's default, unused by a ray-cast recipe); lights take the rows' `light_intensity`.", ""]
     for kind in KINDS:

@@ -1,6 +1,6 @@
 // The gather of a bitmask technique for one item kind: the candidates of a point are the AND of
 // the bitmasks of a few rows (cells, tiles, bins), walked inside the intersection of the rows'
-// word ranges, 32 words at a time through the coarse masks, and bit by bit from low to high, so
+// word ranges, 32 words at a time through the coarse masks (word by word with BM_FLAT), and bit by bit from low to high, so
 // items come in ascending bit order (blend order unless the bits are mapped, bitmask_common.glsl).
 // Included once per kind after bitmask_set.glsl (no include guard); it defines gather_decals or
 // gather_lights (ITEM_KIND) and then forgets every parameter, so the other kind can include it
@@ -39,11 +39,18 @@ vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix) {
     }
     uint last = ~last_inv;
     if (first > last) return BM_RESULT;
+#if BM_FLAT
+    // No coarse level: every word of the range is ANDed, empty or not. The two loop heads share
+    // one body, so both settings visit the same bits in the same order (the same image).
+    for (uint w = first; w <= last; ++w) {
+        {
+#else
     for (uint cw = first >> 5u; cw <= (last >> 5u); ++cw) {
         uint words = BM(and_rows)(coarse, cw);
         while (words != 0u) {
             uint w = cw * 32u + uint(findLSB(words));
             words &= words - 1u;
+#endif
             uint bits = BM(and_rows)(fine, w);
             while (bits != 0u) {
                 uint i = BM_ITEM(w * 32u + uint(findLSB(bits)));
@@ -73,6 +80,7 @@ vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix) {
 #undef BM_RANGES
 #undef BM_ITEM
 #undef BM_MAPPED
+#undef BM_FLAT
 #undef BM_SET
 #undef BM_DIMS
 #undef BM

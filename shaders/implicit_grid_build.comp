@@ -10,7 +10,8 @@
 //       (cubic cells, `res` of them on the longest axis), so that binning and every lookup use
 //       the same float values.
 //   STAGE 2, bin: each item sets its bit in every cell its interval covers on each axis; whoever
-//       sets the first bit of a fine word also sets the coarse bit and widens the row's word range.
+//       sets the first bit of a fine word also sets the coarse bit (unless HIERARCHY is 0) and widens
+//       the row's word range.
 #include "frame.glsl"
 #include "bitmask_common.glsl"
 #include "implicit_grid_common.glsl"
@@ -23,6 +24,9 @@
 #endif
 #ifndef ITEM_MAPPED
 #define ITEM_MAPPED 0
+#endif
+#ifndef HIERARCHY
+#define HIERARCHY 1  // 0: no coarse masks (the gathers then walk every word of the range)
 #endif
 
 layout(local_size_x = 64) in;
@@ -106,7 +110,9 @@ void main() {
             for (uint c = c0; c <= c1; ++c) {
                 uint row = a * res + c;
                 if (atomicOr(ig_masks[ig_fine(g, row) + w], bit) == 0u) {
+#if HIERARCHY
                     atomicOr(ig_masks[ig_coarse(g, row) + cw], cbit);
+#endif
                     atomicMin(ig_state[IG_RANGES + 2u * row], w);
                     atomicMin(ig_state[IG_RANGES + 2u * row + 1u], ~w);
                 }

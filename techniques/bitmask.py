@@ -68,8 +68,11 @@ class BitmaskStructure:
     """What the bitmask techniques share once their buffers (dims, state, masks, counts) are
     made: the bit order map, the descriptor set, the three build pipelines and the build pass."""
 
-    def finish(self, frame, ctx, kind: str, bit_item: np.ndarray | None, build_shader: str):
-        """bit_item: bit b holds packed item bit_item[b] (None: bit b = item b, blend order)."""
+    def finish(self, frame, ctx, kind: str, bit_item: np.ndarray | None, build_shader: str,
+               hierarchy: bool = True):
+        """bit_item: bit b holds packed item bit_item[b] (None: bit b = item b, blend order);
+        hierarchy False: the build writes no coarse masks and the gather walks word by word."""
+        self.hierarchy = hierarchy
         self.mapped = bit_item is not None and self.n > 0
         if self.mapped:
             self.bit_item = bit_item.astype(np.uint32)
@@ -82,13 +85,15 @@ class BitmaskStructure:
         self.group = frame.own(gpu.BindGroup(self.layout, {0: self.dims, 1: self.state, 2: self.masks,
                                                            3: self.counts, 4: self.map}))
         layouts = [frame.frame_layout, self.layout]
+        flat = {} if hierarchy else {"HIERARCHY": 0}  # only when off: the usual shaders keep their defines
         self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
-            build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s, "ITEM_MAPPED": int(self.mapped)}), layouts))
-            for s in range(len(BUILD_STAGES))]
+            build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s, "ITEM_MAPPED": int(self.mapped), **flat}),
+            layouts)) for s in range(len(BUILD_STAGES))]
 
     def gather_defines(self) -> dict:
         """The shading pass's defines of this kind's gather (shaders/bitmask_set.glsl)."""
-        return {"DECAL_BITS_MAPPED" if self.kind == "decals" else "LIGHT_BITS_MAPPED": int(self.mapped)}
+        prefix = "DECAL" if self.kind == "decals" else "LIGHT"
+        return {f"{prefix}_BITS_MAPPED": int(self.mapped), **({} if self.hierarchy else {f"{prefix}_BITS_FLAT": 1})}
 
     def bindings(self):
         return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),

@@ -5,7 +5,8 @@ Per world axis a 1D grid of cells spans the union of the items' padded AABBs (ca
 decal oriented boxes, light cut-off cubes). Each cell holds a bitmask with one bit per item whose
 interval on that axis overlaps the cell; the items of a point are the AND of its three cells'
 masks. A coarse bitmask per cell (one bit per 32-item word: is the word non-zero) lets the walk
-skip empty words, and each cell's [first, last] non-zero word bounds it. The cells are cubes:
+skip empty words (param `hierarchy`: off, the walk ANDs every word, as the paper's rows "without
+hierarchy"), and each cell's [first, last] non-zero word bounds it. The cells are cubes:
 `resolution` of them on the longest axis, fewer on the others. (With `resolution` cells on every
 axis, the floor scene's 3-unit-high y axis got 0.006-unit cells under 1.4-unit lights: each light
 set 287 bits instead of 55, the build of 100k lights took 2.5x as long, and candidates per true
@@ -50,13 +51,14 @@ ORDERS = ("blend", "morton")
 class ImplicitGrid(BitmaskStructure):
     """The three 1D bitmask grids of one item kind, their buffers and the build pass."""
 
-    def __init__(self, technique: Technique, kind: str, resolution: int, order: str):
+    def __init__(self, technique: Technique, kind: str, resolution: int, order: str, hierarchy: bool = True):
         frame, ctx = technique.frame, technique.ctx
         self.frame, self.ctx, self.kind = frame, ctx, kind
         owner = f"{kind}/implicit-grid"
         self.n = len(frame.packed_decals) if kind == "decals" else len(frame.packed_lights)
         self.res = resolution
-        self.words, self.coarse_words = words_for(self.n)
+        self.words, coarse = words_for(self.n)
+        self.coarse_words = coarse if hierarchy else 0
         rows = 3 * resolution
         self.mask_uints = rows * (self.words + self.coarse_words)
         self.state_uints = STATE_HEADER + 2 * rows
@@ -74,7 +76,7 @@ class ImplicitGrid(BitmaskStructure):
         bit_item = None
         if order == "morton" and self.n > 0:  # neighbours in space share words
             bit_item = morton_order(item_centres(frame, kind).astype(np.float64))
-        self.finish(frame, ctx, kind, bit_item, "implicit_grid_build.comp")
+        self.finish(frame, ctx, kind, bit_item, "implicit_grid_build.comp", hierarchy)
 
     def passes(self):
         return [("build", self.record_build)]
@@ -91,7 +93,7 @@ class ImplicitGrid(BitmaskStructure):
 
     def stats(self) -> dict[str, float]:
         return {"resolution": self.res, "cells": 3 * self.res, "words": self.words,
-                "coarse_words": self.coarse_words, "mask_bytes": 4 * self.mask_uints,
+                "coarse_words": self.coarse_words, "hierarchy": int(self.hierarchy), "mask_bytes": 4 * self.mask_uints,
                 "mask_bytes_limit": int(self.ctx.info.limits["max_storage_buffer_range"]),
                 "binned_entries": read_count64(self.counts) if self.n else 0}
 
@@ -104,12 +106,15 @@ class _ImplicitGrid(StructureTechnique):
                                   low=1, high=1 << 16),
               "order": Param("blend", "bit order: blend (packed index: exact ordered blending, brute force's "
                                       "summation order) or morton (Z-order of the item centres: fewer words "
-                                      "per lookup; decals only with layered-wboit)", choices=ORDERS)}
+                                      "per lookup; decals only with layered-wboit)", choices=ORDERS),
+              "hierarchy": Param(True, "the coarse level (a bit per non-zero 32-item word) that lets a lookup skip "
+                                       "empty words; false: every word of the cells' common range is ANDed "
+                                       "(the paper's rows without hierarchy; the same image)")}
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
         refuse_unordered(self, "morton")
-        self.structure = ImplicitGrid(self, self.kind, self.p["resolution"], self.p["order"])
+        self.structure = ImplicitGrid(self, self.kind, self.p["resolution"], self.p["order"], self.p["hierarchy"])
 
 
 @register

@@ -69,9 +69,29 @@ def test_gltf_cameras_turn_with_the_up_axis(tmp_path):
     np.testing.assert_allclose(sc.camera.position, [0, 8, -3], atol=1e-9)
 
 
-def test_an_orthographic_camera_is_one_clear_error(tmp_path):
-    with pytest.raises(SceneError, match=r"camera 'view' .*type 'orthographic': only perspective"):
-        load_scene(str(_room(tmp_path / "ortho.gltf", orthographic=True)))
+def test_orthographic_cameras_are_skipped_and_the_perspective_ones_kept(tmp_path):
+    persp = {"type": "perspective", "perspective": {"yfov": 0.9, "znear": 0.1}}
+    ortho = {"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1, "znear": 0.1, "zfar": 10}}
+    doc = floor_document([{"mesh": 0}, {"name": "view", "camera": 0, "translation": [0, 3, 8]},
+                          {"name": "top", "camera": 1, "translation": [0, 10, 0]},
+                          {"name": "side", "camera": 0, "translation": [4, 2, 0]}], cameras=[persp, ortho])
+    path = tmp_path / "two_kinds.gltf"
+    path.write_text(json.dumps(doc))
+    sc = load_scene(str(path), width=64, height=36)
+    assert list(sc.cameras) == ["view", "side"]
+    np.testing.assert_allclose(sc.camera.position, [0, 3, 8])
+    assert "camera 'top' skipped: type 'orthographic', only perspective cameras are modelled" in sc.notes
+    assert "camera: view (the file's first of 2 perspective: view, side)" in sc.notes
+    picked = build_scene(SceneSpec(scene=str(path), camera="side", width=64, height=36))
+    np.testing.assert_allclose(picked.camera.position, [4, 2, 0])
+    with pytest.raises(SceneError, match=r"--camera 'top'.*\(named: view, side\)"):
+        build_scene(SceneSpec(scene=str(path), camera="top", width=64, height=36))
+
+
+def test_an_orthographic_first_camera_leaves_the_next_the_default(tmp_path):
+    sc = load_scene(str(_room(tmp_path / "ortho.gltf", orthographic=True)), width=64, height=36)
+    assert list(sc.cameras) == ["camera1"]  # named as in the file, the skipped one counted
+    np.testing.assert_allclose(sc.camera.position, [4, 2, 0])
 
 
 def test_punctual_lights_keep_their_intensity_and_range_is_the_cut_off(tmp_path):

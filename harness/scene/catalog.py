@@ -72,7 +72,7 @@ class Entry:
 def _gltf_facts(path: Path) -> tuple[int, list[str]]:
     """(triangles, camera names) from a glTF's JSON: each mesh's triangle primitives counted
     once per node that places it (indices, else POSITION, count / 3)."""
-    from .gltf_cameras import _camera_name
+    from .gltf_cameras import _camera_name, is_perspective
     from .gltf_document import gltf_json
     doc = gltf_json(path)
     acc = doc.get("accessors", [])
@@ -92,8 +92,10 @@ def _gltf_facts(path: Path) -> tuple[int, list[str]]:
     cams = []
     for i, n in enumerate(nodes):
         if "camera" in n:
-            cams.append(_camera_name(doc, i, n["camera"], names))
-            names.add(cams[-1])
+            name = _camera_name(doc, i, n["camera"], names)
+            names.add(name)
+            if is_perspective(doc, n["camera"]):
+                cams.append(name)  # the others are skipped when the scene loads
     return tris, cams
 
 

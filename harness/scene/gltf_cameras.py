@@ -2,7 +2,8 @@
 
 A camera node's world transform places the camera; glTF cameras look down their local -z with
 +y up (glTF 2.0, 3.10.1). Only perspective cameras are modelled: the suite's projection is a
-pinhole one. The render resolution sets the aspect ratio (the file's `aspectRatio` is not used:
+pinhole one, so the others (orthographic) are skipped with a note, keeping their names (the
+cameras after them are named as in the file) and leaving the perspective ones to choose from. The render resolution sets the aspect ratio (the file's `aspectRatio` is not used:
 the image is the size asked for), and a camera without `zfar` (glTF's infinite projection) gets
 the far plane of the automatic camera, which spans the scene.
 """
@@ -30,25 +31,34 @@ def _camera_name(doc: dict, node_index: int, camera_index: int, taken: set) -> s
     return name
 
 
-def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
-    """{name: Camera} for every node with a camera, in node order (empty where there are none).
-    `template` gives the resolution and the far plane where the file has no zfar."""
+def is_perspective(doc: dict, camera_index: int) -> bool:
+    cam = doc["cameras"][camera_index]
+    return isinstance(cam, dict) and cam.get("type") == "perspective"
+
+
+def gltf_cameras(path: Path, doc: dict, template: Camera) -> tuple[dict[str, Camera], list[str]]:
+    """({name: Camera} for every node with a perspective camera, in node order (empty where there
+    are none), [a note per camera skipped]). `template` gives the resolution and the far plane
+    where the file has no zfar."""
     nodes = doc.get("nodes", [])
     placed = [(i, n["camera"]) for i, n in enumerate(nodes) if "camera" in n]
     if not placed:
-        return {}
+        return {}, []
     worlds = world_matrices(doc, path)
     out: dict[str, Camera] = {}
+    taken: set = set()
+    skipped = []
     for node, ci in placed:
-        name = _camera_name(doc, node, ci, set(out))
+        name = _camera_name(doc, node, ci, taken)
+        taken.add(name)
         cam = doc["cameras"][ci]
         where = f"{path}: camera {name!r} (node {node}, camera {ci})"
         if not isinstance(cam, dict):
             raise SceneError(f"{where}: must be an object")
-        kind = cam.get("type")
-        if kind != "perspective":
-            raise SceneError(f"{where}: type {kind!r}: only perspective cameras are modelled "
-                             "(give it a perspective projection, or choose another with --camera)")
+        if not is_perspective(doc, ci):
+            skipped.append(f"camera {name!r} skipped: type {format_value(cam.get('type'))}, only perspective "
+                           "cameras are modelled")
+            continue
         per = cam.get("perspective")
         if not isinstance(per, dict):
             raise SceneError(f"{where}: perspective = {format_value(per)}: must be an object (yfov, znear)")
@@ -73,7 +83,7 @@ def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
         out[name] = dataclasses.replace(template, position=pos.copy(), target=pos + fwd,
                                         up=up / np.linalg.norm(up), fov_y_deg=fov, near=float(znear),
                                         far=float(zfar) if zfar is not None else max(template.far, 2 * float(znear)))
-    return out
+    return out, skipped
 
 
 def turned_camera(cam: Camera, R: np.ndarray) -> Camera:

@@ -48,21 +48,23 @@ def scene_file(spec: str) -> Path | None:
 
 
 def _with_gltf_extras(scene: Scene, path: Path, up: str) -> Scene:
-    """A glTF's cameras (its named viewpoints, the first the default) and a line on its lights."""
+    """A glTF's perspective cameras (its named viewpoints, the first the default) and a line on its lights."""
     from .gltf_cameras import gltf_cameras, turned_camera
     from .gltf_document import gltf_json
     from .gltf_lights import describe, punctual_lights
     doc = gltf_json(path)
     R = ROTATIONS["y" if up == "auto" else up]  # the turn load_mesh_scene gave the geometry
-    cams = {k: turned_camera(c, R) for k, c in gltf_cameras(path, doc, scene.camera).items()}
-    notes = list(scene.notes)
+    found, skipped = gltf_cameras(path, doc, scene.camera)
+    cams = {k: turned_camera(c, R) for k, c in found.items()}
+    notes = list(scene.notes) + skipped
     line = describe(path, punctual_lights(path, doc))
     if line:
         notes.append(line)
     if not cams:
         return dataclasses.replace(scene, notes=tuple(notes))
     first = next(iter(cams))
-    notes.append(f"camera: {first} (the file's first of {len(cams)}: {', '.join(cams)})")
+    notes.append(f"camera: {first} (the file's first of {len(cams)}{' perspective' if skipped else ''}: "
+                 f"{', '.join(cams)})")
     return dataclasses.replace(scene, camera=cams[first], camera_authored=True, cameras=cams, notes=tuple(notes))
 
 

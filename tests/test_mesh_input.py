@@ -2,6 +2,8 @@
 smaller mesh or a traceback later: non-finite vertices, faces past the vertices (OBJ and glTF)."""
 import json
 
+import numpy as np
+
 import pytest
 
 from harness.scene import SceneError, load_scene
@@ -34,3 +36,32 @@ def test_a_gltf_face_past_the_vertices_is_an_error(tmp_path):
     p.write_text(json.dumps(doc))
     with pytest.raises(SceneError, match=r"idx.gltf.*(refers to a vertex|cannot load)"):
         load_scene(str(p))
+
+
+_CUBE_OBJ = "".join(f"v {x} {y} {z}\n" for x in (0, 1) for y in (0, 1) for z in (0, 1)) + \
+    "f 1 2 4 3\nf 5 7 8 6\nf 1 5 6 2\nf 3 4 8 7\nf 1 3 7 5\nf 2 6 8 4\n"
+
+
+def _normals_agree_with_faces(scene) -> float:
+    """The smallest cosine between a vertex's normal and the geometric normal of a face using it."""
+    g = scene.geometry
+    fn = g.face_normals()
+    return float(np.min(np.einsum("tkc,tc->tk", g.normals[g.indices].astype(np.float64), fn)))
+
+
+def test_an_obj_without_normals_is_shaded_flat_and_says_so(tmp_path):
+    p = tmp_path / "box.obj"
+    p.write_text(_CUBE_OBJ)
+    sc = load_scene(str(p))
+    # Every corner carries its own face's normal: no averaged corner makes the cube bulge.
+    assert _normals_agree_with_faces(sc) > 0.999
+    assert any("normals: 1 of 1 meshes have none in the file: shaded flat" in n for n in sc.notes)
+
+
+def test_an_obj_with_a_smoothing_group_is_shaded_smooth(tmp_path):
+    p = tmp_path / "smooth.obj"
+    p.write_text("s 1\n" + _CUBE_OBJ)
+    sc = load_scene(str(p))
+    # Averaged corners on a cube lean ~55 degrees off each face: what the author asked for.
+    assert _normals_agree_with_faces(sc) < 0.9
+    assert not any("shaded flat" in n for n in sc.notes)

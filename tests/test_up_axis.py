@@ -87,7 +87,7 @@ def test_a_gltf_stays_y_up_and_turns_with_its_lights_when_asked(tmp_path):
     path = _gltf(tmp_path / "lit.gltf", [{"type": "point", "intensity": 1.0}], [_light_node(0, [1.0, 0.5, -2.0])])
     sc = load_scene(str(path))
     assert sc.notes[0] == "up: +y (glTF's convention)"
-    assert [n for n in sc.notes[1:] if not n.startswith("lights: 1 from lit.gltf")] == []
+    assert [n for n in sc.notes[1:] if not n.startswith(("lights: 1 from lit.gltf", "normals: 1 of 1"))] == []
     np.testing.assert_allclose(sc.lights.position[0], [1.0, 0.5, -2.0])
     turned = load_scene(str(path), up="z")
     assert turned.notes[0] == "up: +z, turned to +y (as asked)"

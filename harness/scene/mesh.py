@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import re
 from pathlib import Path
 
 import numpy as np
@@ -80,20 +81,34 @@ def _area_weighted_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return out
 
 
-def _mesh_vertex_normals(geom) -> np.ndarray:
-    """Normals stored in the file when trimesh has them, else computed here (trimesh's own
-    fallback without scipy is very slow and noisy)."""
+def _stored_normals(geom) -> np.ndarray | None:
+    """The vertex normals the file stores, when trimesh read some (None: the file has none)."""
     cache = getattr(geom, "_cache", None)
     try:
         has = cache is not None and "vertex_normals" in cache
     except Exception:
         has = False
-    V = np.asarray(geom.vertices, np.float64)
     if has:
         n = np.asarray(geom.vertex_normals, np.float64)
-        if n.shape == V.shape:
+        if n.shape == np.shape(geom.vertices):
             return n
-    return _area_weighted_normals(V, np.asarray(geom.faces, np.int64))
+    return None
+
+
+_SMOOTHING = re.compile(rb"^[ \t]*s[ \t]+(?!off\b|0\b)\S", re.MULTILINE)
+
+
+def _declares_smoothing(path: Path) -> bool:
+    """An OBJ with a smoothing group other than off / 0 (`s 1`): its authors meant smooth faces."""
+    return bool(_SMOOTHING.search(read_scene_file(path)))
+
+
+def _flat(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, normals, faces) with three vertices of its own per face and its face normal:
+    shared vertices averaged over a cube's corner make it bulge, with a dark rim."""
+    tri = V[F].reshape(-1, 3)
+    n = np.repeat(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), 3, axis=0)
+    return tri, n, np.arange(len(tri), dtype=np.int64).reshape(-1, 3)
 
 
 def _normal_matrix(m3: np.ndarray) -> np.ndarray:
@@ -200,6 +215,8 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     except Exception as e:  # trimesh raises many kinds
         raise SceneError(f"{path}: cannot load mesh: {type(e).__name__}: {e}") from None
     parts: list[Geometry] = []
+    smooth = not gltf and _declares_smoothing(path)
+    flat_meshes = 0
     mat_keys: dict[str, int] = {}
     mat_rows: list[tuple[np.ndarray, float, float]] = []
     for node in ts.graph.nodes_geometry:  # loop over meshes (few), not triangles
@@ -214,12 +231,22 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
         if far.size:  # each vertex was within bounds: the node's transform took it out
             raise SceneError(f"{path}: mesh {gname!r} (node {node!r}): vertex {int(far[0])} is at "
                              f"{V[far[0]].tolist()} after its node's transform, beyond +-{MAX_COORDINATE:g}")
-        nrm = _mesh_vertex_normals(geom) @ _normal_matrix(M3)
+        F = np.asarray(geom.faces, np.int64)
+        stored = _stored_normals(geom)
+        if stored is None and not smooth:
+            # glTF without NORMAL means flat shading (glTF 2.0, 3.7.2.1); an OBJ face without
+            # normals and without a smoothing group is flat too. Winding after the transform's
+            # flip, so the face normal points the way the stored one would have.
+            V, nrm, F = _flat(V, F[:, ::-1] if np.linalg.det(M3) < 0 else F)
+            flat_meshes += 1
+        else:
+            # trimesh's own fallback without scipy is very slow and noisy: area-weighted here
+            nrm = (stored if stored is not None else _area_weighted_normals(np.asarray(geom.vertices, np.float64), F)) \
+                @ _normal_matrix(M3)
+            if np.linalg.det(M3) < 0:
+                F = F[:, ::-1]
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.where(ln > 1e-12, nrm / np.where(ln > 1e-12, ln, 1), Y_AXIS)
-        F = np.asarray(geom.faces, np.int64)
-        if np.linalg.det(M3) < 0:
-            F = F[:, ::-1]
         key, col, rough, metal = _mesh_material(geom)
         if key not in mat_keys:
             mat_keys[key] = len(mat_rows)
@@ -244,9 +271,11 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
     if gltf:  # the level's own decals and point lights, if it has any
         from .gltf_lights import punctual_lights
         decals, lights = authored.decals, Lights.concat(punctual_lights(path, doc), authored.lights)
+    notes = (f"normals: {flat_meshes} of {len(parts)} meshes have none in the file: shaded flat, a normal "
+             "per face",) if flat_meshes else ()
     R, note = choose_up(up, ("y", "glTF's convention") if gltf else None, geom)
     geom, decals, lights = turned_geometry(geom, R), turned_decals(decals, R), turned_lights(lights, R)
     lo, hi = geom.bounds()
     sc = _scene_common(path.stem, geom, camera_for_bounds(lo, hi, width, height))
     return dataclasses.replace(sc, materials=mats, camera_authored=False, scale=None, decals=decals,
-                               lights=lights, notes=sc.notes + (note,))
+                               lights=lights, notes=sc.notes + (note,) + notes)

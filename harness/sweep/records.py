@@ -1,9 +1,6 @@
-"""What a results folder's own files say when one of its records is gone.
-
-run.json is the only record of the spec and protocol the samples were measured with: a folder
-with measurements but no spec there is refused, never resumed under whatever spec is given.
-points.jsonl holds each point's status, counters, image error and code version; what the
-samples cannot say is taken back from the copy the derived tables hold (results.csv, stats.csv,
+"""What a results folder's own files say when points.jsonl is gone (run.json's spec is checked
+by state.check_spec_recorded). points.jsonl holds each point's status, counters, image error
+and code version; what the samples cannot say is taken back from the copy the derived tables hold (results.csv, stats.csv,
 both written from points.jsonl by this tool), and a point with a copy in neither is refused."""
 from __future__ import annotations
 
@@ -11,29 +8,11 @@ import math
 from pathlib import Path
 
 from harness.files import FileError
-from .spec import AXES, STAT_COLUMNS, SweepError
+from .spec import AXES, STAT_COLUMNS
 
 # Columns of results.csv that are the point's axes or its timing statistics, not its record.
 _NOT_RECORD = {"point_id", "pass", "width", "height", "light_radius", "decal_params", "light_params",
                *AXES, *STAT_COLUMNS}
-
-
-def check_spec_recorded(out: Path, run: dict):
-    """A folder holding committed (point, round)s has its spec in `run` (its run.json); else one
-    line naming the file."""
-    if isinstance(run.get("spec"), dict):
-        return
-    from .state import SAMPLE_HEADER, State
-    measured = len(State(out, writable=False).done)
-    samples = out / "samples.csv"
-    if not measured and not (samples.is_file() and samples.stat().st_size > len(SAMPLE_HEADER)):
-        return
-    path = out / "run.json"
-    what = ("missing" if not path.exists() else "an empty record ({})" if not run else "has no 'spec'")
-    held = f"{measured} measured (point, round)(s)" if measured else "samples (samples.csv)"
-    raise SweepError(f"{path}: {what}, but {out} holds {held}: the spec and protocol "
-                     "(frames, warm-up) they were measured with are recorded nowhere else, so no run may add to "
-                     "them; restore run.json (a copy of the folder has it) or use another --out")
 
 
 def take_back(out: Path, pids: list[str]) -> dict[str, dict]:

@@ -14,14 +14,13 @@ from pathlib import Path
 
 from . import shards as _shards
 from . import summary
-from .records import check_spec_recorded
 from .run_json import read_run_json
 from .points import _frame_config, git_commit, label, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
 from harness.provenance import machine_info
-from .state import RESULTS_SCHEMA, State, write_tables
+from .state import RESULTS_SCHEMA, State, check_spec_recorded, write_tables
 
 
 # -- running -------------------------------------------------------------------------------------------

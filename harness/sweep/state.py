@@ -13,7 +13,7 @@ from harness.files import append, append_jsonl, atomic_write, atomic_write_with,
 from harness.point_stats import LONG_FORM_SCHEMA, is_stat, rows_of, write_stats
 from .records import take_back
 from .lock import LOCK_NAME, FolderLock, check_not_in_use  # noqa: F401  (the folder's lock, re-exported)
-from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS
+from .spec import AXES, ERROR_COLUMNS, STAT_COLUMNS, SweepError
 
 # The layout of a results folder. 2: run.json has `schema`, points.jsonl a `code_version` per
 # point (harness.measure.code_version), samples.set-aside.csv holds what a resume could not count.
@@ -292,3 +292,20 @@ def write_tables(points: list[dict], state: State, meta: dict, out: Path):
     write_results(build_results(points, state, meta), out)
 
 
+def check_spec_recorded(out: Path, run: dict):
+    """run.json is the only record of the spec and protocol the samples were measured with: a
+    folder with measurements but no spec there is refused, never resumed under whatever spec is
+    given. A folder holding committed (point, round)s has its spec in `run` (its run.json); else one
+    line naming the file."""
+    if isinstance(run.get("spec"), dict):
+        return
+    measured = len(State(out, writable=False).done)
+    samples = out / "samples.csv"
+    if not measured and not (samples.is_file() and samples.stat().st_size > len(SAMPLE_HEADER)):
+        return
+    path = out / "run.json"
+    what = ("missing" if not path.exists() else "an empty record ({})" if not run else "has no 'spec'")
+    held = f"{measured} measured (point, round)(s)" if measured else "samples (samples.csv)"
+    raise SweepError(f"{path}: {what}, but {out} holds {held}: the spec and protocol "
+                     "(frames, warm-up) they were measured with are recorded nowhere else, so no run may add to "
+                     "them; restore run.json (a copy of the folder has it) or use another --out")

@@ -99,31 +99,27 @@ def compare(ctx, scene, frames: int = PROTOCOL["frames"].default, warmup: int = 
     technique_params: {(kind, technique): {param: value}}; other: see other_techniques;
     on_image(row, linear image): called for every row that rendered."""
     import techniques
-    from harness import gpu
     from harness.measure import Protocol, References, evaluate, render
-    from techniques.base import BLEND_MODES, TechniqueError
+    from harness.render.frame_config import FrameConfig, preflight
+    from techniques.base import BLEND_MODES, SceneSize
     technique_params = technique_params or {}
     partner = other_techniques(other, scene)
     refs = References(ctx, size=16)
     common = dict(falloff=falloff, tau=tau, reflections=reflections, motion=motion)
     protocol = Protocol(warmup=warmup, frames=frames)
     pixels = scene.camera.width * scene.camera.height
+    size = SceneSize.of(scene)
     rows = []
 
     def run_row(row, cls, **cfg):
         other_kind = "lights" if row["kind"] == "decals" else "decals"
-        other_cls = techniques.get(other_kind, row["other"])
         cfg = dict(common, shading=row["shading"], **cfg)
-        for c in (cls, other_cls):
-            reason = c.supports(cfg, ctx.info)
-            if reason:
-                return {**row, "status": f"unsupported: {reason}"}
         cfg.setdefault(f"{other_kind.removesuffix('s')}_params", technique_params.get((other_kind, row["other"])))
-        try:
-            res = render(ctx, scene, protocol=protocol, **cfg)
-            rec = evaluate(ctx, scene, cfg, refs, "scene", result=res, flip=True, focus=row["kind"])
-        except (gpu.UnsupportedError, TechniqueError) as exc:
-            return {**row, "status": f"unsupported: {exc}"}
+        reason = preflight(FrameConfig(**cfg), ctx.info, size)[2]  # before anything is allocated
+        if reason:
+            return {**row, "status": f"unsupported: {reason}"}
+        res = render(ctx, scene, protocol=protocol, **cfg)
+        rec = evaluate(ctx, scene, cfg, refs, "scene", result=res, flip=True, focus=row["kind"])
         out = {**row, "status": "ok", **time_stats(res.samples, row["kind"]), **rec,
                "agreement": agreement(rec, pixels, row["mode"]), "frame_ms": [s["frame/total"] for s in res.samples]}
         if on_image is not None:

@@ -38,7 +38,26 @@ class _per_class:
         return self.f(owner)
 
 
-def _setting(config, key: str, default=None):
+@dataclass(frozen=True)
+class SceneSize:
+    """What a pre-flight check may know of a scene before it is built (and before anything is
+    allocated): a sweep point says as much, a built scene says it exactly (`of`)."""
+    width: int
+    height: int
+    decals: int = 0
+    lights: int = 0
+    moving: bool = False
+
+    @classmethod
+    def of(cls, scene) -> "SceneSize":
+        return cls(scene.camera.width, scene.camera.height, len(scene.decals), len(scene.lights),
+                   scene.motion is not None)
+
+    def items(self, kind: str) -> int:
+        return self.decals if kind == "decals" else self.lights
+
+
+def setting(config, key: str, default=None):
     """A setting of a configuration given as a mapping (a sweep point) or an object (FrameConfig)."""
     if isinstance(config, dict):
         return config.get(key, default)
@@ -101,6 +120,9 @@ class Technique:
     glsl_extensions: tuple[str, ...] = ()  # GLSL extensions its gather and hit shaders need
     # Parameters the technique accepts (a configuration is data): name -> Param.
     params: dict[str, Param] = {}
+    # With motion = "gpu" the items move on the GPU: a technique whose dynamic_arrays derive
+    # something on the host every frame cannot follow them and says False here.
+    follows_gpu_motion: bool = True
 
     def __init__(self, frame: FrameInputs, params: dict | None = None):
         self.frame = frame
@@ -125,25 +147,42 @@ class Technique:
     modes = _per_class(lambda cls: cls.blend_modes if cls.kind == "decals" else cls.falloffs)
 
     @classmethod
-    def supports(cls, config, device_info=None) -> Refusal | None:
+    def supports(cls, config, device_info=None, scene: SceneSize | None = None) -> Refusal | None:
         """None when this technique can run `config` on the device, else why not, naming the
-        technique. config: a mapping or object with the frame's `blend`, `falloff` and `shading`
-        (a missing one is not checked, except shading: deferred); device_info: the context's info
-        (None: the device is not asked). The one place that decides it: the renderer, sweeps,
-        compare and the hard cases all ask here."""
+        technique. config: a mapping or object with the frame's `blend`, `falloff`, `shading`,
+        `motion` and this kind's parameters (a missing one is not checked, except shading:
+        deferred); device_info: the context's info (None: the device is not asked); scene: its
+        size (None: not known, so nothing that depends on it is checked). The one place that
+        decides it, before anything is allocated: the renderer, sweeps, compare and the hard
+        cases all ask here (through harness.render.frame_config.preflight for a whole frame)."""
         who = f"{cls.kind} technique {cls.name!r}"
         for feature in cls.requires if device_info is not None else ():
             reason = device_info.why_not(feature)
             if reason:
                 return Refusal.of_device(f"{who} cannot run here: {reason}")
-        mode = _setting(config, cls.mode_key)
+        mode = setting(config, cls.mode_key)
         if mode is not None and mode not in cls.modes:
             what = "blend mode" if cls.kind == "decals" else "falloff"
             return Refusal(f"{who} does not support {what} {mode!r} (supports: {', '.join(cls.modes)})")
-        shading = _setting(config, "shading", "deferred")
+        shading = setting(config, "shading", "deferred")
         if shading not in cls.shading_paths:
             return Refusal(f"{who} does not support shading path {shading!r} "
                            f"(supports: {', '.join(cls.shading_paths)})")
+        if (scene is not None and scene.moving and setting(config, "motion") == "gpu"
+                and not cls.follows_gpu_motion):
+            return Refusal(f"motion = 'gpu': {who} derives arrays from the items on the host every frame "
+                           "(dynamic_arrays); use motion = 'host'")
+        params = cls.checked_params(setting(config, f"{cls.kind[:-1]}_params"))
+        return cls.refuses(params, config, device_info, scene)
+
+    @classmethod
+    def refuses(cls, params: dict, config, device_info, scene: SceneSize | None) -> Refusal | None:
+        """What this technique's own parameters cannot do in this frame (a buffer past the
+        device's range, a bit order the blend mode forbids...), decided from the configuration,
+        the scene's size and the device's limits alone. `params`: checked, defaults completed;
+        `config`: as for supports (read it with `setting`: a missing key is not checked);
+        device_info / scene: None when not known (skip what needs them). The constructor may
+        then assume it holds."""
         return None
 
     # -- what the shading pass needs -------------------------------------------------------------
@@ -187,8 +226,9 @@ class Technique:
         technique derives on the host from the items, e.g. AABBs (same buffers and sizes every
         frame). The packed decal and light buffers themselves are uploaded for every technique;
         a technique that builds everything on the GPU from them needs nothing here. With
-        motion = "gpu" nothing comes from the host: a technique that returns arrays here is
-        refused on that path (say how to derive them on the GPU instead, as ray-query does)."""
+        motion = "gpu" nothing comes from the host: a technique that returns arrays there says
+        follows_gpu_motion = False and is refused on that path (better: derive them on the GPU,
+        as ray-query does)."""
         return []
 
     def release(self):

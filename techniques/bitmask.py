@@ -1,14 +1,14 @@
 """Shared by the bitmask techniques (implicit-grid, z-binning): word counts, the checks that
 refuse what a device cannot hold, and the 64-bit counters their builds write. A bitmask has no
 capacity to overflow: what can run out is buffer size and dispatch size, and those are refused
-up front with the parameter to change."""
+by the techniques' pre-flight check (Technique.refuses), with the parameter to change."""
 from __future__ import annotations
 
 import numpy as np
 
 from harness import gpu
 
-from .base import TechniqueError
+from .base import Refusal, setting
 
 WORKGROUP = 64  # local_size_x of the build shaders: one invocation per item
 
@@ -20,22 +20,34 @@ def words_for(n_items: int) -> tuple[int, int]:
     return words, max(1, (words + 31) // 32)
 
 
-def check_buffer(ctx, owner: str, what: str, nbytes: int, hint: str):
-    """TechniqueError when one storage buffer of nbytes exceeds the device's range."""
-    limit = int(ctx.info.limits["max_storage_buffer_range"])
-    if nbytes > limit:
-        raise TechniqueError(f"{owner}: {what} need {nbytes} bytes, more than the device's storage buffer range "
-                             f"({limit} bytes on {ctx.info.name}): {hint}")
+def sizes(n_items: int, rows: int, state_header: int) -> tuple[int, int, int, int]:
+    """(fine words, coarse words, mask uints, state uints) of `rows` bitmasks over n_items, with
+    a state of `state_header` uints and a word range per row."""
+    words, coarse = words_for(n_items)
+    return words, coarse, rows * (words + coarse), state_header + 2 * rows
 
 
-def item_groups(ctx, owner: str, n_items: int) -> int:
-    """Workgroups of a one-invocation-per-item dispatch; UnsupportedError past the device's limit."""
-    groups = (n_items + WORKGROUP - 1) // WORKGROUP
-    limit = int(ctx.info.limits["max_compute_work_group_count_x"])
-    if groups > limit:
-        raise gpu.UnsupportedError(f"{owner}: {n_items} items need {groups} workgroups of {WORKGROUP} in one "
-                                   f"dispatch, more than maxComputeWorkGroupCount[0] = {limit} on {ctx.info.name}")
-    return groups
+def item_groups(n_items: int) -> int:
+    """Workgroups of a one-invocation-per-item dispatch."""
+    return (n_items + WORKGROUP - 1) // WORKGROUP
+
+
+def size_refusal(owner: str, device_info, n_items: int, rows: int, state_header: int, texts: tuple[str, str],
+                 hint: str) -> Refusal | None:
+    """Why the bitmasks of `rows` rows over n_items fit no storage buffer or dispatch of the
+    device, or None. texts: how the message names the rows of the masks and of the word ranges."""
+    words, coarse, mask_uints, state_uints = sizes(n_items, rows, state_header)
+    limit = int(device_info.limits["max_storage_buffer_range"])
+    for what, nbytes in ((f"the bitmasks of {texts[0]} x {words} + {coarse} words", 4 * mask_uints),
+                         (f"the word ranges of {texts[1]}", 4 * state_uints)):
+        if nbytes > limit:
+            return Refusal(f"{owner}: {what} need {nbytes} bytes, more than the device's storage buffer range "
+                           f"({limit} bytes on {device_info.name}): {hint}")
+    groups, most = item_groups(n_items), int(device_info.limits["max_compute_work_group_count_x"])
+    if groups > most:
+        return Refusal.of_device(f"{owner}: {n_items} items need {groups} workgroups of {WORKGROUP} in one "
+                                 f"dispatch, more than maxComputeWorkGroupCount[0] = {most} on {device_info.name}")
+    return None
 
 
 def read_count64(buf, index: int = 0) -> int:
@@ -44,13 +56,14 @@ def read_count64(buf, index: int = 0) -> int:
     return int(lo) | (int(hi) << 32)
 
 
-def refuse_unordered(technique, other: str):
-    """TechniqueError when a decal technique walks its bits in `other` order but the frame blends
-    `ordered`: over-compositing in another order would be a different image, not an approximation
-    the technique could report."""
-    if technique.kind == "decals" and technique.p["order"] != "blend" and technique.frame.cfg.blend == "ordered":
-        raise TechniqueError(f"decals/{technique.name}: order {other!r} walks decals in {other} order; blend mode "
-                             "'ordered' needs order 'blend' (or use blend mode 'layered-wboit')")
+def order_refusal(kind: str, name: str, params: dict, config, other: str) -> Refusal | None:
+    """Why a decal technique that walks its bits in `other` order cannot blend this frame, or
+    None: over-compositing in another order than `ordered` asks would be a different image, not
+    an approximation the technique could report."""
+    if kind == "decals" and params["order"] != "blend" and setting(config, "blend") == "ordered":
+        return Refusal(f"decals/{name}: order {other!r} walks decals in {other} order; blend mode "
+                       "'ordered' needs order 'blend' (or use blend mode 'layered-wboit')")
+    return None
 
 
 def item_centres(frame, kind: str) -> np.ndarray:

@@ -28,11 +28,29 @@ from harness.constants import BOUNDED_FALLOFFS
 from harness.layout import CLUSTER_GRID
 
 from . import register
-from .base import Param, StructureTechnique, Technique, TechniqueError
+from .base import Param, Refusal, SceneSize, StructureTechnique, Technique
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
 SORT_SHARED_MAX = 4096  # longest list the shared-memory bitonic sort holds (16 KiB)
+
+
+def grid_size(width: int, height: int, tile: int, slices: int) -> tuple[int, int, int]:
+    """(tiles across, tiles down, clusters) of the froxel grid of a width x height frame."""
+    tiles_x, tiles_y = (width + tile - 1) // tile, (height + tile - 1) // tile
+    return tiles_x, tiles_y, tiles_x * tiles_y * slices
+
+
+def lists_refusal(kind: str, params: dict, device_info, scene: SceneSize | None) -> Refusal | None:
+    """Why the cluster lists of this frame fit no storage buffer of the device, or None."""
+    if device_info is None or scene is None:
+        return None
+    clusters = grid_size(scene.width, scene.height, params["tile"], params["slices"])[2]
+    capacity, limit = params["capacity"], int(device_info.limits["max_storage_buffer_range"])
+    if clusters * capacity * 4 <= limit:
+        return None
+    return Refusal(f"{kind}/clustered: {clusters} clusters x capacity {capacity} x 4 bytes exceeds the device's "
+                   f"storage buffer range ({limit} bytes): lower capacity or slices, or raise tile")
 
 
 class ClusteredGrid:
@@ -44,15 +62,8 @@ class ClusteredGrid:
         self.frame, self.ctx, self.kind = frame, ctx, kind
         cam = frame.scene.camera
         self.tile, self.slices, self.capacity = tile, slices, capacity
-        self.tiles_x = (frame.width + tile - 1) // tile
-        self.tiles_y = (frame.height + tile - 1) // tile
-        self.num_clusters = self.tiles_x * self.tiles_y * slices
+        self.tiles_x, self.tiles_y, self.num_clusters = grid_size(frame.width, frame.height, tile, slices)
         self.num_items = len(frame.scene.decals) if kind == "decals" else len(frame.scene.lights)
-        limit = ctx.info.limits["max_storage_buffer_range"]
-        if self.num_clusters * capacity * 4 > limit:
-            raise TechniqueError(f"{kind}/clustered: {self.num_clusters} clusters x capacity {capacity} x 4 bytes "
-                                 f"exceeds the device's storage buffer range ({limit} bytes): lower capacity or "
-                                 "slices, or raise tile")
         near, far = float(cam.near), float(cam.far)
         u = np.zeros(1, CLUSTER_GRID)
         u["fwd_near"] = (*cam.view_rotation()[2], near)
@@ -122,6 +133,10 @@ class _Clustered(StructureTechnique):
               "slices": Param(24, "depth slices of the froxel grid (exponential in view depth)", low=1, high=4096),
               "capacity": Param(64, "list entries per cluster; entries past it are dropped and counted",
                                 low=1, high=1 << 20)}
+
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        return lists_refusal(cls.kind, params, device_info, scene)
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)

@@ -23,6 +23,7 @@ from harness.layout import GATHER_PARAMS, SORT_PARAMS
 
 RADIX_BITS = 4
 TILE = 256  # SORT_WG of the shaders: keys per workgroup
+MAX_KEYS = 65535 * TILE  # one dispatch of tiles
 SHADERS = ("radix_histogram.comp", "radix_scan.comp", "radix_scatter.comp", "gather_records.comp")
 
 
@@ -35,8 +36,8 @@ class GpuRadixSort:
     def __init__(self, ctx, count: int, key_bits: int = 32):
         if not 1 <= key_bits <= 32:
             raise ValueError(f"key_bits {key_bits}: must be 1..32")
-        if count < 0 or count > 65535 * TILE:
-            raise ValueError(f"radix sort of {count} keys: at most {65535 * TILE} (one dispatch of tiles)")
+        if count < 0 or count > MAX_KEYS:
+            raise ValueError(f"radix sort of {count} keys: at most {MAX_KEYS} (one dispatch of tiles)")
         self.ctx, self.count, self.key_bits = ctx, int(count), key_bits
         self.tiles = (self.count + TILE - 1) // TILE
         self.passes = (key_bits + RADIX_BITS - 1) // RADIX_BITS

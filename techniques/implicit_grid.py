@@ -41,7 +41,7 @@ from harness.layout import IG_DIMS, IG_STATE_HEADER, words
 
 from . import register
 from .base import Param, StructureTechnique, Technique
-from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import BitmaskStructure, item_centres, item_groups, order_refusal, read_count64, size_refusal, sizes
 
 STATE_HEADER = words(IG_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "morton")
@@ -53,18 +53,10 @@ class ImplicitGrid(BitmaskStructure):
     def __init__(self, technique: Technique, kind: str, resolution: int, order: str):
         frame, ctx = technique.frame, technique.ctx
         self.frame, self.ctx, self.kind = frame, ctx, kind
-        owner = f"{kind}/implicit-grid"
         self.n = len(frame.packed_decals) if kind == "decals" else len(frame.packed_lights)
         self.res = resolution
-        self.words, self.coarse_words = words_for(self.n)
-        rows = 3 * resolution
-        self.mask_uints = rows * (self.words + self.coarse_words)
-        self.state_uints = STATE_HEADER + 2 * rows
-        hint = "lower resolution (cells on the longest axis)" + (" or use fewer items" if self.n > 32 else "")
-        check_buffer(ctx, owner, f"the bitmasks of {rows} cells x {self.words} + {self.coarse_words} words",
-                     4 * self.mask_uints, hint)
-        check_buffer(ctx, owner, f"the word ranges of {rows} cells", 4 * self.state_uints, hint)
-        self.groups = item_groups(ctx, owner, self.n)
+        self.words, self.coarse_words, self.mask_uints, self.state_uints = sizes(self.n, 3 * resolution, STATE_HEADER)
+        self.groups = item_groups(self.n)
         dims = np.zeros(1, IG_DIMS)
         dims["dims"] = (resolution, self.words, self.coarse_words, self.n)
         self.dims = frame.own(ctx.uniform_buffer(dims))
@@ -106,9 +98,18 @@ class _ImplicitGrid(StructureTechnique):
                                       "summation order) or morton (Z-order of the item centres: fewer words "
                                       "per lookup; decals only with layered-wboit)", choices=ORDERS)}
 
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        order = order_refusal(cls.kind, cls.name, params, config, "morton")
+        if order or device_info is None or scene is None:
+            return order
+        n, rows = scene.items(cls.kind), 3 * params["resolution"]
+        hint = "lower resolution (cells on the longest axis)" + (" or use fewer items" if n > 32 else "")
+        return size_refusal(f"{cls.kind}/{cls.name}", device_info, n, rows, STATE_HEADER,
+                            (f"{rows} cells", f"{rows} cells"), hint)
+
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
-        refuse_unordered(self, "morton")
         self.structure = ImplicitGrid(self, self.kind, self.p["resolution"], self.p["order"])
 
 

@@ -26,7 +26,7 @@ from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
-from .base import Param, Technique, TechniqueError
+from .base import Param, Refusal, Technique, setting
 
 PROXIES = ("auto", "box", "icosahedron")
 
@@ -75,15 +75,19 @@ class LightVolumes(Technique):
                                high_open=True),
               "inflate_abs": Param(1e-3, "absolute proxy inflation (scene units)", low=0, high=1, high_open=True)}
 
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        if params["proxy"] not in ("auto", "box") and setting(config, "falloff") == "paper":
+            return Refusal(f"lights/{cls.name}: proxy {params['proxy']!r} does not contain the paper falloff's "
+                           "cube; use proxy 'box'")
+        return None
+
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
         frame, ctx = self.frame, self.ctx
         proxy = self.p["proxy"]
         if proxy == "auto":
             proxy = "box" if frame.cfg.falloff == "paper" else "icosahedron"
-        if proxy != "box" and frame.cfg.falloff == "paper":
-            raise TechniqueError(f"lights/{self.name}: proxy {proxy!r} does not contain the paper falloff's cube; "
-                                 "use proxy 'box'")
         self.proxy = proxy
         verts = box_proxy() if proxy == "box" else icosahedron_proxy()
         arr = np.zeros((len(verts), 4), np.float32)

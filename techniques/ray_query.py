@@ -55,8 +55,8 @@ from harness.gpu.accel import IDENTITY_3x4, MAX_CUSTOM_INDEX, aabb_blas, instanc
 from . import register
 from .as_boxes import (GpuBoxes, box_centres, decal_boxes, decal_transforms, light_boxes, morton_codes32,
                        morton_order)
-from .base import Param, Technique, TechniqueError
-from .gpu_sort import GpuGather, GpuRadixSort
+from .base import Param, Refusal, Technique, setting
+from .gpu_sort import MAX_KEYS, GpuGather, GpuRadixSort
 
 # Outward padding of every box: the shader's exact test runs in float32 on camera-relative data;
 # the padded box is conservative so the true-overlap count equals the brute-force one exactly.
@@ -93,6 +93,25 @@ class _RayQueryBase(Technique):
     def gpu_motion(self) -> bool:
         """The frame's items move on the GPU: the build input is made there too (GpuBoxes)."""
         return self.frame.cfg.motion == "gpu" and self.frame.scene.motion is not None
+
+    @staticmethod
+    def moves_on_gpu(config, scene) -> bool | None:
+        """gpu_motion before the frame exists; None where the scene is not known."""
+        if setting(config, "motion") != "gpu":
+            return False
+        return None if scene is None else scene.moving
+
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        n = scene.items(cls.kind) if scene is not None else 0
+        builds = params["update"] == "rebuild" or params["rebuild_every"] > 0
+        on_gpu = cls.moves_on_gpu(config, scene)
+        # a radix sort of the boxes runs on the GPU where the GPU moves them (on build frames) or sort 'gpu' asks
+        sorts_on_gpu = (on_gpu and builds) or (params.get("sort") == "gpu" and on_gpu is False)
+        if sorts_on_gpu and n > MAX_KEYS:
+            return Refusal(f"{cls.kind}/{cls.name}: {n} {cls.kind} are more keys than the GPU radix sort takes "
+                           f"({MAX_KEYS}, one dispatch of tiles); use motion 'host' or fewer {cls.kind}")
+        return None
 
     def variants(self):
         if not self.refits or self.n == 0:
@@ -160,6 +179,11 @@ def _centre_order(aabbs: np.ndarray) -> np.ndarray:
     return np.argsort(_centre_codes(aabbs), kind="stable")
 
 
+def instance_limit(device_info) -> int:
+    """The most instances one TLAS of the device holds that a 24-bit custom index can number."""
+    return min(MAX_CUSTOM_INDEX + 1, int(device_info.limits.get("max_instance_count") or MAX_CUSTOM_INDEX + 1))
+
+
 class _NullBlas:
     address = 0
 
@@ -185,14 +209,25 @@ class RayQueryDecals(_RayQueryBase):
                             choices=("host", "gpu")),
               **UPDATE_PARAMS}
 
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        gpu_sort = params["sort"] == "gpu" and cls.moves_on_gpu(config, scene) is False
+        if gpu_sort and (params["layout"] != "aabb" or params["update"] == "refit"):
+            return Refusal(f"decals/{cls.name} sort 'gpu' sorts the boxes of full builds: it needs layout 'aabb' "
+                           "and update 'rebuild'")
+        if params["layout"] == "instances" and device_info is not None and scene is not None:
+            limit = instance_limit(device_info)
+            if scene.decals > limit:
+                return Refusal(f"decals/{cls.name} layout 'instances': {scene.decals} decals exceed {limit} instances "
+                               f"(24-bit instanceCustomIndex / maxInstanceCount on {device_info.name}); "
+                               "use layout 'aabb'")
+        return super().refuses(params, config, device_info, scene)
+
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
         ctx = self.ctx
         d = frame.packed_decals
         self.gpu_sort = self.p["sort"] == "gpu" and not self.gpu_motion
-        if self.gpu_sort and (self.p["layout"] != "aabb" or self.refits):
-            raise TechniqueError("decals/ray-query sort 'gpu' sorts the boxes of full builds: it needs layout 'aabb' "
-                                 "and update 'rebuild'")
         n = len(d)
         self.n = n
         self.stats_buf = self._own(ctx.buffer(16))
@@ -210,11 +245,6 @@ class RayQueryDecals(_RayQueryBase):
             elif self.gpu_sort:
                 self._gpu_sort_setup(aabbs)
         else:
-            limit = min(MAX_CUSTOM_INDEX + 1, int(ctx.info.limits.get("max_instance_count") or MAX_CUSTOM_INDEX + 1))
-            if n > limit:
-                raise TechniqueError(f"decals/ray-query layout 'instances': {n} decals exceed {limit} instances "
-                                     f"(24-bit instanceCustomIndex / maxInstanceCount on {ctx.info.name}); "
-                                     "use layout 'aabb'")
             e = 1.0 + REL_PAD
             self.blas = self._own(aabb_blas(ctx, np.array([[-e, -e, -e, e, e, e]], np.float32))).build_now()
             self.perm = morton_order(d["center"][:, :3])

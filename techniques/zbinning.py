@@ -37,6 +37,8 @@ lights from it (capabilities["reflections"] False), like clustered.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from harness.constants import BOUNDED_FALLOFFS
@@ -44,10 +46,15 @@ from harness.layout import ZB_DIMS, ZB_STATE_HEADER, words
 
 from . import register
 from .base import Param, StructureTechnique, Technique
-from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import BitmaskStructure, item_centres, item_groups, order_refusal, read_count64, size_refusal, sizes
 
 STATE_HEADER = words(ZB_STATE_HEADER)  # uints before the per-row word ranges
 ORDERS = ("blend", "depth")
+
+
+def tile_grid(width: int, height: int, tile: int) -> tuple[int, int]:
+    """(tiles across, tiles down) of a width x height frame."""
+    return (width + tile - 1) // tile, (height + tile - 1) // tile
 
 
 class ZBins(BitmaskStructure):
@@ -56,22 +63,14 @@ class ZBins(BitmaskStructure):
     def __init__(self, technique: Technique, kind: str, tile: int, bins: int, order: str):
         frame, ctx = technique.frame, technique.ctx
         self.frame, self.ctx, self.kind = frame, ctx, kind
-        owner = f"{kind}/z-binning"
         cam = frame.scene.camera
         self.n = len(frame.packed_decals) if kind == "decals" else len(frame.packed_lights)
         self.tile, self.bins = tile, bins
-        self.tiles_x = (frame.width + tile - 1) // tile
-        self.tiles_y = (frame.height + tile - 1) // tile
+        self.tiles_x, self.tiles_y = tile_grid(frame.width, frame.height, tile)
         self.num_tiles = self.tiles_x * self.tiles_y
-        self.words, self.coarse_words = words_for(self.n)
-        rows = self.num_tiles + bins
-        self.mask_uints = rows * (self.words + self.coarse_words)
-        self.state_uints = STATE_HEADER + 2 * rows
-        hint = "raise tile or lower bins" + (" or use fewer items" if self.n > 32 else "")
-        check_buffer(ctx, owner, f"the bitmasks of {self.num_tiles} tiles + {bins} bins x {self.words} + "
-                     f"{self.coarse_words} words", 4 * self.mask_uints, hint)
-        check_buffer(ctx, owner, f"the word ranges of {rows} rows", 4 * self.state_uints, hint)
-        self.groups = item_groups(ctx, owner, self.n)
+        self.words, self.coarse_words, self.mask_uints, self.state_uints = sizes(
+            self.n, self.num_tiles + bins, STATE_HEADER)
+        self.groups = item_groups(self.n)
         u = np.zeros(1, ZB_DIMS)
         u["grid"] = (self.tiles_x, self.tiles_y, tile, bins)
         u["sizes"] = (self.words, self.coarse_words, self.n, self.num_tiles)
@@ -118,9 +117,19 @@ class _ZBinning(StructureTechnique):
                                       "summation order) or depth (Drobot's sort by view depth: a bin's items "
                                       "are few contiguous words; decals only with layered-wboit)", choices=ORDERS)}
 
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        order = order_refusal(cls.kind, cls.name, params, config, "depth")
+        if order or device_info is None or scene is None:
+            return order
+        n, tile, bins = scene.items(cls.kind), params["tile"], params["bins"]
+        tiles = math.prod(tile_grid(scene.width, scene.height, tile))
+        hint = "raise tile or lower bins" + (" or use fewer items" if n > 32 else "")
+        return size_refusal(f"{cls.kind}/{cls.name}", device_info, n, tiles + bins, STATE_HEADER,
+                            (f"{tiles} tiles + {bins} bins", f"{tiles + bins} rows"), hint)
+
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
-        refuse_unordered(self, "depth")
         self.structure = ZBins(self, self.kind, self.p["tile"], self.p["bins"], self.p["order"])
 
 

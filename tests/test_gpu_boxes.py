@@ -163,8 +163,12 @@ def test_host_writes_per_frame_do_not_grow_with_the_items(ctx, monkeypatch):
 
 
 def test_gpu_motion_refuses_host_derived_arrays(ctx, moving, monkeypatch):
-    """A technique that derives arrays on the host every frame cannot follow the motion pass: refused."""
+    """A technique that derives arrays on the host every frame cannot follow the motion pass:
+    refused before anything is allocated."""
     cls = techniques.get("decals", "clustered")
-    monkeypatch.setattr(cls, "dynamic_arrays", lambda self, *a: [(None, np.zeros(4, np.float32))])
+    monkeypatch.setattr(cls, "follows_gpu_motion", False)
+    before = ctx.live_resources
     with pytest.raises(TechniqueError, match="decals technique 'clustered' derives arrays .* motion = 'host'"):
         Renderer(ctx, moving, FrameConfig(decals="clustered", motion="gpu"))
+    assert ctx.live_resources == before
+    Renderer(ctx, moving, FrameConfig(decals="clustered", motion="host")).release()  # the host path follows it

@@ -42,9 +42,9 @@ import numpy as np
 from harness import gpu
 from harness.scene import MAX_LAYERS, Scene
 
-from techniques.base import TechniqueError
+from techniques.base import SceneSize, TechniqueError
 from harness.constants import SKY
-from .frame_config import FrameConfig, check_frame
+from .frame_config import FrameConfig, check_frame, preflight
 from harness.layout import DECAL_MATERIAL, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
 from .packing import frame_uniforms, item_limits, pack_decals, pack_geometry, pack_lights
 from . import rt_shading
@@ -62,10 +62,13 @@ class Renderer:
     def __init__(self, ctx: gpu.Context, scene: Scene, cfg: FrameConfig | None = None):
         self.ctx, self.scene = ctx, scene
         cfg = cfg or FrameConfig()
-        check_frame(ctx, cfg)  # what was asked for can run here (else the error says why) ...
+        size = SceneSize.of(scene)
+        check_frame(ctx, cfg, size)  # what was asked for can run here (else the error says why) ...
         cfg, self.left_out = self._what_the_scene_needs(scene, cfg)
         self.cfg = cfg
-        classes, stage = check_frame(ctx, cfg)  # ... and so can what the scene needs of it
+        # ... so what the scene needs of it (less of the same) can: nothing below refuses
+        classes, stage, reason = preflight(cfg, ctx.info, size)
+        assert reason is None, reason
         self.shading_stage = stage
         self.hit_groups = rt_shading.hit_groups(classes)  # of the raygen shading pipeline
         # the accumulators of layered-wboit hold only the layers the decals use
@@ -236,12 +239,8 @@ class Renderer:
         name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}-{shading}"
         if self.shading_stage == "raygen":
             name += "-raygen"
-        if shading == "forward":
-            rt = [t for t in self.techniques.values() if t.shading_stage == "raygen"]
-            if rt:
-                names = ", ".join(f"{t.kind} {t.name!r}" for t in rt)
-                raise TechniqueError(f"{names}: a ray-tracing-pipeline technique cannot shade on the forward path "
-                                     "(traceRayEXT exists only in ray-tracing stages, not in fragment shaders)")
+        if shading == "forward":  # ray-tracing-pipeline techniques are refused by their shading_paths
+            assert all(t.shading_stage != "raygen" for t in self.techniques.values())
             frag = gpu.compile_source(self._shading_source(defs, exts, tail='#include "forward.glsl"\n'),
                                       "frag", name)
             self.shading_pipeline = self.own(gpu.GraphicsPipeline(

@@ -44,7 +44,6 @@ import numpy as np
 from harness import gpu
 from harness.scene.motion import LIGHT_HALF_SIZE, SPIN_TURNS, TURN_FRAMES, scene_at
 
-from techniques.base import TechniqueError
 from harness.constants import PAPER_TAU
 from .dynamic import SLOTS
 from harness.layout import (DECAL_AXES, MOTION_FRAME, MOTION_ITEM, MOTION_PARAMS, MOTION_PLACEMENT, MOTION_SLOT,
@@ -151,10 +150,8 @@ class GpuMotion:
         scene, ctx = r.scene, r.ctx
         m = scene.motion
         first = scene_at(scene, 0)
-        for t in r.techniques.values():
-            if t.dynamic_arrays(first, r.decals_np, r.lights_np, 0):
-                raise TechniqueError(f"motion = 'gpu': {t.kind} technique {t.name!r} derives arrays from the items on "
-                                     "the host every frame (dynamic_arrays); use motion = 'host'")
+        for t in r.techniques.values():  # the pre-flight refused those that say follows_gpu_motion = False
+            assert not t.dynamic_arrays(first, r.decals_np, r.lights_np, 0), f"{t.kind}/{t.name}: follows_gpu_motion"
         n = len(r.decal_order)
         self.replacing = (n, m.spawn_per_frame, len(m.pool)) if m.pool is not None else (0, 0, 1)
         # one per-frame record per ring slot: the command buffer of slot s reads record s, so a

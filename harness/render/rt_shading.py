@@ -18,7 +18,6 @@ from __future__ import annotations
 from typing import Callable
 
 from harness import gpu
-from techniques.base import TechniqueError
 
 REFL_MISS_INDEX = 1  # miss shader of reflection rays
 
@@ -41,11 +40,8 @@ def raygen_pipeline(ctx, techniques: dict, defs: dict, extensions: list[str], la
     extensions: the shading pass's; source(defs, extensions, gather=True, tail="") -> GLSL,
     the shading source with (or, for hit shaders, without) the techniques' gather functions.
     The caller owns the returned pipeline."""
-    if "GL_EXT_ray_query" in extensions:
-        names = {k: t.name for k, t in techniques.items()}
-        raise TechniqueError(f"decals {names['decals']!r} with lights {names['lights']!r}: a ray-tracing-pipeline "
-                             "technique cannot be mixed with a ray-query one in one shading pass; use the same "
-                             "flavour for both, or a non-ray-traced technique for the other kind")
+    # the pre-flight check (frame_config.preflight) refuses a ray-query technique in this pass
+    assert "GL_EXT_ray_query" not in extensions, extensions
     from harness.gpu.rt_pipeline import HitGroup, RayTracingPipeline
     defs = dict(defs, SHADE_RAYGEN=1)
     exts = list(dict.fromkeys(["GL_EXT_ray_tracing", *extensions]))

@@ -31,17 +31,34 @@ def brute_force_work(p: dict, decal_technique: str, light_technique: str) -> flo
     return float(w) * h * n
 
 
-def why_not(p: dict, info, protocol: dict) -> str | None:
-    """None when the point can run on this device, else the status to record."""
+def scene_size(p: dict):
+    """What the point says of its scene's size before it is built (techniques.base.SceneSize); a
+    scene file's own items are not counted (build_scene places them: the built scene says)."""
+    from techniques.base import SceneSize
+    pt = Point.of(p)
+    return SceneSize(*pt.size, decals=pt.decals, lights=pt.lights, moving=bool(pt.moving or pt.spawn_per_frame))
+
+
+def refusal(p: dict, info, size=None) -> str | None:
+    """"unsupported: why" when the pre-flight check (harness.render.frame_config.preflight)
+    refuses the point on this device at `size` (default: what the point says), else None."""
     import techniques
+    from harness.render.frame_config import FrameConfig, preflight
     for kind, key in (("decals", "decal_technique"), ("lights", "light_technique")):
         try:
-            cls = techniques.get(kind, p[key])
-        except ValueError as exc:
+            techniques.get(kind, p[key])
+        except ValueError as exc:  # a technique this tree does not have (a spec of another version)
             return f"unsupported: {exc}"
-        reason = cls.supports(p, info)
-        if reason:
-            return f"unsupported: {reason}"
+    reason = preflight(FrameConfig(**_frame_config(p, counters=False)), info, size or scene_size(p))[2]
+    return f"unsupported: {reason}" if reason else None
+
+
+def why_not(p: dict, info, protocol: dict) -> str | None:
+    """None when the point can run on this device, else the status to record; decided before
+    anything is allocated."""
+    reason = refusal(p, info)
+    if reason:
+        return reason
     mw = protocol.get("max_work")
     if mw is not None:
         work = brute_force_work(p, p["decal_technique"], p["light_technique"])

@@ -16,7 +16,7 @@ from . import shards as _shards
 from . import summary
 from .records import check_spec_recorded
 from .run_json import read_run_json
-from .points import _frame_config, git_commit, label, scene_spec, why_not
+from .points import _frame_config, git_commit, label, refusal, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
@@ -214,6 +214,11 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
             scenes.pop(next(iter(scenes)))
         scenes[key] = build_scene(sspec, ctx, label=key_label)
     scene = scenes[key]
+    from techniques.base import SceneSize
+    reason = refusal(p, ctx.info, SceneSize.of(scene))  # the built scene's own items may be more than the point said
+    if reason:
+        state.set_info(pid, {"status": reason})
+        return
     if state.info.get(pid, {}).get("status") != "ok":
         t0 = time.perf_counter()
         rec = measure_point_metrics(ctx, scene, p, proto, refs, key) if proto["counters"] or proto["error"] else {}

@@ -18,6 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 YARD_INVOCATIONS = 16384
+# Frames each calibration measurement times (the median of their later half is kept): a
+# yardstick's own count, not the [protocol]'s measured frames.
+YARDSTICK_FRAMES = 30
 FLOPS_PER_ITER = 8  # two pairs of multiply-add on two values (shaders/calibrate/alu_loop.glsl)
 GBUFFER_TARGETS = ["rgba16f", "rgba16f", "rgba16f", "rgba32f"]
 
@@ -100,7 +103,7 @@ def _fullscreen_ms(ctx, width: int, height: int, iters: int, frames: int) -> flo
             r.release()
 
 
-def calibrate(ctx, width: int = 1920, height: int = 1017, frames: int = 30, iters: int = 2000) -> dict:
+def calibrate(ctx, width: int, height: int, frames: int = YARDSTICK_FRAMES, iters: int = 2000) -> dict:
     """The calibration record (see the module docstring); times in ms, rates as named."""
     from harness.measure import Protocol, timed
     from harness.scene import load_scene

@@ -16,6 +16,13 @@ MAX_REFLECTION_BOUNCES = 8
 MOTION_PATHS = ("host", "gpu")
 # The light cut-off threshold: a light's radius is r = sqrt(I / tau). The poster's value.
 PAPER_TAU = 5 / 256
+# (width, height) of a frame when none is asked for: the resolution knob's default (harness.config),
+# which the scene loaders take too.
+DEFAULT_SIZE = (320, 180)
+# The poster's frame size (its experiments in harness/specs say it too): the calibration's default.
+PAPER_RESOLUTION = "1920x1017"
+# Warm-up until this many consecutive frames agree (harness/timing.py, the warmup_tol key).
+WARMUP_WINDOW = 4
 # d^2 is clamped to (1 cm)^2 in scene units: a light on a surface stays finite.
 D2_CLAMP = 1e-4
 # shade_main.glsl sky_color() at sky brightness 1.

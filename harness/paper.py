@@ -25,7 +25,7 @@ import numpy as np
 from harness import claims as claims_mod
 from harness import paper_rounds, provenance, sweep, table_head
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
-from harness.constants import SPREAD_MARK
+from harness.constants import SPREAD_MARK, WARMUP_WINDOW
 from harness.scene.loader import resolve_scene_path
 from harness.plots import PLOT_STATS, prepare
 from harness.point_stats import attach
@@ -203,7 +203,7 @@ def protocol_lines(proto: dict, calibration: dict | None = None) -> list[str]:
         rounds = f"{e['rounds']} round(s)" + (f", {added} added for the points of undecided claims (each point "
                                               f"{lo}–{hi} rounds)" if added else "")
         if e.get("warmup_tol"):
-            warm = (f"warm-up until 4 frames agreed within {100 * e['warmup_tol']:g} % (at least "
+            warm = (f"warm-up until {WARMUP_WINDOW} frames agreed within {100 * e['warmup_tol']:g} % (at least "
                     f"{e['warmup_frames']} frame(s)): {e['warmup_measurements'] - e['warmup_unconverged']} of "
                     f"{e['warmup_measurements']} (point, round)s converged")
         else:

@@ -13,6 +13,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from harness.config import PROTOCOL
+from harness.constants import WARMUP_WINDOW
+
 TOTAL = "frame/total"
 
 
@@ -24,9 +27,11 @@ class WarmUp:
     last_ms: float     # frame/total of the last warm-up frame
 
 
-def warm_up(render_one, min_frames: int = 2, min_ms: float = 200.0, window: int = 4, tol: float = 0.05,
-            max_s: float = 3.0) -> WarmUp:
-    """render_one() renders one frame and returns its pass times (ms, with frame/total)."""
+def warm_up(render_one, min_frames: int = PROTOCOL["warmup"].default, min_ms: float = PROTOCOL["warmup_ms"].default,
+            window: int = WARMUP_WINDOW, tol: float = PROTOCOL["warmup_tol"].default,
+            max_s: float = PROTOCOL["warmup_max_s"].default) -> WarmUp:
+    """render_one() renders one frame and returns its pass times (ms, with frame/total); the
+    defaults are the declared [protocol] keys' (harness.config PROTOCOL)."""
     times: list[float] = []
     t0 = time.perf_counter()
     spread = float("inf")

@@ -367,7 +367,7 @@ class Renderer:
     def _pass_times(self) -> dict[str, float]:
         return pass_times(self.timestamps.read(self._labels))
 
-    def render(self, frames: int = 1) -> list[dict[str, float]]:
+    def render(self, frames: int) -> list[dict[str, float]]:
         """Render the next `frames` frames; returns per-frame pass times in ms (moving scenes:
         with host/update, the host's time to make the frame's data)."""
         out = []
@@ -379,7 +379,7 @@ class Renderer:
             out.append(times)
         return out
 
-    def render_host_overhead(self, frames: int = 100) -> dict[str, float]:
+    def render_host_overhead(self, frames: int) -> dict[str, float]:
         """Host time between frames against GPU frame time (Python must stay off the hot path)."""
         gpu_ms, host_gaps = [], []
         t_prev = None

@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from harness.constants import DEFAULT_SIZE
+
 from .camera import Camera
 from .decals import DecalMaterials, Decals
 from .geometry import Geometry, Materials
@@ -99,7 +101,7 @@ def _scene_common(name, geom, cam) -> Scene:
     )
 
 
-def builtin_scene(name: str, seed: int = 0, width: int = 320, height: int = 180) -> Scene:
+def builtin_scene(name: str, seed: int = 0, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1]) -> Scene:
     """Procedural scenes; `seed` jitters pillar placement (same seed -> same arrays)."""
     rng = np.random.default_rng(seed)
     if name == "mirror-floor":

@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 
 from harness import paths
+from harness.constants import DEFAULT_SIZE
 
 from .builtin import BUILTIN_SCENES, builtin_scene
 from .catalog import REPOSITORY, found_scenes
@@ -66,7 +67,7 @@ def _with_gltf_extras(scene: Scene, path: Path, up: str) -> Scene:
     return dataclasses.replace(scene, camera=cams[first], camera_authored=True, cameras=cams, notes=tuple(notes))
 
 
-def load_scene(spec: str, seed: int = 0, width: int = 320, height: int = 180, up: str = "auto") -> Scene:
+def load_scene(spec: str, seed: int = 0, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1], up: str = "auto") -> Scene:
     """A builtin name, a found scene's name (harness.scene.catalog), a mesh file
     (.glb/.gltf/.obj) or a .toml scene file. `up`: the up axis of a mesh file
     (harness.scene.up_axis); a built-in scene has none to choose."""

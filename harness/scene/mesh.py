@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.constants import DEFAULT_SIZE
+
 from .builtin import _scene_common
 from .camera import Camera
 from .decals import DEFAULT_DECAL_MATERIALS, Decals
@@ -25,7 +27,7 @@ from .vectors import Y_AXIS
 MESH_SUFFIXES = (".glb", ".gltf", ".obj")
 
 
-def camera_for_bounds(lo: np.ndarray, hi: np.ndarray, width: int = 320, height: int = 180) -> Camera:
+def camera_for_bounds(lo: np.ndarray, hi: np.ndarray, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1]) -> Camera:
     """Camera near an upper corner of the bounding box, INSIDE it, looking at the centre.
 
     (Inside rather than outside: maps such as zdm2 have an enclosing hull.)
@@ -166,7 +168,7 @@ def _authored(path: Path, names: tuple[str, ...]):
     return doc, items, (without_meshes(path, doc, with_mesh) if with_mesh else None)
 
 
-def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: str = "auto") -> Scene:
+def load_mesh_scene(path: str | Path, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1], up: str = "auto") -> Scene:
     """.glb / .gltf / .obj through trimesh: all meshes with world transforms applied, turned so
     that `up` (harness.scene.up_axis.UP_CHOICES; "auto": glTF +y, OBJ detected) becomes +y.
     The scene's notes say which up axis was taken and why."""

@@ -58,6 +58,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from harness.constants import DEFAULT_SIZE
+
 from .budget import check_scatter_memory
 from .builtin import BUILTIN_SCENES, builtin_scene
 from .decals import Decals
@@ -230,7 +232,7 @@ def _has_bool(v: Any) -> bool:
     return False
 
 
-def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: int = 180,
+def load_toml_scene(path: str | Path, seed: int = 0, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1],
                     up: str = "auto") -> Scene:
     """The scene a TOML file describes (format in the module docstring), at width x height;
     `up` is passed to its mesh (harness.scene.up_axis), and a built-in base has none to choose."""

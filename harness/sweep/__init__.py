@@ -4,7 +4,7 @@ inside one Vulkan context, written as tidy tables that survive an interrupted ru
 Spec (TOML, or the same as a dict):
 
     name = "decal-count"                  # optional
-    [protocol]                            # all optional
+    [protocol]                            # all optional (defaults, bounds: docs/specs.md)
     warmup = 1                            # frames rendered before each measured batch (the minimum
                                           # when warmup_tol > 0)
     warmup_tol = 0.05                     # warm up until 4 frames agree within 5 % (0: fixed count)

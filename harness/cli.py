@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from harness import gpu, provenance
+from harness.constants import PAPER_RESOLUTION
 from harness.scene import SceneError
 from harness.scene_args import add_scene_args, scene_spec
+from harness.schema import Checked
 
 
 def cmd_doctor(a) -> int:
@@ -251,17 +253,17 @@ def cmd_compare(a) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The `decalbench` command line: every subcommand and its flags."""
     from harness import config
-    from harness.stops import exit_status, install_stop_handlers
-    install_stop_handlers()
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
-    p.add_argument("--device", default=None)
-    p.add_argument("--calibrate", nargs="?", const="1920x1017", default=None, metavar="WxH",
+    config.add_arguments(p, ("device",))
+    p.add_argument("--calibrate", nargs="?", const=PAPER_RESOLUTION, default=None, metavar="WxH",
+                   action=Checked, knob=config.KNOB["resolution"],
                    help="also time compute ALU, fragment ALU, fill rate and the empty G-buffer at WxH "
-                        "(default 1920x1017; use e.g. 320x180 on a CPU device)")
+                        f"(default {PAPER_RESOLUTION}, the paper's; use e.g. 320x180 on a CPU device)")
     p.set_defaults(fn=cmd_doctor)
     p = sub.add_parser("techniques", help="the registered techniques, their modes and parameters")
     p.set_defaults(fn=cmd_techniques)
@@ -301,6 +303,14 @@ def main(argv=None) -> int:
     regress.add_cli(sub)
     refit_decay.add_cli(sub)
     dynamic_report.add_cli(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    from harness import config
+    from harness.stops import exit_status, install_stop_handlers
+    install_stop_handlers()
+    parser = build_parser()
     try:
         a = parser.parse_args(argv)
     except config.ConfigError as exc:

@@ -13,9 +13,10 @@ in a sweep.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
-from harness.constants import (BLEND_MODES, DEPTH_FORMATS, FALLOFFS, MAX_REFLECTION_BOUNCES, MOTION_PATHS, PAPER_TAU,
-                               SHADING_PATHS, SHADING_STAGES)
+from harness.constants import (BLEND_MODES, DEFAULT_SIZE, DEPTH_FORMATS, FALLOFFS, MAX_REFLECTION_BOUNCES, MOTION_PATHS,
+                               PAPER_TAU, SHADING_PATHS, SHADING_STAGES, WARMUP_WINDOW)
 from harness.scene.up_axis import UP_CHOICES
 from harness.scene.validation import SceneError
 from harness.schema import (ConfigError, Knob, add_flag, as_bool, as_float, as_float_or_none, as_int,  # noqa: F401
@@ -81,7 +82,7 @@ _KNOBS = (
     Knob("up", as_str, "auto", "up axis of a mesh file, turned to +y: auto (glTF +y by its spec; OBJ detected "
          "from its horizontal faces, else +y), " + ", ".join(UP_CHOICES[1:]) + " (a negative one as --up=-z)",
          choices=UP_CHOICES, since=7, scene=True),
-    Knob("resolution", as_str, "320x180", "WIDTHxHEIGHT", rule=resolution_check,
+    Knob("resolution", as_str, "x".join(map(str, DEFAULT_SIZE)), "WIDTHxHEIGHT", rule=resolution_check,
          allowed="WIDTHxHEIGHT, e.g. 320x180 (each 1..16384)", scene=True),
     Knob("decals", as_int, 0, "number of decals scattered on visible surfaces", low=0, scene=True),
     Knob("decal_size", as_float, 0.5, "decal footprint edge length (scene units)", low=0, low_open=True, scene=True),
@@ -167,8 +168,8 @@ PROTOCOL: dict[str, Knob] = {k.name: k for k in (
          "status row); none: no limit", low=0),
     # Warm-up until steady (harness/timing.py): `warmup` is then the minimum number of frames;
     # warmup_tol = 0 keeps the fixed count (CPU devices, tests).
-    Knob("warmup_tol", as_float, 0.0, "warm up until 4 frames agree within this fraction (0: the fixed count "
-         "`warmup`)", low=0, high=1, high_open=True),
+    Knob("warmup_tol", as_float, 0.0, f"warm up until {WARMUP_WINDOW} frames agree within this fraction (0: the "
+         "fixed count `warmup`)", low=0, high=1, high_open=True),
     Knob("warmup_ms", as_float, 0.0, "... and at least this much GPU time has passed", low=0),
     Knob("warmup_max_s", as_float, 2.0, "... giving up after this many seconds (recorded as warmup_unconverged)",
          low=0, low_open=True),
@@ -179,10 +180,34 @@ PROTOCOL: dict[str, Knob] = {k.name: k for k in (
 )}
 
 
+# Flags of the commands that are neither an axis nor a [protocol] key.
+COMMAND_OPTIONS: dict[str, Knob] = {k.name: k for k in (
+    Knob("device", as_str, None, "substring of the Vulkan device name to use (@N: the Nth device); none: the most "
+         "GPU-like (discrete, integrated, virtual, then CPU)"),
+    # refit-decay follows one moving scene for this long: a count of frames of motion (the decay
+    # it measures needs hundreds), not measured frames per point, so it has its own default
+    replace(PROTOCOL["frames"], name="motion_frames", default=1000, help="frames of motion to render",
+            flag="--frames"),
+)}
+
+
+def declared(name: str) -> Knob:
+    """The declaration of a flag's knob: an axis, a frame option, a [protocol] key or a command option."""
+    return KNOB.get(name) or FRAME_OPTIONS.get(name) or PROTOCOL.get(name) or COMMAND_OPTIONS[name]
+
+
 def add_arguments(p: argparse.ArgumentParser, names) -> None:
-    """One flag per knob in `names` (the axes, FRAME_OPTIONS, or PROTOCOL), validated as it is parsed."""
+    """One flag per declared knob in `names`, validated as it is parsed."""
     for n in names:
-        add_flag(p, KNOB.get(n) or FRAME_OPTIONS.get(n) or PROTOCOL[n])
+        add_flag(p, declared(n))
+
+
+def add_overrides(p: argparse.ArgumentParser, names, of: str) -> None:
+    """Flags that override a declared knob of a spec (`of` says whose: "the spec's"): default None,
+    so the spec's value (the declared default where it sets none) holds; checked as they are parsed."""
+    for n in names:
+        knob = declared(n)
+        add_flag(p, knob, default=None, help=f"override {of} {knob.name} ({knob.allowed_text()})")
 
 
 def from_args(a: argparse.Namespace, names) -> dict:

@@ -147,13 +147,13 @@ def write_report(out: Path, quick: bool) -> Path:
     return path
 
 
-def run(out: Path, quick: bool, log=print) -> Path:
+def run(out: Path, quick: bool, log=print, device: str | None = None) -> Path:
     from harness import sweep
     spec_path = sweep.SPECS_DIR / (SPEC_QUICK if quick else SPEC_GPU)
     data = tomllib.loads(spec_path.read_text())
     for kind in KINDS:
         spec = sweep.parse_spec(json.loads(json.dumps(data[kind])), f"harness/specs/{spec_path.name}[{kind}]")
-        sweep.run_sweep(spec, out / kind)
+        sweep.run_sweep(spec, out / kind, device=device)
     path = write_report(out, quick)
     log(f"wrote {path}")
     return path
@@ -164,7 +164,7 @@ def cmd_ikkala(a) -> int:
     if a.report_only:
         print(f"wrote {write_report(out, a.quick)}")
         return 0
-    run(out, a.quick)
+    run(out, a.quick, device=a.device)
     return 0
 
 
@@ -173,5 +173,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="the lavapipe spec (coarse counts, 320x180)")
     p.add_argument("--out", default="out/ikkala", help="results folder (resumable)")
     p.add_argument("--report-only", action="store_true", help="only rewrite table.md and plots from --out")
+    from harness import config
+    config.add_arguments(p, ("device",))
     p.set_defaults(fn=cmd_ikkala)
     return p

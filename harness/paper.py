@@ -405,17 +405,14 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("paper", help="reproduce the poster's two experiments; tables, plots, claims check")
     p.add_argument("--quick", action="store_true", help="small version (320x180, fewer counts) for a CPU device")
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
-    p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness import config
     from harness.scene_args import add_checked
-    add_checked(p, "--frames", config.as_int, config.at_least(1),
-                help="override the measured frames per point and round")
-    add_checked(p, "--rounds", config.as_int, config.at_least(1), help="override the number of interleaved rounds")
+    config.add_overrides(p, ("resolution", "frames", "rounds"), "the experiments'")
     add_checked(p, "--max-rounds", config.as_int, config.at_least(0), default=paper_rounds.MAX_ROUNDS,
                 help="rounds per point up to which the points of an undecided claim are measured again "
                      f"(default {paper_rounds.MAX_ROUNDS}; 0: none)")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    config.add_arguments(p, ("device",))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", action="store_true",
                    help="measure nothing: write table.md, claims and plots from the results in --out")

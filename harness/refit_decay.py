@@ -93,10 +93,8 @@ def cmd_refit_decay(a) -> int:
                          "e.g. 0,100") from None
     if any(k < 0 for k in ks):
         raise ValueError(f"--rebuild-every {a.rebuild_every}: frame counts must be >= 0")
-    if a.frames < 1:
-        raise ValueError(f"--frames {a.frames}: must be >= 1")
-    if not 1 <= a.count_every <= a.frames:
-        raise ValueError(f"--count-every {a.count_every}: must be in 1..{a.frames} (--frames), "
+    if not 1 <= a.count_every <= a.motion_frames:
+        raise ValueError(f"--count-every {a.count_every}: must be in 1..{a.motion_frames} (--frames), "
                          "else no frame is counted")
     given = parse_params(a.param)
     other = [f"{k}.{t}" for k, t in given if (k, t) != (a.kind, "ray-query")]
@@ -120,12 +118,12 @@ def cmd_refit_decay(a) -> int:
             raise ValueError(f"refit-decay --kind {a.kind}: the scene has no {a.kind}: give --{a.kind} N")
         print(f"{ctx.info.name}: {scene.name} {spec.width}x{spec.height}, {len(scene.decals)} decals, "
               f"{len(scene.lights)} lights; {scene.motion.describe()}")
-        rows, counts = run(ctx, scene, a.kind, a.frames, ks, a.count_every, params)
+        rows, counts = run(ctx, scene, a.kind, a.motion_frames, ks, a.count_every, params)
         device = ctx.info.name
     out.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(out / "decay.csv", index=False)
     pd.DataFrame(counts).to_csv(out / "counts.csv", index=False)
-    (out / "run.json").write_text(json.dumps({"device": device, "kind": a.kind, "frames": a.frames,
+    (out / "run.json").write_text(json.dumps({"device": device, "kind": a.kind, "frames": a.motion_frames,
                                               "rebuild_every": ks, "params": params,
                                               "spec": vars(spec)}, indent=1, default=str) + "\n")
     title = (f"{a.kind}/ray-query on {device}: {spec.scene} {spec.width}x{spec.height}, "
@@ -133,8 +131,9 @@ def cmd_refit_decay(a) -> int:
              f"{spec.spawn_per_frame} re-placed a frame")
     plot(rows, counts, out / "decay.png", title)
     df = pd.DataFrame(rows)
-    late = df[df["frame"] > a.frames * 0.8].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
-    early = df[df["frame"] <= max(10, a.frames // 20)].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
+    n = a.motion_frames
+    late = df[df["frame"] > n * 0.8].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
+    early = df[df["frame"] <= max(10, n // 20)].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
     print("median GPU ms, first frames -> last fifth:")
     for label in late.index:
         print(f"  {label:28s} shading {early.loc[label, 'shading']:.3f} -> {late.loc[label, 'shading']:.3f}   "
@@ -151,11 +150,11 @@ def add_cli(sub):
     from harness.scene_args import add_scene_args
     p = sub.add_parser("refit-decay", help="a refit acceleration structure over many frames of motion, "
                                            "against rebuilds (every K frames or every frame)")
-    add_scene_args(p)
+    add_scene_args(p, frames="motion_frames")
     p.add_argument("--kind", choices=("decals", "lights"), default="decals")
     p.add_argument("--rebuild-every", default="0,100",
                    help="comma list of K for refit with a full rebuild every K frames (0: refit only)")
     p.add_argument("--count-every", type=int, default=100, help="count candidates every N frames")
     p.add_argument("--out", default="out/refit-decay")
-    p.set_defaults(fn=cmd_refit_decay, frames=1000)
+    p.set_defaults(fn=cmd_refit_decay)
     return p

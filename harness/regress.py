@@ -351,6 +351,7 @@ def cmd_regress(a) -> int:
 
 
 def add_cli(subparsers) -> argparse.ArgumentParser:
+    from harness import config
     p = subparsers.add_parser("regress", help="CI performance regression gate: this checkout against the "
                                               "baseline commit, A/B on this machine")
     p.add_argument("--baseline", default=None,
@@ -363,14 +364,13 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
                    help="measure commit REV as the candidate instead of this checkout")
     p.add_argument("--json-out", default="out/regress-benchmark.json",
                    help="pytest-benchmark JSON of the candidate ('' for none)")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    config.add_arguments(p, ("device",))
     p.add_argument("--quick", action="store_true", help="the reduced matrix (the gate's own tests)")
     p.add_argument("--spec", default=None, metavar="SPEC",
                    help="A/B on the points of a sweep spec (a file or a name in harness/specs, FILE#SECTION) "
                         "instead of the gate's matrix: a verdict per point; its protocol's rounds (at least 2) "
                         "and frames, unless --rounds / --frames")
-    p.add_argument("--rounds", type=int, default=None, help="override the matrix's interleaved rounds")
-    p.add_argument("--frames", type=int, default=None, help="override the measured frames per point and round")
+    config.add_overrides(p, ("rounds", "frames"), "the matrix's")
     p.add_argument("--time-tolerance", type=float, default=None,
                    help=f"fail when a ratio's whole interval is above this factor (default {TIME_TOLERANCE})")
     p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
@@ -388,10 +388,9 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] != "regress":
         argv = ["regress", *argv]
-    a = parser.parse_args(argv)
     try:
-        return cmd_regress(a)
-    except ValueError as exc:
+        return cmd_regress(parser.parse_args(argv))
+    except ValueError as exc:  # a flag its declaration refuses (harness.schema ConfigError) too
         print(f"decalbench regress: error: {exc}", file=sys.stderr)
         return 2
 

@@ -29,12 +29,12 @@ def add_checked(p: argparse.ArgumentParser, flag: str, convert, bounds: dict | N
     add_flag(p, knob, help=help)
 
 
-def add_scene_args(p: argparse.ArgumentParser):
-    """The flags of a command that builds a scene and renders it (render, compare, refit-decay)."""
+def add_scene_args(p: argparse.ArgumentParser, frames: str = "frames"):
+    """The flags of a command that builds a scene and renders it (render, compare, refit-decay).
+    frames: the declared knob of its --frames (default the protocol's measured frames)."""
     from harness import config
     config.add_arguments(p, scene_knobs())
-    config.add_arguments(p, ("frames",))  # the protocol's: measured frames (after the warm-up)
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    config.add_arguments(p, (frames, "device"))
     p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
                    help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable; "
                         "`decalbench techniques` lists them)")

@@ -104,9 +104,7 @@ def cmd_slurm(a) -> int:
     spec = load_spec(a.spec)
     for k in ("rounds", "frames"):
         v = getattr(a, k)
-        if v is not None:
-            if v < 1:
-                raise SweepError(f"--{k} {v}: must be >= 1")
+        if v is not None:  # checked by its declaration as it was parsed
             spec.protocol[k] = v
     out = (Path(a.out) if a.out else Path("out") / f"sweep-{spec.name}").absolute()
     check_output_path(out, "--out", folder=True)
@@ -129,6 +127,7 @@ def cmd_slurm(a) -> int:
 
 
 def add_cli(subparsers) -> argparse.ArgumentParser:
+    from harness import config
     p = subparsers.add_parser("slurm", help="a sweep as a Slurm job array (one task per shard) and a merge job")
     p.add_argument("spec", help="sweep spec (.toml), or the name of one in harness/specs")
     p.add_argument("--shards", type=int, required=True, help="number of shards (array tasks)")
@@ -137,8 +136,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--time", default=None, metavar="HH:MM:SS", help="time limit per task")
     p.add_argument("--out", default=None, help="folder of the shards (DIR/shard-ID) and the merged result "
                                                "(default out/sweep-NAME)")
-    p.add_argument("--rounds", type=int, default=None, help="override the spec's interleaved rounds")
-    p.add_argument("--frames", type=int, default=None, help="override the spec's measured frames")
+    config.add_overrides(p, ("rounds", "frames"), "the spec's")
     p.add_argument("--devices", default=None, metavar="all|LIST",
                    help="per task, one worker per Vulkan device of its node (nodes with several GPUs)")
     p.add_argument("--submit", action="store_true", help="submit both jobs with sbatch and print their ids")

@@ -1,7 +1,8 @@
 """host/update and frame/motion per frame, motion = "host" against "gpu", on a floor scene with
 every decal moving (docs/dynamic.md, "Motion on the GPU").
 
-    PYTHONPATH=. python scripts/bench_gpu_motion.py [--decals 10000,100000] [--frames 5] [--technique clustered]
+    PYTHONPATH=. python scripts/bench_gpu_motion.py [--decals 10000,100000] [--frames N] [--resolution WxH]
+        [--technique clustered]
 """
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import argparse
 
 import numpy as np
 
+from harness import config
 from harness.gpu import Context
 from harness.workload import SceneSpec, build_scene
 from harness.render.frame import FrameConfig, Renderer
@@ -18,12 +20,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--decals", default="10000,100000")
     ap.add_argument("--lights", type=int, default=0)
-    ap.add_argument("--frames", type=int, default=5)
+    config.add_arguments(ap, ("frames", "resolution", "device"))
     ap.add_argument("--technique", default="clustered")
-    ap.add_argument("--resolution", default="160x90")
-    a = ap.parse_args()
-    w, h = map(int, a.resolution.split("x"))
-    ctx = Context()
+    try:
+        a = ap.parse_args()
+    except config.ConfigError as exc:  # a value its declaration refuses: one line
+        raise SystemExit(f"bench_gpu_motion: error: {exc}") from None
+    w, h = config.parse_resolution(a.resolution)
+    ctx = Context(device=a.device)
     print("| decals | motion | host/update ms | frame/upload ms | frame/motion ms | frame/total ms |")
     print("|---|---|---|---|---|---|")
     for n in map(int, a.decals.split(",")):

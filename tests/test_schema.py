@@ -116,9 +116,9 @@ def test_every_flag_of_a_knob_is_parsed_by_the_one_action():
     p = argparse.ArgumentParser()
     add_scene_args(p)
     checked = {a.dest for a in p._actions if isinstance(a, Checked)}
-    assert {"decals", "resolution", "tau", "frames", "reflection_roughness", "reflection_bounces"} <= checked
+    assert {"decals", "resolution", "tau", "frames", "device", "reflection_roughness", "reflection_bounces"} <= checked
     assert checked == {a.dest for a in p._actions if a.dest in config.KNOB or a.dest in config.FRAME_OPTIONS
-                       or a.dest in config.PROTOCOL}
+                       or a.dest in config.PROTOCOL or a.dest in config.COMMAND_OPTIONS}
 
 
 # -- adding a knob or a parameter is one declaration ----------------------------------------------------

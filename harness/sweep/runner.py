@@ -17,7 +17,7 @@ from . import summary
 from .records import check_spec_recorded
 from .run_json import read_run_json
 from .points import _frame_config, git_commit, label, refusal, scene_spec, why_not
-from .spec import PROTOCOL, Spec, SweepError, load_spec
+from .spec import Spec, SweepError, load_spec
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
 from harness.provenance import machine_info
@@ -274,10 +274,7 @@ def cmd_sweep(a) -> int:
     spec = load_spec(a.spec)
     for k in ("rounds", "frames"):  # a shorter protocol for a lent machine's budget
         v = getattr(a, k)
-        if v is not None:
-            why = PROTOCOL[k].problem(v)
-            if why:
-                raise SweepError(f"--{k} {v}: {why}")
+        if v is not None:  # checked by its declaration as it was parsed
             spec.protocol[k] = v
     if a.max_tasks is not None and a.max_tasks < 0:
         raise SweepError(f"--max-tasks {a.max_tasks}: must be >= 0")
@@ -303,10 +300,11 @@ def cmd_sweep(a) -> int:
 
 
 def add_cli(subparsers) -> argparse.ArgumentParser:
+    from harness import config
     p = subparsers.add_parser("sweep", help="measure the cartesian product of a TOML spec's axes (resumable)")
     p.add_argument("spec", help="sweep spec (.toml), or the name of one in harness/specs (e.g. paper-quick)")
     p.add_argument("--out", default=None, help="output folder (default out/sweep-NAME); rerun to resume")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use (@N: the Nth device)")
+    config.add_arguments(p, ("device",))
     p.add_argument("--shard", default=None, metavar="K/N",
                    help="only shard K of N (by a hash of each point id); each shard into its own --out")
     p.add_argument("--devices", default=None, metavar="all|LIST",
@@ -317,7 +315,6 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="list the points and exit")
     p.add_argument("--max-tasks", type=int, default=None,
                    help="stop after this many (point, round) measurements (resume later)")
-    p.add_argument("--rounds", type=int, default=None, help="override the spec's interleaved rounds")
-    p.add_argument("--frames", type=int, default=None, help="override the spec's measured frames per point and round")
+    config.add_overrides(p, ("rounds", "frames"), "the spec's")
     p.set_defaults(fn=cmd_sweep)
     return p

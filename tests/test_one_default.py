@@ -1,0 +1,131 @@
+"""One default and one bound per knob: the flags of every subcommand that take a count of frames
+or rounds, a resolution or a device are the declared knobs (harness.config), no code in the tree
+writes a second default for them, and an out-of-range value gets the one check's message from
+every command and from a spec."""
+import argparse
+import ast
+import contextlib
+import io
+from pathlib import Path
+
+import pytest
+
+from harness import config, sweep
+from harness.cli import build_parser, main as cli
+from harness.schema import Checked
+
+ROOT = Path(__file__).resolve().parents[1]
+FLAGS = ("--frames", "--rounds", "--warmup", "--resolution", "--device")
+# parameter names that carry these knobs (and the warm-up's) through function signatures
+COUNTS = {"frames", "rounds", "warmup", "min_frames", "min_ms", "tol", "max_s", "warmup_tol", "warmup_ms",
+          "warmup_max_s", "width", "height"}
+TEXTS = {"resolution", "device"}
+DECLARED = [*config.KNOB.values(), *config.FRAME_OPTIONS.values(), *config.PROTOCOL.values(),
+            *config.COMMAND_OPTIONS.values()]
+
+
+def _subcommands() -> dict[str, argparse.ArgumentParser]:
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _knob_actions():
+    for name, p in _subcommands().items():
+        for action in p._actions:
+            if set(action.option_strings) & {*FLAGS, "--calibrate"}:
+                yield name, action
+
+
+def test_every_such_flag_is_a_declared_knob_with_its_default():
+    seen = set()
+    for name, action in _knob_actions():
+        where = f"decalbench {name} {action.option_strings[0]}"
+        assert isinstance(action, Checked), f"{where}: not parsed by its declaration"
+        assert any(action.knob is k for k in DECLARED), f"{where}: a knob declared outside harness.config"
+        # an override flag defaults to None: the spec's value (the declared default) holds
+        assert action.default in (action.knob.default, None), f"{where}: default {action.default!r}"
+        seen.add((name, action.option_strings[0]))
+    for flag_of in [("sweep", "--frames"), ("slurm", "--rounds"), ("regress", "--frames"), ("paper", "--resolution"),
+                    ("render", "--device"), ("refit-decay", "--frames"), ("doctor", "--calibrate"),
+                    ("ikkala", "--device")]:
+        assert flag_of in seen, flag_of  # the walk above saw the parsers it checks
+
+
+def test_refit_decay_help_states_its_default():
+    text = _subcommands()["refit-decay"].format_help()
+    assert f"(default {config.COMMAND_OPTIONS['motion_frames'].default})" in " ".join(text.split())
+
+
+def _second_defaults(tree: ast.AST, path: str) -> list[str]:
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            pos = a.posonlyargs + a.args
+            for arg, d in [*zip(pos[len(pos) - len(a.defaults):], a.defaults), *zip(a.kwonlyargs, a.kw_defaults)]:
+                if not isinstance(d, ast.Constant) or d.value is None or isinstance(d.value, bool):
+                    continue
+                v = d.value
+                # a light's height above a surface is a length, not a frame's height in pixels
+                if (arg.arg in COUNTS and isinstance(v, int)) or (arg.arg in COUNTS - {"height"} and
+                                                                  isinstance(v, float)) or \
+                        (arg.arg in TEXTS and isinstance(v, str)):
+                    out.append(f"{path}:{node.lineno} {node.name}({arg.arg}={v!r})")
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            if node.func.attr == "add_argument" and node.args and isinstance(node.args[0], ast.Constant) \
+                    and node.args[0].value in FLAGS:
+                out.append(f"{path}:{node.lineno} add_argument({node.args[0].value!r}) outside the declarations")
+            if node.func.attr == "set_defaults":
+                out += [f"{path}:{node.lineno} set_defaults({k.arg}=...)" for k in node.keywords
+                        if k.arg in COUNTS | TEXTS]
+    return out
+
+
+def test_no_second_default_in_the_tree():
+    found = []
+    for folder in ("harness", "techniques", "scripts"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = str(path.relative_to(ROOT))
+            if rel != "harness/config.py":  # the declarations themselves
+                found += _second_defaults(ast.parse(path.read_text()), rel)
+    assert not found, "\n".join(found)
+
+
+def test_the_scan_sees_a_second_default():
+    text = ("def timed(ctx, frames=30): pass\n"
+            "p.add_argument('--rounds', type=int, default=2)\np.set_defaults(fn=f, frames=1000)\n"
+            "def shot(width: int = 640, height: int = 480, light_height: float = 0.1): pass\n")
+    assert len(_second_defaults(ast.parse(text), "t.py")) == 5
+
+
+BAD = {"--frames": ("0", config.PROTOCOL["frames"]), "--rounds": ("0", config.PROTOCOL["rounds"]),
+       "--resolution": ("0x0", config.KNOB["resolution"])}
+REQUIRED = {"sweep": ["paper-quick"], "slurm": ["paper-quick", "--shards", "1"]}
+
+
+def _cases():
+    for name, action in _knob_actions():
+        flag = action.option_strings[0]
+        if flag in BAD:
+            yield name, flag, *BAD[flag]
+    yield "doctor", "--calibrate", "0x0", config.KNOB["resolution"]
+
+
+@pytest.mark.parametrize("command,flag,value,knob", list(_cases()), ids=lambda v: getattr(v, "name", v))
+def test_an_out_of_range_flag_gets_the_one_message(command, flag, value, knob):
+    with pytest.raises(config.ConfigError) as want:
+        knob.from_text(value, flag)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert cli([command, *REQUIRED.get(command, []), flag, value]) == 2
+    assert err.getvalue() == f"decalbench: error: {want.value}\n"
+
+
+def test_a_spec_key_gets_the_same_message():
+    knob = config.PROTOCOL["frames"]
+    with pytest.raises(sweep.SweepError) as err:
+        sweep.parse_spec({"protocol": {"frames": 0}}, "t.toml")
+    assert str(err.value).endswith(f"frames = 0: {knob.problem(0)}"), err.value
+    with contextlib.redirect_stderr(io.StringIO()) as e:
+        cli(["render", "--frames", "0"])
+    assert e.getvalue().strip().endswith(f"--frames 0: {knob.problem(0)}")

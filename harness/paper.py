@@ -25,7 +25,7 @@ import numpy as np
 from harness import claims as claims_mod
 from harness import paper_rounds, provenance, sweep, table_head
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
-from harness.constants import SPREAD_MARK
+from harness.constants import SPREAD_MARK, WARMUP_WINDOW
 from harness.scene.loader import resolve_scene_path
 from harness.plots import PLOT_STATS, prepare
 from harness.point_stats import attach
@@ -203,7 +203,7 @@ def protocol_lines(proto: dict, calibration: dict | None = None) -> list[str]:
         rounds = f"{e['rounds']} round(s)" + (f", {added} added for the points of undecided claims (each point "
                                               f"{lo}–{hi} rounds)" if added else "")
         if e.get("warmup_tol"):
-            warm = (f"warm-up until 4 frames agreed within {100 * e['warmup_tol']:g} % (at least "
+            warm = (f"warm-up until {WARMUP_WINDOW} frames agreed within {100 * e['warmup_tol']:g} % (at least "
                     f"{e['warmup_frames']} frame(s)): {e['warmup_measurements'] - e['warmup_unconverged']} of "
                     f"{e['warmup_measurements']} (point, round)s converged")
         else:
@@ -405,17 +405,14 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("paper", help="reproduce the poster's two experiments; tables, plots, claims check")
     p.add_argument("--quick", action="store_true", help="small version (320x180, fewer counts) for a CPU device")
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
-    p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness import config
     from harness.scene_args import add_checked
-    add_checked(p, "--frames", config.as_int, config.at_least(1),
-                help="override the measured frames per point and round")
-    add_checked(p, "--rounds", config.as_int, config.at_least(1), help="override the number of interleaved rounds")
+    config.add_overrides(p, ("resolution", "frames", "rounds"), "the experiments'")
     add_checked(p, "--max-rounds", config.as_int, config.at_least(0), default=paper_rounds.MAX_ROUNDS,
                 help="rounds per point up to which the points of an undecided claim are measured again "
                      f"(default {paper_rounds.MAX_ROUNDS}; 0: none)")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    config.add_arguments(p, ("device",))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", action="store_true",
                    help="measure nothing: write table.md, claims and plots from the results in --out")

@@ -36,6 +36,10 @@ class Context(Resource):
         self._children: dict[int, Resource] = {}  # insertion-ordered: released in reverse
         self._messenger = None
         self._procs: dict[str, object] = {}
+        # True from a submit until its fence is waited for: a stop (KeyboardInterrupt) raised as
+        # vkQueueSubmit returns leaves the frame running, and destroying what it uses then
+        # crashes the driver (vkDestroyPipeline under a running frame); see idle().
+        self.in_flight = False
         self.instance = create_instance(self.validation)
         try:
             if self.validation:
@@ -161,6 +165,7 @@ class Context(Resource):
             cmd.release()
 
     def submit(self, cmd: Commands, wait: bool = True):
+        self.in_flight = True  # before the call: a stop may be raised the moment it returns
         call("vkQueueSubmit", vk.vkQueueSubmit, self.queue, 1,
              [vk.VkSubmitInfo(commandBufferCount=1, pCommandBuffers=[cmd.handle])], self.fence)
         if wait:
@@ -169,7 +174,23 @@ class Context(Resource):
     def wait(self):
         call("vkWaitForFences", vk.vkWaitForFences, self.device, 1, [self.fence], vk.VK_TRUE, 2**63 - 1)
         vk.vkResetFences(self.device, 1, [self.fence])
+        self.in_flight = False
         self.check_validation()
+
+    def idle(self):
+        """Wait until the device has finished all submitted work (a no-op when none is in flight).
+        Resources call it before they are destroyed, so an error or a stop between a submit and
+        its wait never frees what a running frame uses. vkDeviceWaitIdle, not the fence: after
+        a stop it is not known whether the submit happened, and a fence never signalled would
+        be waited for forever."""
+        if not self.in_flight:
+            return
+        try:
+            vk.vkDeviceWaitIdle(self.device)
+            vk.vkResetFences(self.device, 1, [self.fence])
+        except vk.VkError:  # a lost device runs nothing any more: nothing left to wait for
+            pass
+        self.in_flight = False
 
     def check_validation(self):
         """Raise ValidationError when the validation layer has reported errors (tests run with it on)."""
@@ -180,6 +201,7 @@ class Context(Resource):
     # -- tear-down -----------------------------------------------------------------------------
     def _destroy(self):
         vk.vkDeviceWaitIdle(self.device)
+        self.in_flight = False
         for res in reversed(list(self._children.values())):
             res.release()
         self._children.clear()

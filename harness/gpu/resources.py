@@ -43,9 +43,11 @@ class Resource:
 
     def release(self):
         if not self._released:
+            owner = getattr(self, "ctx", None)
+            if owner is not None and owner is not self and getattr(owner, "in_flight", False):
+                owner.idle()  # never destroy what a frame still running may use
             self._released = True
             self._destroy()
-            owner = getattr(self, "ctx", None)
             if owner is not None and owner is not self:
                 owner._children.pop(id(self), None)
 

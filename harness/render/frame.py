@@ -434,6 +434,7 @@ class Renderer:
         return out
 
     def release(self):
+        self.ctx.idle()  # a stop can come between a frame's submit and its wait
         for t in self.techniques.values():
             t.release()
         self.techniques = {}

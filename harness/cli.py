@@ -253,6 +253,7 @@ def cmd_compare(a) -> int:
 
 def main(argv=None) -> int:
     from harness import config
+    from harness import stops
     from harness.stops import exit_status, install_stop_handlers
     install_stop_handlers()
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
@@ -307,7 +308,9 @@ def main(argv=None) -> int:
         print(f"decalbench: error: {exc}", file=sys.stderr)
         return 2
     try:
-        return a.fn(a)
+        rc = a.fn(a)
+        stops.check()  # a stop that Python dropped on the way still ends the command as a stop
+        return rc
     except (SceneError, gpu.GpuError, ValueError) as exc:
         print(f"decalbench {a.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -316,6 +319,7 @@ def main(argv=None) -> int:
         print(f"decalbench {a.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:  # what was measured is on disk (sweeps resume from it)
+        stops.handled()
         print(f"decalbench {a.command}: {'terminated' if exit_status(exc) != 130 else 'interrupted'}"
               + ("; rerun the same command to continue" if a.command in ("sweep", "paper") else ""), file=sys.stderr)
         return exit_status(exc)

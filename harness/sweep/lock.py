@@ -51,10 +51,12 @@ class FolderLock:
             except OSError as exc:
                 raise SweepError(f"{self.path}: cannot create the lock file ({exc.strerror}); "
                                  "use another --out") from None
+            held = False  # flock taken: the file is ours to remove if a stop comes before we return
             try:
                 if fcntl is not None:
                     try:
                         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        held = True
                     except BlockingIOError:
                         raise SweepError(self._busy(_read_owner(fd), "another sweep")) from None
                     except OSError:
@@ -91,6 +93,10 @@ class FolderLock:
                                      "free some space or use another --out") from None
                 self.fd, fd = fd, None
                 return
+            except KeyboardInterrupt:  # a stop while taking the lock leaves no lock behind
+                if held:
+                    _unlink_quietly(self.path)
+                raise
             finally:
                 if fd is not None:
                     os.close(fd)

@@ -18,6 +18,7 @@ from .records import check_spec_recorded
 from .run_json import read_run_json
 from .points import _frame_config, git_commit, label, scene_spec, why_not
 from .spec import PROTOCOL, Spec, SweepError, load_spec
+from harness import stops
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
 from harness.provenance import machine_info
@@ -104,6 +105,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
         last_write = time.perf_counter()
         try:
             for rnd, p in tasks:
+                stops.check()  # a stop Python dropped (see harness.stops) ends the run here
                 if max_tasks is not None and n_done >= max_tasks:
                     log(f"stopped after {n_done} measurements (max_tasks); rerun the same command to continue")
                     break

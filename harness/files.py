@@ -25,7 +25,7 @@ class WriteError(FileError):
     """A write failed; what was written before it is unchanged."""
 
     def __init__(self, path: Path, exc: OSError):
-        self.path, self.errno = Path(path), exc.errno
+        self.path, self.errno, self.strerror = Path(path), exc.errno, exc.strerror or str(exc)
         hint = {errno.ENOSPC: "free some space", errno.EDQUOT: "free some space (disk quota)",
                 errno.EROFS: "the file system is read-only: use another --out",
                 errno.EACCES: "no permission: use another --out"}.get(exc.errno, "check the folder")
@@ -90,6 +90,30 @@ def atomic_write_with(path: Path, write):
     except BaseException:
         _remove(tmp)
         raise
+
+
+def save_figure(fig, path, **savefig):
+    """A matplotlib figure written whole, in the format its extension names (atomic_write_with:
+    WriteError naming the file, no temporary file left). Every figure the suite writes goes
+    through here, because matplotlib's PDF writer, when a write fails (a full disk), raises an
+    AttributeError from its clean-up ("'Stream' object has no attribute 'pos'") with the
+    OSError only as its context: the OSError is what happened, so it is what is reported."""
+    path = Path(path)
+
+    def write(tmp):
+        try:
+            fig.savefig(tmp, format=path.suffix[1:] or "png", **savefig)
+        except OSError:
+            raise
+        except Exception as exc:
+            cause = exc.__context__
+            while cause is not None and not isinstance(cause, OSError):
+                cause = cause.__context__
+            if cause is None:
+                raise
+            raise cause from None
+
+    atomic_write_with(path, write)
 
 
 def append(path: Path, text: str | bytes):

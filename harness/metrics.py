@@ -94,9 +94,9 @@ def save_heatmap(path, counts: np.ndarray, label: str = ""):
     im = ax.imshow(counts, cmap="inferno", interpolation="nearest")
     ax.set_axis_off()
     fig.colorbar(im, ax=ax, fraction=0.03, label=label)
-    from harness.files import atomic_write_with
+    from harness.files import save_figure
     try:
-        atomic_write_with(path, lambda tmp: fig.savefig(tmp, bbox_inches="tight", format=Path(path).suffix[1:] or "png"))
+        save_figure(fig, path, bbox_inches="tight")
     finally:
         plt.close(fig)
 

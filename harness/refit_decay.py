@@ -74,8 +74,11 @@ def plot(rows: list[dict], counts: list[dict], path: Path, title: str, window: i
     axes[2].set_title("candidates per true overlap (tree-independent)", fontsize=9)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    from harness.files import save_figure
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def cmd_refit_decay(a) -> int:

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from matplotlib.colors import to_hex
 
-from harness import plots
+from harness import files, plots
 from harness.cli import main
 from harness.plots import layout, style
 
@@ -271,14 +271,14 @@ def test_at_a_value_as_the_figures_print_it(sweep_dir, tmp_path):
 
 def test_read_only_input_folder_is_one_line_and_untouched(capsys, sweep_dir, monkeypatch):
     before = _snapshot(sweep_dir)
-    real_replace = layout.os.replace
+    real_replace = files.os.replace
 
     def refuse(src, dst):  # the folder refuses writes, also for root (who ignores mode bits)
         if Path(dst).parent == sweep_dir:
             raise PermissionError(13, "Permission denied")
         real_replace(src, dst)
 
-    monkeypatch.setattr(layout.os, "replace", refuse)
+    monkeypatch.setattr(files.os, "replace", refuse)
     sweep_dir.chmod(0o555)
     try:
         _one_line(capsys, ["plot", sweep_dir], sweep_dir, "--out")
@@ -287,6 +287,6 @@ def test_read_only_input_folder_is_one_line_and_untouched(capsys, sweep_dir, mon
         sweep_dir.chmod(0o755)
     assert after == before  # no figure, no temporary file, results.csv unchanged
     out = sweep_dir.parent / "figs"
-    monkeypatch.setattr(layout.os, "replace", real_replace)
+    monkeypatch.setattr(files.os, "replace", real_replace)
     assert main(["plot", str(sweep_dir), "--out", str(out)]) == 0
     assert (out / "time-vs-decals.png").exists() and _snapshot(sweep_dir) == before

@@ -94,13 +94,19 @@ def make_plots(source, out=None, pass_: str = "frame/total", at: dict | None = N
     return made
 
 
+def failure(exc: Exception) -> str:
+    """A failed figure in words: the suite's own errors (a file that cannot be written, a table
+    that cannot be plotted) already are one line naming the file; anything else says its type."""
+    return str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+
+
 def plots_after(out, log=print) -> list[Path]:
     """make_plots(out) after a sweep or merge: the plots it made are logged, a failure is logged
     and swallowed (plots are a convenience; the tables are the result)."""
     try:
         made = make_plots(out)
     except Exception as exc:
-        log(f"plots failed: {type(exc).__name__}: {exc}")
+        log(f"plots failed: {failure(exc)}; the tables are written: `decalbench plot {out}` makes the plots later")
         return []
     if made:
         log(f"plots: {', '.join(p.name for p in made)}")

@@ -5,8 +5,8 @@ dependency, and the fixed per-technique identity is easier to hold with explicit
 through seaborn's hue mapping."""
 from __future__ import annotations
 
+import errno
 import math
-import os
 import textwrap
 from pathlib import Path
 
@@ -155,22 +155,19 @@ def fill_handle(fill: str, label: str):
 
 
 def save(fig, path) -> Path:
-    """PNG and PDF of the figure, each written to a temporary name beside it and renamed, so
-    a failed write leaves no half-written file (and no other file in the folder is touched)."""
+    """PNG and PDF of the figure, each whole or absent (harness.files.save_figure: written to a
+    temporary name beside it and renamed; no other file in the folder is touched)."""
+    from harness.files import WriteError, save_figure
     path = Path(path)
-    for p in (path, path.with_suffix(".pdf")):
-        tmp = p.with_name(f".{p.name}.tmp")
-        try:
-            fig.savefig(tmp, format=p.suffix[1:], dpi=style.DPI)
-            os.replace(tmp, p)
-        except OSError as exc:
-            try:
-                tmp.unlink()
-            except OSError:
-                pass
-            raise PlotError(f"{p}: cannot be written ({exc.strerror or exc}); "
-                            "pass --out with a writable folder") from None
-    plt().close(fig)
+    try:
+        for p in (path, path.with_suffix(".pdf")):
+            save_figure(fig, p, dpi=style.DPI)
+    except WriteError as exc:
+        hint = "free some space or pass --out with another folder" if exc.errno in (errno.ENOSPC, errno.EDQUOT) \
+            else "pass --out with a writable folder"
+        raise PlotError(f"{exc.path}: cannot be written ({exc.strerror}); {hint}") from None
+    finally:
+        plt().close(fig)
     return path
 
 

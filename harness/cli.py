@@ -321,7 +321,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:  # what was measured is on disk (sweeps resume from it)
         stops.handled()
         print(f"decalbench {a.command}: {'terminated' if exit_status(exc) != 130 else 'interrupted'}"
-              + ("; rerun the same command to continue" if a.command in ("sweep", "paper") else ""), file=sys.stderr)
+              + ("; rerun the same command to continue" if a.command in ("sweep", "paper", "ikkala") else ""), file=sys.stderr)
         return exit_status(exc)
 
 

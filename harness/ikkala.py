@@ -143,7 +143,8 @@ def write_report(out: Path, quick: bool) -> Path:
                   f"Plots: `{kind}-count.png` (frame/total against the count), `{kind}-breakdown-{n}.png` "
                   f"(per-pass times at {n} {kind}).", ""]
     path = out / "table.md"
-    path.write_text("\n".join(parts))
+    from harness.files import atomic_write
+    atomic_write(path, "\n".join(parts))  # a full disk or a stop leaves the last whole table
     return path
 
 

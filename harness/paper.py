@@ -307,8 +307,9 @@ def write_report(out: Path, tables: dict, run_info: dict, missing: list[str], pl
         L += claims_lines(real, "Claims on the real level (decals):", (1, 2))
         doc["real_level_claims"] = real
     path = out / "table.md"
-    path.write_text("\n".join(L))
-    (out / "claims.json").write_text(json.dumps(doc, indent=1, default=str))
+    from harness.files import atomic_write
+    atomic_write(path, "\n".join(L))  # a full disk leaves the last whole report, never half of one
+    atomic_write(out / "claims.json", json.dumps(doc, indent=1, default=str))
     return path
 
 
@@ -353,7 +354,7 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
     out.mkdir(parents=True, exist_ok=True)
     specs, missing = paper_specs(quick, resolution, frames, rounds)
     registered = {k: techniques.names(k) for k in ("decals", "lights")}
-    tables, plots, infos = {}, {}, {}
+    tables, plots, infos, failed = {}, {}, {}, {}
     if not report_only:
         record = paper_rounds.note_run(out, {"quick": quick, "resolution": resolution, "frames": frames,
                                              "rounds": rounds, "only": list(only), "max_rounds": max_rounds})
@@ -377,15 +378,21 @@ def run_paper(out, quick: bool = False, resolution: str | None = None, device: s
         try:
             plots[exp] = plotmod.make_plots(folder)
         except Exception as exc:
-            log(f"plots for {exp} failed: {type(exc).__name__}: {exc}")
+            failed[exp] = plotmod.failure(exc)
+            log(f"plots for {exp} failed: {failed[exp]}")
         infos[exp] = json.loads((folder / "run.json").read_text())
     if not tables:
         raise sweep.SweepError(f"{out}: no results.csv under {', '.join(only)}: nothing to report")
     run_info = {**infos[list(infos)[-1]]}
     run_info["resolutions"] = sorted({r for t in tables.values() for r in t["resolution"].unique()})
     rounds_by_exp = {e: paper_rounds.load_rounds(experiment_folder(out, e)) for e in tables}
-    return write_report(out, tables, run_info, missing, plots, quick, registered, rounds_by_exp, infos,
+    path = write_report(out, tables, run_info, missing, plots, quick, registered, rounds_by_exp, infos,
                         paper_rounds.read_record(out))
+    if failed and not any(plots.values()):  # a report without one of its figures is not a success
+        first = next(iter(failed))
+        raise plotmod.PlotError(f"no figure could be written ({first}: {failed[first]}); {path} and claims.json "
+                                "are written without them")
+    return path
 
 
 def cmd_paper(a) -> int:

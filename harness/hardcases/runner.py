@@ -291,7 +291,12 @@ def main(argv=None) -> int:
         dev = f"Device: {ctx.info.name}. " if hasattr(ctx.info, "name") else ""
     header = dev + f"Run time {time.perf_counter() - t0:.0f} s.\n\n"
     if a.out:
-        write_table(rows, a.out, header)
+        from harness.files import FileError
+        try:
+            write_table(rows, a.out, header)
+        except FileError as exc:  # a full disk after minutes of work: one line, not a traceback
+            print(f"hardcases: error: {exc}", file=sys.stderr)
+            return 2
     else:
         print(format_rows(rows))
     return 1 if any(r.get("wrong") for r in rows) else 0

@@ -18,6 +18,7 @@ import pytest
 from harness import sweep
 from harness.sweep.merge import merge
 
+from small_disk import fill as _fill, small_disk  # noqa: F401 (a fixture)
 from sweep_folders import TINY, cli_env
 
 # Enough rounds of quick points that a kill lands in every phase of a measurement.
@@ -288,28 +289,6 @@ def test_killed_merge_leaves_inputs_unchanged(ctx, tmp_path):
 
 
 # -- a full disk -------------------------------------------------------------------------------------------------
-@pytest.fixture
-def small_disk(tmp_path):
-    """A file system of its own that fills up: a 1 MiB tmpfs (needs root, as CI runs)."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.fail(f"cannot mount a tmpfs for the full-disk test (run as root): {r.stderr.strip()}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
-
-
-def _fill(mnt, leave):
-    """Fill the file system but `leave` bytes."""
-    st = os.statvfs(mnt)
-    free = st.f_bavail * st.f_frsize
-    with open(mnt / "filler", "wb") as f:
-        f.write(b"\0" * max(0, free - leave))
-
-
 def test_full_disk_stops_at_the_first_failed_write(tmp_path, small_disk):
     spec = _spec_file(tmp_path)
     out = small_disk / "out"

@@ -69,6 +69,21 @@ def _camera(scene: Scene, text: str, label):
     return scene.camera.moved(label("camera", repr(text)), position=vecs[0], target=vecs[1], fov_y_deg=fov)
 
 
+def _empty_view(scene: Scene, spec: SceneSpec, label) -> str:
+    """Why a camera sees no surface, in words. A camera moved away from a mesh keeps the far plane
+    it inherited (for a loaded mesh twice its diagonal): the geometry can lie wholly beyond it,
+    and "give the scene a camera" would not help the one who gave it."""
+    cam, p = scene.camera, scene.geometry.positions
+    nearest = np.clip(cam.position, p.min(axis=0), p.max(axis=0))  # of the bounding box
+    d = float(np.linalg.norm(nearest - cam.position))
+    who = f"{label('camera', repr(spec.camera))}: the camera" if spec.camera else f"{scene.name}: the camera"
+    if d >= cam.far:
+        return (f"{who} is {d:.4g} from the scene's nearest surface, beyond its far plane at "
+                f"{cam.far:.4g}: nothing is in view; move the camera closer, or give it a farther far "
+                "plane (a TOML scene's [cameras.NAME] far = ...)")
+    return f"{who} sees no surface (an empty view): " + ("point it at the scene" if spec.camera else "give the scene a camera")
+
+
 def flag_label(name: str, value) -> str:
     """How the command line names a scene knob's value, e.g. `--decals 10`."""
     return f"{KNOB[name].cli_flag} {value}"
@@ -203,7 +218,7 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
             scene = dataclasses.replace(scene, camera=cam, camera_authored=True, notes=_noted(notes, "viewpoint:", line))
         view = View.render(ctx, scene)
         if not view.covered.any():
-            raise SceneError(f"{scene.name}: the camera sees no surface (an empty view): give the scene a camera")
+            raise SceneError(_empty_view(scene, spec, label))
         visible = visibility_test(view, scene.camera)
         sampler = view.pixel_sampler(scene.camera) if mode == "pixels" else None
         if scene.scale is None:
@@ -272,6 +287,6 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
         # re-placed decals take the placements of a second scatter, as visible as the first; one
         # more than the decals, so that a slot takes another placement on every pass (motion.py)
         pool = decals(decal_seed + 1, n_decals + 1) if spec.spawn_per_frame and n_decals else None
-        scene = with_motion(scene, spec.moving, spec.spawn_per_frame, spec.travel, spec.seed, pool)
+        scene = with_motion(scene, spec.moving, spec.spawn_per_frame, spec.travel, spec.seed, pool, label)
     return scene
 

@@ -33,7 +33,7 @@ from harness.constants import PAPER_TAU
 
 from .decals import Decals
 from .lights import Lights
-from .validation import SceneError, format_value
+from .validation import MAX_COORDINATE, SceneError, format_value
 
 TURN_FRAMES = 120   # frames per circle of a moving item (2 s at 60 frames a second)
 SPIN_TURNS = 0.25   # turns of a moving decal about its projection axis per circle
@@ -77,20 +77,50 @@ def check_motion(moving: float, spawn_per_frame: int, travel: float, label=lambd
 
 
 def with_motion(scene, moving: float, spawn_per_frame: int = 0, travel: float = 1.0, seed: int = 0,
-                pool: Decals | None = None):
+                pool: Decals | None = None, label=lambda k, v: f"{k} = {v}"):
     """The scene with a Motion (None where nothing moves). `pool`: the placements re-placed decals
-    take (needed when spawn_per_frame > 0; e.g. a second scatter with another seed)."""
-    check_motion(moving, spawn_per_frame, travel)
-    if spawn_per_frame and (pool is None or len(pool) == 0) and len(scene.decals):
+    take (needed when spawn_per_frame > 0; e.g. a second scatter with another seed). Errors name
+    a value by `label(name, value)`."""
+    check_motion(moving, spawn_per_frame, travel, label)
+    n, m = len(scene.decals), len(scene.lights)
+    if spawn_per_frame > n:  # a frame re-places each slot at most once; more overflows the event count
+        raise SceneError(f"{label('spawn_per_frame', format_value(spawn_per_frame))}: more than the scene's {n} "
+                         f"decals: a frame re-places each decal at most once; use at most {n}")
+    if spawn_per_frame and (pool is None or len(pool) == 0) and n:
         raise SceneError(f"spawn_per_frame = {spawn_per_frame}: re-placing decals needs a pool of placements")
     rng = np.random.default_rng([seed, 0x6D6F7665])  # "move": independent of the placement's stream
-    n, m = len(scene.decals), len(scene.lights)
     decal_moves, light_moves = rng.random(n) < moving, rng.random(m) < moving
+    _check_reach(scene, pool if spawn_per_frame else None, decal_moves, light_moves, travel, label)
     motion = Motion(moving=float(moving), spawn_per_frame=int(spawn_per_frame), travel=float(travel),
                     decals=scene.decals, lights=scene.lights, decal_moves=decal_moves,
                     decal_phase=rng.uniform(0, 2 * np.pi, n), light_moves=light_moves,
                     light_phase=rng.uniform(0, 2 * np.pi, m), pool=pool if spawn_per_frame and n else None)
     return dataclasses.replace(scene, motion=motion if motion.active else None)
+
+
+def _check_reach(scene, pool, decal_moves, light_moves, travel: float, label):
+    """A moving item's circle stays within the coordinate bound every static item keeps
+    (MAX_COORDINATE: float32 on the GPU squares distances); past it the positions overflow to
+    inf and NaN in the middle of a run."""
+    reach, what = 0.0, ""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if decal_moves.any():
+            sets = [scene.decals.subset(decal_moves)] + ([pool] if pool is not None and len(pool) else [])
+            for d in sets:
+                h = d.half_extents.astype(np.float64)
+                r = travel * 0.5 * float((h[:, 0] + h[:, 1]).max())
+                far = float(np.abs(d.center.astype(np.float64)).max()) + r
+                if not far <= reach:
+                    reach, what = far, f"a moving decal's circle (radius {r:g})"
+        if light_moves.any():
+            li = scene.lights.subset(light_moves)
+            r = travel * LIGHT_HALF_SIZE * float(li.radius(PAPER_TAU).astype(np.float64).max())
+            far = float(np.abs(li.position.astype(np.float64)).max()) + r
+            if not far <= reach:
+                reach, what = far, f"a moving light's circle (radius {r:g})"
+    if not reach <= MAX_COORDINATE:
+        raise SceneError(f"{label('travel', format_value(travel))}: {what} reaches {reach:g}, beyond "
+                         f"+-{MAX_COORDINATE:g} (float32 on the GPU cannot hold it); use a smaller travel")
 
 
 def _circle(phase: np.ndarray, frame: int) -> tuple[np.ndarray, np.ndarray]:

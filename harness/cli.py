@@ -260,7 +260,9 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
     p.add_argument("--device", default=None)
+    from harness.schema import Checked  # checked as parsed, named by this flag (not --resolution)
     p.add_argument("--calibrate", nargs="?", const="1920x1017", default=None, metavar="WxH",
+                   action=Checked, knob=config.KNOB["resolution"],
                    help="also time compute ALU, fragment ALU, fill rate and the empty G-buffer at WxH "
                         "(default 1920x1017; use e.g. 320x180 on a CPU device)")
     p.set_defaults(fn=cmd_doctor)

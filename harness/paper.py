@@ -412,9 +412,11 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("paper", help="reproduce the poster's two experiments; tables, plots, claims check")
     p.add_argument("--quick", action="store_true", help="small version (320x180, fewer counts) for a CPU device")
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
-    p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
-    p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness import config
+    from harness.schema import add_flag
+    add_flag(p, config.KNOB["resolution"], default=None,  # checked as parsed: the error names the flag
+             help="override the resolution (default 1920x1017; quick 320x180)")
+    p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness.scene_args import add_checked
     add_checked(p, "--frames", config.as_int, config.at_least(1),
                 help="override the measured frames per point and round")

@@ -50,7 +50,7 @@ from .decals import MAX_LAYERS, MIN_HALF_EXTENT, Decals
 from .gltf_document import world_matrices
 from .gltf_lights import EXTENSION
 from .lights import Lights
-from .validation import ORTHONORMAL_TOL, SceneError
+from .validation import MAX_COORDINATE, ORTHONORMAL_TOL, SceneError
 
 DECAL, POINT_LIGHT = "DECAL", "POINT_LIGHT"
 _WEIGHT = re.compile(r"\d+(?:[.,]\d*)?|[.,]\d+")
@@ -76,6 +76,11 @@ def _kind(node: dict) -> str | None:
     return None
 
 
+def _short(text: str) -> str:
+    """A name's token for a message: a 310-digit weight is not repeated whole."""
+    return repr(text) if len(text) <= 24 else repr(text[:12] + "..." + text[-6:]) + f" ({len(text)} characters)"
+
+
 def _decal_fields(where: str, name: str, materials: tuple[str, ...]) -> tuple[float, int, int]:
     """(weight, layer, material index) from a DECAL node's name."""
     tokens = name.split(".")[1:]
@@ -85,8 +90,10 @@ def _decal_fields(where: str, name: str, materials: tuple[str, ...]) -> tuple[fl
     if len(tokens) < 2:
         raise SceneError(f"{where}: expected DECAL.<weight>.<layer>[.<material>], e.g. DECAL.1.0 or DECAL.0.5.2.ring")
     weight, layer = ".".join(tokens[:-1]), tokens[-1]
-    if not _WEIGHT.fullmatch(weight) or not float(weight.replace(",", ".")) > 0:
-        raise SceneError(f"{where}: weight = {weight!r}: expected a number > 0 (decimal point '.' or ',')")
+    if not _WEIGHT.fullmatch(weight) or not 0 < float(weight.replace(",", ".")) <= MAX_COORDINATE:
+        # past the bound every scene quantity keeps, a weight is inf in the GPU's float32
+        raise SceneError(f"{where}: weight = {_short(weight)}: expected a number > 0 and at most "
+                         f"{MAX_COORDINATE:g} (decimal point '.' or ',')")
     if not layer.isdigit() or int(layer) >= MAX_LAYERS:
         raise SceneError(f"{where}: layer = {layer!r}: expected an integer in 0..{MAX_LAYERS - 1}")
     if material is not None and material not in materials:
@@ -155,7 +162,7 @@ def authored_items(path: Path, doc: dict, materials: tuple[str, ...]) -> Authore
     decals, lights = [], []
     for i, kind in marked:
         node = nodes[i]
-        where = f"{path}: node {i} ({node['name']!r})"
+        where = f"{path}: node {i} ({_short(node['name'])})"
         if kind == DECAL:
             weight, layer, material = _decal_fields(where, node["name"], materials)
             _check_marker_mesh(where, doc, node, kind)

@@ -16,18 +16,29 @@ import numpy as np
 
 from .camera import MAX_FOV_DEG, MIN_FOV_DEG, Camera
 from .gltf_document import world_matrices
-from .validation import SceneError, format_value
+from .validation import MAX_COORDINATE, SceneError, format_value
+
+MAX_FAR = 4 * MAX_COORDINATE  # the far-plane bound of every camera (Camera.validate)
 
 
-def _camera_name(doc: dict, node_index: int, camera_index: int, taken: set) -> str:
-    """The node's name, else the camera's, else camera<k>; a repeated name gets .1, .2, ..."""
-    node = doc["nodes"][node_index]
-    cam = doc["cameras"][camera_index]
-    name = node.get("name") or (cam.get("name") if isinstance(cam, dict) else None) or f"camera{len(taken)}"
-    base, k = str(name), 1
-    while name in taken:
-        name, k = f"{base}.{k}", k + 1
-    return name
+def camera_names(doc: dict, placed) -> list[str]:
+    """The name of each (node index, camera index) of `placed`: the node's name, else the
+    camera's, else camera<k>; a repeated name gets .1, .2, ... A count per name is kept, so
+    thousands of cameras of one name take linear time (a search from .1 each time was quadratic)."""
+    taken: set = set()
+    next_k: dict = {}
+    out = []
+    for node_index, camera_index in placed:
+        cam = doc["cameras"][camera_index]
+        name = str(doc["nodes"][node_index].get("name") or (cam.get("name") if isinstance(cam, dict) else None)
+                   or f"camera{len(out)}")
+        base, k = name, next_k.get(name, 1)
+        while name in taken:
+            name, k = f"{base}.{k}", k + 1
+        next_k[base] = k
+        taken.add(name)
+        out.append(name)
+    return out
 
 
 def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
@@ -39,8 +50,7 @@ def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
         return {}
     worlds = world_matrices(doc, path)
     out: dict[str, Camera] = {}
-    for node, ci in placed:
-        name = _camera_name(doc, node, ci, set(out))
+    for (node, ci), name in zip(placed, camera_names(doc, placed)):
         cam = doc["cameras"][ci]
         where = f"{path}: camera {name!r} (node {node}, camera {ci})"
         if not isinstance(cam, dict):
@@ -63,6 +73,9 @@ def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
         if zfar is not None and not (isinstance(zfar, (int, float)) and not isinstance(zfar, bool)
                                      and math.isfinite(zfar) and zfar > znear):
             raise SceneError(f"{where}: perspective.zfar = {format_value(zfar)}: must be a number > znear ({znear:g})")
+        if zfar is not None and zfar > MAX_FAR:
+            raise SceneError(f"{where}: perspective.zfar = {format_value(zfar)}: beyond {MAX_FAR:g} (float32 on the "
+                             "GPU cannot hold its depth range); give a nearer far plane, or none")
         m = worlds[node]
         # the rotation part only: a scaled camera node looks the same way
         fwd, up = -m[:3, 2], m[:3, 1]
@@ -73,6 +86,10 @@ def gltf_cameras(path: Path, doc: dict, template: Camera) -> dict[str, Camera]:
         out[name] = dataclasses.replace(template, position=pos.copy(), target=pos + fwd,
                                         up=up / np.linalg.norm(up), fov_y_deg=fov, near=float(znear),
                                         far=float(zfar) if zfar is not None else max(template.far, 2 * float(znear)))
+        try:  # what the checks above leave to the camera's own, named as the file names it
+            out[name].validate()
+        except SceneError as exc:
+            raise SceneError(f"{where}: {exc}") from None
     return out
 
 

@@ -60,7 +60,7 @@ import numpy as np
 
 from .budget import check_scatter_memory
 from .builtin import BUILTIN_SCENES, builtin_scene
-from .decals import Decals
+from .decals import MIN_HALF_EXTENT, Decals
 from .lights import Lights
 from .mesh import MESH_SUFFIXES, load_mesh_scene
 from .model import Scene, with_decals, with_lights
@@ -117,6 +117,16 @@ class _Toml:
             raise self.err(full, v, "must be an integer")
         if not integer and not abs(v) <= MAX_COORDINATE:  # TOML writes inf and nan as inf, nan
             raise self.err(full, v, f"must be a finite number within +-{MAX_COORDINATE:g}")
+        return v
+
+    def seed(self, tbl: dict, where: str, default=None):
+        """A placement seed, checked as the seed knob declares it (numpy takes no negative seed)."""
+        v = self.num(tbl, "seed", where, default, integer=True)
+        if "seed" in tbl:
+            from harness.config import KNOB
+            msg = KNOB["seed"].problem(v)
+            if msg:
+                raise self.err(f"{where}.seed" if where else "seed", v, msg)
         return v
 
     def boolean(self, tbl: dict, key: str, where: str, default=None):
@@ -202,7 +212,7 @@ def _generated_decals(t: _Toml, dt: dict, seed: int) -> dict:
             "rotation_deg": t.num(dt, "rotation_deg", "decals", None),
             "thickness": float(t.num(dt, "thickness", "decals", DEFAULT_THICKNESS)),
             "layers": t.num(dt, "layers", "decals", 1, integer=True),
-            "seed": t.num(dt, "seed", "decals", seed, integer=True),
+            "seed": t.seed(dt, "decals", seed),
             "visible_only": t.boolean(dt, "visible_only", "decals", True)}
     with _in_file(t.path):
         check_decal_options(opts["size"], opts["size_jitter"], opts["thickness"], opts["layers"])
@@ -215,7 +225,7 @@ def _generated_lights(t: _Toml, lt: dict, seed: int) -> dict:
             "height": float(t.num(lt, "height", "lights", 0.1)),
             "intensity": float(t.num(lt, "intensity", "lights", 0.05)),
             "intensity_jitter": float(t.num(lt, "intensity_jitter", "lights", 0.0)),
-            "seed": t.num(lt, "seed", "lights", seed, integer=True),
+            "seed": t.seed(lt, "lights", seed),
             "visible_only": t.boolean(lt, "visible_only", "lights", True)}
     with _in_file(t.path):
         check_light_options(opts["height"], opts["intensity"], opts["intensity_jitter"])
@@ -244,7 +254,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: invalid TOML: {e}") from None
     t.check_keys(doc, _TOP_KEYS, "")
-    seed = t.num(doc, "seed", "", seed, integer=True)
+    seed = t.seed(doc, "", seed)
     base = t.string(doc, "base")
     mesh = t.string(doc, "mesh")
     if (base is None) == (mesh is None):
@@ -336,8 +346,12 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             ext = t.array(dt, "extents", "decals", [(3,)])
             if ext is None or not np.all(ext > 0):
                 raise t.err("decals.extents", dt.get("extents"), "needs 3 positive numbers (the box's full size)")
+            if not np.all(ext / 2 >= MIN_HALF_EXTENT):  # the bound every decal box keeps (Decals.validate)
+                raise t.err("decals.extents", ext, f"the box's half extents {format_value(ext / 2)} are below "
+                                                   f"{MIN_HALF_EXTENT:g}: each full size must be at least "
+                                                   f"{2 * MIN_HALF_EXTENT:g} (world units)")
             recipe["decals"] = {"placement": dt["placement"], "extents": ext.tolist(),
-                                "seed": t.num(dt, "seed", "decals", None, integer=True)}
+                                "seed": t.seed(dt, "decals", None)}
         elif "center" in dt:
             t.check_keys(dt, _DECAL_EXPLICIT_KEYS, "decals")
             scene = with_decals(scene, _explicit_decals(t, dt))
@@ -355,7 +369,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = 320, height: i
             if not np.all(box[1] > box[0]):
                 raise t.err("lights.box", lt["box"], "needs [low, high] with high > low on every axis")
             rec = {"box": box.tolist(), "intensity": float(t.num(lt, "intensity", "lights", 0.05)),
-                   "seed": t.num(lt, "seed", "lights", None, integer=True)}
+                   "seed": t.seed(lt, "lights", None)}
             recipe["lights"] = rec
             count = t.num(lt, "count", "lights", 0, integer=True)
             if count < 0:

@@ -139,11 +139,14 @@ def _plots_of(df, out: Path, pass_: str, at, suffix: str = "") -> list[Path]:
 
 
 def _parse_at(items) -> dict:
-    at = {}
+    at, seen = {}, {}
     for it in items or []:
         if "=" not in it:
             raise PlotError(f"--at {it!r}: expected KEY=VALUE, e.g. decals=1000")
         k, v = it.split("=", 1)
+        if k in seen:  # the last one winning silently hid the first
+            raise PlotError(f"--at {it!r}: {k} is given twice ({seen[k]} and {it}): give each key once")
+        seen[k] = it
         if k not in WORKLOAD_KEYS:
             raise PlotError(f"--at {it!r}: {k!r} is not a workload column ({', '.join(WORKLOAD_KEYS)})")
         if k == "scene":
@@ -172,7 +175,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("dir", help="sweep output folder (or its results.csv)")
     p.add_argument("--pass", dest="pass_", default="frame/total",
                    help="which pass to plot against the axes (e.g. frame/shading)")
-    p.add_argument("--at", nargs="*", default=[], metavar="KEY=VALUE",
+    p.add_argument("--at", nargs="*", action="extend", default=[], metavar="KEY=VALUE",  # every --at, so a repeat is seen
                    help="workload for the breakdown and speed-vs-error plots (default: largest count)")
     p.add_argument("--out", default=None, help="folder for the figures (default: next to results.csv)")
     p.set_defaults(fn=cmd_plot)

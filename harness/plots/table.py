@@ -85,6 +85,15 @@ def load(path) -> "pd.DataFrame":
 
 def check_columns(df, where="table"):
     missing = [c for c in REQUIRED if c not in df.columns]
+    if missing and "status" in df.columns and len(df) and not (df["status"] == "ok").any():
+        # a sweep whose every point failed writes its status rows and no timing column: say that
+        st = df["status"].astype(str)
+        kinds = st.str.split(":").str[0].value_counts()
+        first = df.iloc[0]
+        raise PlotError(f"{where}: nothing to plot: none of its {df['point_id'].nunique() if 'point_id' in df else len(df)} "
+                        f"point(s) was measured ({', '.join(f'{n} {k}' for k, n in kinds.items())}; first: point "
+                        f"{first.get('point_id', '?')}: {' '.join(str(first['status']).split())[:160]}); rerun the "
+                        "sweep once what its status says is fixed")
     if missing:
         raise PlotError(f"{where}: missing column{'s' * (len(missing) > 1)} {', '.join(missing)} "
                         f"(a sweep's results.csv has them; columns here: {', '.join(map(str, df.columns[:8]))}"

@@ -25,9 +25,18 @@ MESH_PREFERENCE = (".glb", ".gltf", ".obj")
 
 
 def scene_dirs() -> list[Path]:
+    """The scene folders. Each one $DECALBENCH_SCENES names must be a folder: a file or a missing
+    folder there is a typo, and ignoring it silently listed fewer scenes with no word why."""
     env = os.environ.get("DECALBENCH_SCENES")
     if env:
-        return [Path(p) for p in env.split(os.pathsep) if p]
+        dirs = [Path(p) for p in env.split(os.pathsep) if p]
+        for d in dirs:
+            if not d.is_dir():
+                from .validation import SceneError
+                why = "is a file" if d.exists() else "no such folder"
+                raise SceneError(f"DECALBENCH_SCENES = {env!r}: {d}: {why}, not a folder of scenes; set it to "
+                                 f"folders of scenes separated by {os.pathsep!r}, or unset it")
+        return dirs
     repo = paths.repository()
     # An installed package's parent is site-packages: nothing is shared beside that.
     return [repo.parent / "shared" / "scenes"] if repo else []
@@ -67,12 +76,13 @@ class Entry:
     scale: str
     up: str
     cameras: str
+    problem: str = ""  # why the file could not be described (the listing goes on without it)
 
 
 def _gltf_facts(path: Path) -> tuple[int, list[str]]:
     """(triangles, camera names) from a glTF's JSON: each mesh's triangle primitives counted
     once per node that places it (indices, else POSITION, count / 3)."""
-    from .gltf_cameras import _camera_name
+    from .gltf_cameras import camera_names
     from .gltf_document import gltf_json
     doc = gltf_json(path)
     acc = doc.get("accessors", [])
@@ -88,12 +98,7 @@ def _gltf_facts(path: Path) -> tuple[int, list[str]]:
         per_mesh.append(n)
     nodes = doc.get("nodes", [])
     tris = sum(per_mesh[n["mesh"]] for n in nodes if "mesh" in n and n["mesh"] < len(per_mesh))
-    names: set = set()
-    cams = []
-    for i, n in enumerate(nodes):
-        if "camera" in n:
-            cams.append(_camera_name(doc, i, n["camera"], names))
-            names.add(cams[-1])
+    cams = camera_names(doc, [(i, n["camera"]) for i, n in enumerate(nodes) if "camera" in n])
     return tris, cams
 
 
@@ -128,13 +133,24 @@ def describe_builtin(name: str) -> Entry:
     return Entry(name, "built-in", sc.geometry.num_triangles, f"{sc.scale:g}", "+y", cams)
 
 
+def _described(name: str, path: Path) -> Entry:
+    """describe_found, or an entry saying why the file cannot be read: one broken file must not
+    hide every other scene of the listing."""
+    try:
+        return describe_found(name, path)
+    except (ValueError, OSError, KeyError, IndexError, TypeError, AttributeError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        return Entry(name, str(path), 0, "-", "-", "-", problem=why.removeprefix(f"{path}: ")[:200])
+
+
 def catalog() -> list[Entry]:
     from .builtin import BUILTIN_SCENES
-    return [describe_builtin(n) for n in BUILTIN_SCENES] + [describe_found(n, p) for n, p in found_scenes().items()]
+    return [describe_builtin(n) for n in BUILTIN_SCENES] + [_described(n, p) for n, p in found_scenes().items()]
 
 
 def format_catalog(entries: list[Entry]) -> str:
     rows = [("scene", "triangles", "scale", "up", "cameras", "source")]
-    rows += [(e.name, f"{e.triangles:,}", e.scale, e.up, e.cameras, e.source) for e in entries]
+    rows += [(e.name, "?" if e.problem else f"{e.triangles:,}", e.scale, e.up, e.cameras,
+              e.source + (f" (cannot be read: {e.problem})" if e.problem else "")) for e in entries]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1] for r in rows)

@@ -120,13 +120,11 @@ class _Toml:
         return v
 
     def seed(self, tbl: dict, where: str, default=None):
-        """A placement seed, checked as the seed knob declares it (numpy takes no negative seed)."""
+        """A placement seed: numpy takes no negative seed (as the run's seed knob declares, in
+        harness.config, which sits above the scenes and cannot be imported here)."""
         v = self.num(tbl, "seed", where, default, integer=True)
-        if "seed" in tbl:
-            from harness.config import KNOB
-            msg = KNOB["seed"].problem(v)
-            if msg:
-                raise self.err(f"{where}.seed" if where else "seed", v, msg)
+        if "seed" in tbl and v < 0:
+            raise self.err(f"{where}.seed" if where else "seed", v, "must be >= 0")
         return v
 
     def boolean(self, tbl: dict, key: str, where: str, default=None):

@@ -94,13 +94,19 @@ def make_plots(source, out=None, pass_: str = "frame/total", at: dict | None = N
     return made
 
 
+def failure(exc: Exception) -> str:
+    """A failed figure in words: the suite's own errors (a file that cannot be written, a table
+    that cannot be plotted) already are one line naming the file; anything else says its type."""
+    return str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+
+
 def plots_after(out, log=print) -> list[Path]:
     """make_plots(out) after a sweep or merge: the plots it made are logged, a failure is logged
     and swallowed (plots are a convenience; the tables are the result)."""
     try:
         made = make_plots(out)
     except Exception as exc:
-        log(f"plots failed: {type(exc).__name__}: {exc}")
+        log(f"plots failed: {failure(exc)}; the tables are written: `decalbench plot {out}` makes the plots later")
         return []
     if made:
         log(f"plots: {', '.join(p.name for p in made)}")
@@ -133,11 +139,14 @@ def _plots_of(df, out: Path, pass_: str, at, suffix: str = "") -> list[Path]:
 
 
 def _parse_at(items) -> dict:
-    at = {}
+    at, seen = {}, {}
     for it in items or []:
         if "=" not in it:
             raise PlotError(f"--at {it!r}: expected KEY=VALUE, e.g. decals=1000")
         k, v = it.split("=", 1)
+        if k in seen:  # the last one winning silently hid the first
+            raise PlotError(f"--at {it!r}: {k} is given twice ({seen[k]} and {it}): give each key once")
+        seen[k] = it
         if k not in WORKLOAD_KEYS:
             raise PlotError(f"--at {it!r}: {k!r} is not a workload column ({', '.join(WORKLOAD_KEYS)})")
         if k == "scene":
@@ -166,7 +175,7 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p.add_argument("dir", help="sweep output folder (or its results.csv)")
     p.add_argument("--pass", dest="pass_", default="frame/total",
                    help="which pass to plot against the axes (e.g. frame/shading)")
-    p.add_argument("--at", nargs="*", default=[], metavar="KEY=VALUE",
+    p.add_argument("--at", nargs="*", action="extend", default=[], metavar="KEY=VALUE",  # every --at, so a repeat is seen
                    help="workload for the breakdown and speed-vs-error plots (default: largest count)")
     p.add_argument("--out", default=None, help="folder for the figures (default: next to results.csv)")
     p.set_defaults(fn=cmd_plot)

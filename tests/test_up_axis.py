@@ -101,7 +101,8 @@ def test_a_gltf_stays_y_up_and_turns_with_its_lights_when_asked(tmp_path):
     # a closed cube: every axis carries the same area
     ("cube", "no axis clearly ahead"),
     # the arena: its thick walls (boxes, both sides) carry about as much area as its floor
-    ("arena", "no axis clearly ahead, 37 % of the surface area faces ±z, 33 % ±y, 30 % ±x; --up x or --up z"),
+    ("arena", "no axis clearly ahead, 37 % of the surface area faces ±z, 33 % ±y, 30 % ±x; kept as written, "
+              "+y as OBJ files usually are; --up x or --up z"),
 ])
 def test_a_mesh_with_no_clear_up_axis_stays_y_up_with_a_note(tmp_path, corners, why):
     if corners == "cube":
@@ -113,6 +114,30 @@ def test_a_mesh_with_no_clear_up_axis_stays_y_up_with_a_note(tmp_path, corners, 
         path = _quad_obj(tmp_path / "wall.obj", corners)
     sc = load_scene(str(path))
     assert sc.notes[0].startswith("up: +y (not detected: ") and why in sc.notes[0], sc.notes
+
+
+def _shares_obj(path, x, y):
+    """An OBJ with x % of its area facing +x, y % facing +y and the rest facing (1, 1, 1), apart
+    from each other (so it is flat along no axis): a model with few flat faces."""
+    rest = 100.0 - x - y
+    a, b, L = np.sqrt(2 * x), np.sqrt(2 * y), np.sqrt(2 * rest / np.sqrt(3))  # right triangles; (L,0,0),(0,L,0),(0,0,L)
+    corners = [[5, 0, 0], [5, a, 0], [5, 0, a], [0, -5, 0], [0, -5, b], [b, -5, 0], [L, 0, 0], [0, L, 0], [0, 0, L]]
+    path.write_text("".join(f"v {p} {q} {r}\n" for p, q, r in corners) + "f 1 2 3\nf 4 5 6\nf 7 8 9\n")
+    return path
+
+
+@pytest.mark.parametrize("x, y", [
+    (13, 9),   # a creature's flank ahead of its floor by 1.4x, and most of it curved
+    (42, 30),  # flat enough, but a 1.4x lead is no clear lead
+    (20, 4),   # a clear lead, but four fifths of the surface face no axis
+])
+def test_an_axis_only_a_little_ahead_is_not_taken_for_up(tmp_path, x, y):
+    from harness.scene.up_axis import horizontal_shares
+    sc = load_scene(str(_shares_obj(tmp_path / "model.obj", x, y)))
+    np.testing.assert_allclose(horizontal_shares(sc.geometry), [x / 100, y / 100, 0], atol=1e-9)
+    assert sc.notes[0] == (f"up: +y (not detected: no axis clearly ahead, {x} % of the surface area faces ±x, {y} % ±y, "
+                           "0 % ±z; kept as written, +y as OBJ files usually are; --up x or --up z to turn it)"), sc.notes
+    assert load_scene(str(tmp_path / "model.obj"), up="x").notes[0] == "up: +x, turned to +y (as asked)"
 
 
 def test_render_prints_the_up_axis_it_took(tmp_path, capsys):

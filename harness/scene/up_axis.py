@@ -5,8 +5,9 @@ glTF is +y up by its specification. OBJ has no convention (many exporters write 
 ``up = "auto"`` an OBJ's up axis is detected from its geometry: levels are mostly floors,
 ceilings and walls, and floors and ceilings face the up axis. The axis (x, y or z) whose
 near-perpendicular faces (|n . axis| > 0.9) carry the largest share of the surface area is up
-when it clearly beats the runner-up (by HORIZONTAL_LEAD); otherwise, or when the mesh is flat
-along that axis (a lone floor and a lone wall look alike), the file is kept as +y. The sign is
+when it is clearly ahead: at least HORIZONTAL_MIN of the whole area and HORIZONTAL_LEAD times the
+runner-up's. Otherwise, or when the mesh is flat along that axis (a lone floor and a lone wall
+look alike), the file is kept as written, +y (the usual OBJ convention), and the note says so. The sign is
 always positive: a closed level has as much floor facing up as ceiling facing down, so its
 geometry cannot tell up from down; ask for "-y" etc. to turn a file upside down.
 """
@@ -25,8 +26,13 @@ UP_CHOICES = ("auto", "x", "y", "z", "-x", "-y", "-z")
 
 # A face is horizontal for an axis when its normal is within ~26 degrees of it.
 HORIZONTAL_COS = 0.9
-# The detected axis must carry this many times the horizontal area of the runner-up.
-HORIZONTAL_LEAD = 1.25
+# The detected axis must carry this many times the horizontal area of the runner-up: real levels
+# lead by about 2x (zdm2 1.9, steelribs 2.7), while a model whose flat parts are few can lead by
+# 1.4x with its up axis second (a creature standing on +y, its flank facing +x).
+HORIZONTAL_LEAD = 1.5
+# ...and at least this share of the whole surface: where most of the area is curved, the few
+# flat faces say little about which way is up (levels have 40 % or more).
+HORIZONTAL_MIN = 0.25
 # A mesh thinner than this fraction of its diagonal along an axis is flat along it.
 FLAT = 1e-6
 
@@ -74,6 +80,9 @@ def _shares_text(shares: np.ndarray) -> str:
                      + f" ±{'xyz'[k]}" for i, k in enumerate(order))
 
 
+KEPT = "kept as written, +y as OBJ files usually are"
+
+
 def detect_up(geom: Geometry) -> tuple[str, str]:
     """(axis, why) for a mesh of no declared convention: "x", "y" or "z" (see the module
     docstring) and the reason, for the scene's notes."""
@@ -81,12 +90,12 @@ def detect_up(geom: Geometry) -> tuple[str, str]:
     best, second = np.argsort(-shares, kind="stable")[:2]
     axis = "xyz"[best]
     others = " or ".join(f"--up {a}" for a in "xz")
-    if not shares[best] > HORIZONTAL_LEAD * shares[second]:
-        return "y", f"not detected: no axis clearly ahead, {_shares_text(shares)}; {others} to turn it"
+    if not (shares[best] >= HORIZONTAL_MIN and shares[best] >= HORIZONTAL_LEAD * shares[second]):
+        return "y", f"not detected: no axis clearly ahead, {_shares_text(shares)}; {KEPT}; {others} to turn it"
     lo, hi = geom.bounds()
     if hi[best] - lo[best] <= FLAT * max(float(np.linalg.norm(hi - lo)), 1e-30):
         return "y", (f"not detected: the mesh is flat along {axis}, so a floor and a wall look alike; "
-                     f"--up {axis} to turn it")
+                     f"{KEPT}; --up {axis} to turn it")
     if axis == "y":
         return "y", f"detected: {_shares_text(shares)}"
     return axis, f"detected: {_shares_text(shares)}; --up y keeps the file as written"

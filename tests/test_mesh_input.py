@@ -65,3 +65,38 @@ def test_an_obj_with_a_smoothing_group_is_shaded_smooth(tmp_path):
     # Averaged corners on a cube lean ~55 degrees off each face: what the author asked for.
     assert _normals_agree_with_faces(sc) < 0.9
     assert not any("shaded flat" in n for n in sc.notes)
+
+
+_PNG = ("data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAIAAACQd1PeAAAADElEQVR4nGP4z8AAAAMBAQDJ/pLvAAAAAElFTkSuQmCC")
+
+
+def _texture_notes(scene):
+    return [n for n in scene.notes if n.startswith("textures:")]
+
+
+def test_a_gltf_with_textured_materials_says_once_that_textures_are_not_modelled(tmp_path):
+    p = _gltf(tmp_path / "tex.gltf", [], [])
+    doc = json.loads(p.read_text())
+    doc["images"], doc["textures"] = [{"uri": _PNG}], [{"source": 0}]
+    doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "baseColorFactor": [1, 0, 0, 1]}},
+                        {"normalTexture": {"index": 0}}, {"pbrMetallicRoughness": {"baseColorFactor": [0, 1, 0, 1]}}]
+    doc["meshes"][0]["primitives"][0]["material"] = 0
+    p.write_text(json.dumps(doc))
+    sc = load_scene(str(p))
+    assert _texture_notes(sc) == ["textures: 2 of 3 materials have textures, not modelled: a surface is its "
+                                  "material's colour, roughness and metalness factors"], sc.notes
+    np.testing.assert_allclose(sc.materials.albedo[0], [1, 0, 0])  # the factor, not the (white) texture
+    del doc["materials"][:2], doc["meshes"][0]["primitives"][0]["material"]
+    p.write_text(json.dumps(doc))
+    assert _texture_notes(load_scene(str(p))) == []
+
+
+def test_an_obj_whose_mtl_names_textures_says_so_even_when_the_image_is_missing(tmp_path):
+    (tmp_path / "m.mtl").write_text("newmtl red\nKd 1 0 0\nmap_Kd missing.png\n\nnewmtl plain\nKd 0 0 1\n"
+                                    "newmtl bumpy\nKd 1 1 1\n  bump -bm 0.5 h.png\n")
+    p = tmp_path / "box.obj"
+    p.write_text("mtllib m.mtl\nusemtl red\n" + _CUBE_OBJ)
+    assert _texture_notes(load_scene(str(p))) == ["textures: 2 of 3 materials have textures, not modelled: a "
+                                                  "surface is its material's colour, roughness and metalness factors"]
+    (tmp_path / "m.mtl").write_text("newmtl plain\nKd 0 0 1\n")
+    assert _texture_notes(load_scene(str(p))) == []

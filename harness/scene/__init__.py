@@ -14,6 +14,7 @@ Modules
 * ``builtin``: the built-in procedural scenes.
 * ``scatter``: random placement of decals and lights on visible surfaces.
 * ``mesh``: .glb / .gltf / .obj scenes through trimesh.
+* ``material_textures``: which of a mesh file's materials have textures (not modelled).
 * ``up_axis``: a loaded mesh's up axis (glTF's, chosen, or detected for OBJ) and its turn to +y.
 * ``gltf_lights``, ``gltf_authored``: a glTF's own point lights (KHR_lights_punctual) and its
   decals and lights authored as named nodes (DECAL..., POINT_LIGHT...).

@@ -2,7 +2,8 @@
 one surface material per distinct file material), turned so that the file's up axis is +y
 (harness.scene.up_axis), and a camera placed from the mesh bounds. A glTF's own point lights
 (KHR_lights_punctual, harness.scene.gltf_lights) and its decals and lights authored as named
-nodes (harness.scene.gltf_authored) come with it."""
+nodes (harness.scene.gltf_authored) come with it. Textures are not modelled: a load whose
+materials have some says so (harness.scene.material_textures)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from .camera import Camera
 from .decals import DEFAULT_DECAL_MATERIALS, Decals
 from .geometry import Geometry, Materials
 from .lights import Lights
+from .material_textures import texture_note
 from .model import Scene
 from .up_axis import check_up, choose_up, turned_decals, turned_geometry, turned_lights
 from .validation import MAX_COORDINATE, SceneError, read_scene_file
@@ -273,6 +275,7 @@ def load_mesh_scene(path: str | Path, width: int = 320, height: int = 180, up: s
         decals, lights = authored.decals, Lights.concat(punctual_lights(path, doc), authored.lights)
     notes = (f"normals: {flat_meshes} of {len(parts)} meshes have none in the file: shaded flat, a normal "
              "per face",) if flat_meshes else ()
+    notes += tuple(filter(None, [texture_note(path, doc)]))
     R, note = choose_up(up, ("y", "glTF's convention") if gltf else None, geom)
     geom, decals, lights = turned_geometry(geom, R), turned_decals(decals, R), turned_lights(lights, R)
     lo, hi = geom.bounds()

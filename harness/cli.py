@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -271,7 +272,11 @@ def main(argv=None) -> int:
     p = sub.add_parser("techniques", help="the registered techniques, their modes and parameters")
     p.set_defaults(fn=cmd_techniques)
     p = sub.add_parser("scenes", help="the scenes --scene takes by name: built-in ones and those found beside "
-                                      "the repository, with triangles, scale, up axis and cameras")
+                                      "the repository, with triangles, scale, up axis and cameras",
+                       description="The scenes --scene takes by name: the built-in ones, then those found in "
+                                   "the folders $DECALBENCH_SCENES lists (separated by the path separator, "
+                                   f"{os.pathsep!r} here), in ../shared/scenes beside the repository, and in the "
+                                   "folder --fetch downloads into; the first folder holding a name wins it.")
     p.add_argument("--fetch", action="append", default=[], metavar="NAME|all",
                    help="download a shared scene (or all) from its public source into the user's cache, "
                         "hash checked, making it a --scene name (repeatable)")

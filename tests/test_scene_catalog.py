@@ -3,6 +3,7 @@ cameras as the scene's named viewpoints, KHR_lights_punctual lights with their o
 and range, and the scene cache that spares a second run the viewpoint search."""
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from harness.cli import main
 from harness.workload import SceneSpec, build_scene
 from harness.scene import SceneError, load_scene
+from harness.scene import catalog
 from harness.scene.catalog import REPOSITORY, found_scenes
 from harness.constants import PAPER_TAU
 
@@ -118,6 +120,7 @@ def test_scenes_in_the_scene_folders_are_names(tmp_path, monkeypatch, capsys):
     _room(tmp_path / "scenes" / "room" / "room.gltf")
     _room(tmp_path / "scenes" / "bare.gltf", cameras=False, lights=False)
     monkeypatch.setenv("DECALBENCH_SCENES", str(tmp_path / "scenes"))
+    monkeypatch.setattr(catalog, "shared_scene_dir", lambda: None)  # no shared scenes
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))  # no scene this user fetched
     assert found_scenes() == {"bare": tmp_path / "scenes" / "bare.gltf", "room": tmp_path / "scenes" / "room" / "room.gltf"}
     sc = load_scene("room")
@@ -129,6 +132,34 @@ def test_scenes_in_the_scene_folders_are_names(tmp_path, monkeypatch, capsys):
     row = next(ln for ln in out.splitlines() if ln.startswith("room "))
     assert row.split()[:2] == ["room", "2"] and "view, camera1" in row and "+y" in row
     assert "floor" in out  # the built-in ones too
+
+
+def test_the_folders_decalbench_scenes_lists_come_before_the_shared_one(tmp_path, monkeypatch, capsys):
+    from harness import paths
+    shared, mine, more = tmp_path / "shared" / "scenes", tmp_path / "mine", tmp_path / "more"
+    for folder, names in ((shared, ("zdm9", "both")), (mine, ("room", "both")), (more, ("extra",))):
+        for name in names:
+            _room(folder / name / f"{name}.gltf", cameras=False, lights=False)
+    (tmp_path / "file.txt").write_text("not a folder")
+    monkeypatch.setattr(paths, "repository", lambda: tmp_path / "checkout")  # ../shared/scenes is `shared`
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    listed = [mine, tmp_path / "nosuch", more, tmp_path / "file.txt", ""]
+    monkeypatch.setenv("DECALBENCH_SCENES", os.pathsep.join(map(str, listed)))
+    capsys.readouterr()
+    found = found_scenes()
+    assert found == {"room": mine / "room" / "room.gltf", "both": mine / "both" / "both.gltf",  # the user's first
+                     "extra": more / "extra" / "extra.gltf", "zdm9": shared / "zdm9" / "zdm9.gltf"}
+    assert catalog.scene_dirs() == [mine, more, shared, tmp_path / "xdg" / "decalbench" / "fetched-scenes"]
+    assert capsys.readouterr().err.splitlines() == [
+        f"warning: $DECALBENCH_SCENES: {tmp_path / 'nosuch'}: no such folder; left out",
+        f"warning: $DECALBENCH_SCENES: {tmp_path / 'file.txt'}: is a file, not a folder; left out"]
+    found_scenes()
+    assert capsys.readouterr().err == ""  # said once, not at every lookup
+    monkeypatch.setenv("DECALBENCH_SCENES", str(shared))  # as set before it added to the shared folder
+    assert catalog.scene_dirs() == [shared, tmp_path / "xdg" / "decalbench" / "fetched-scenes"]
+    with pytest.raises(SystemExit):
+        main(["scenes", "--help"])
+    assert "$DECALBENCH_SCENES lists" in " ".join(capsys.readouterr().out.split())
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="the shared scenes are not beside the repository "

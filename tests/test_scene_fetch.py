@@ -12,10 +12,12 @@ import pytest
 from harness import paths
 from harness.cli import main
 from harness.scene import SceneError, fetch, load_scene, openctm
+from harness.scene import catalog
 from harness.scene.catalog import REPOSITORY, found_scenes, scene_dirs
 from harness.scene.loader import resolve_scene_path
 
 SHARED = REPOSITORY.parent / "shared" / "scenes"
+SHARED_SCENE_DIR = catalog.shared_scene_dir  # before the fixture hides it
 
 
 class _Server:
@@ -71,7 +73,8 @@ def _isolated(tmp_path, monkeypatch):
     answer for zdm2 without a download); no retries (each costs a second), and any request that
     is not for 127.0.0.1 goes to a proxy nobody listens on, so no test reaches the internet."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    monkeypatch.setenv("DECALBENCH_SCENES", str(tmp_path / "no-scenes"))
+    monkeypatch.delenv("DECALBENCH_SCENES", raising=False)
+    monkeypatch.setattr(catalog, "shared_scene_dir", lambda: None)
     for k in ("DECALBENCH_SCENE_SOURCES", "DECALBENCH_SCENE_URL_BASE", "DECALBENCH_SCENE_CACHE"):
         monkeypatch.delenv(k, raising=False)
     for k in ("HTTP_PROXY", "HTTPS_PROXY", "http_proxy", "https_proxy", "ALL_PROXY", "all_proxy"):
@@ -267,8 +270,10 @@ def test_a_bad_name_or_sources_file_is_one_line(tmp_path, monkeypatch, capsys):
 
 
 def test_the_fetched_folder_comes_after_the_scene_folders(tmp_path, monkeypatch):
+    (tmp_path / "mine").mkdir()
     monkeypatch.setenv("DECALBENCH_SCENES", str(tmp_path / "mine"))
-    assert scene_dirs() == [tmp_path / "mine", tmp_path / "xdg" / "decalbench" / "fetched-scenes"]
+    monkeypatch.setattr(catalog, "shared_scene_dir", lambda: tmp_path / "shared")
+    assert scene_dirs() == [tmp_path / "mine", tmp_path / "shared", tmp_path / "xdg" / "decalbench" / "fetched-scenes"]
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="the shared scenes are not beside the repository")
@@ -284,7 +289,7 @@ def test_the_recorded_sources_are_the_shared_files(monkeypatch, capsys):
     for name in ("zdm2/zdm2.glb", "zdm2/zdm2.txt", "steelribs/steelribs.obj", "steelribs/steelribs.mtl"):
         assert (paths.fetched_scene_dir() / name).read_bytes() == (SHARED / name).read_bytes()
     # with the shared folder a scene folder again, its identical sponza needs no conversion
-    monkeypatch.delenv("DECALBENCH_SCENES")
+    monkeypatch.setattr(catalog, "shared_scene_dir", SHARED_SCENE_DIR)
     capsys.readouterr()
     assert main(["scenes", "--fetch", "sponza"]) == 0
     assert f"sponza: already at {SHARED / 'sponza' / 'sponza.glb'} with the recorded SHA-256" in capsys.readouterr().out

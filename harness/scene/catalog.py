@@ -4,10 +4,12 @@
 A found scene is a folder holding a mesh file, named by the folder (``zdm2/zdm2.glb`` is
 ``zdm2``), or a mesh file directly in a scene folder, named by its stem. Where a folder holds
 several, a glTF is taken before an OBJ (it carries cameras, lights and its up axis). The
-folders are $DECALBENCH_SCENES (separated by the path separator) where set, else
-../shared/scenes beside the repository (none for an installed package), and last the folder
-`decalbench scenes --fetch` downloads into (harness.scene.fetch): a fetched scene is a name
-wherever the command runs, and a folder before it that holds the same name wins.
+folders, in order, the first holding a name winning it: those $DECALBENCH_SCENES lists
+(separated by the path separator, ':' on POSIX), the user's own; ../shared/scenes beside the
+repository (none for an installed package); and last the folder `decalbench scenes --fetch`
+downloads into (harness.scene.fetch), so a fetched scene is a name wherever the command runs.
+A listed folder that does not exist, or is a file, is left out with a one-line warning: a
+mistyped path must not look like a folder without scenes.
 
 The listing reads what each file says (the glTF JSON, the OBJ's face lines) without loading
 the mesh or placing anything, so it stays fast; the scale and an OBJ's up axis are measured
@@ -16,6 +18,7 @@ when the scene is rendered, and shown from the scene cache (harness.scene.cache)
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,15 +29,40 @@ REPOSITORY = Path(__file__).resolve().parents[2]
 MESH_PREFERENCE = (".glb", ".gltf", ".obj")
 
 
+SCENES_ENV = "DECALBENCH_SCENES"
+_warned: set[str] = set()  # each bad folder is said once a process, not at every name lookup
+
+
+def shared_scene_dir() -> Path | None:
+    """../shared/scenes beside the checkout; None for an installed package, whose parent
+    folder is site-packages, where nothing is shared."""
+    repo = paths.repository()
+    return repo.parent / "shared" / "scenes" if repo else None
+
+
+def _listed_dirs() -> list[Path]:
+    """The folders $DECALBENCH_SCENES lists that are folders; a warning on stderr for each other."""
+    out = []
+    for entry in os.environ.get(SCENES_ENV, "").split(os.pathsep):
+        if not entry:
+            continue
+        d = Path(entry).expanduser()
+        if d.is_dir():
+            out.append(d)
+            continue
+        line = f"warning: ${SCENES_ENV}: {d}: {'is a file, not a folder' if d.exists() else 'no such folder'}; left out"
+        if line not in _warned:
+            _warned.add(line)
+            print(line, file=sys.stderr)
+    return out
+
+
 def scene_dirs() -> list[Path]:
-    env = os.environ.get("DECALBENCH_SCENES")
-    if env:
-        dirs = [Path(p) for p in env.split(os.pathsep) if p]
-    else:
-        repo = paths.repository()
-        # An installed package's parent is site-packages: nothing is shared beside that.
-        dirs = [repo.parent / "shared" / "scenes"] if repo else []
-    return dirs + [paths.fetched_scene_dir()]
+    dirs = _listed_dirs() + [d for d in (shared_scene_dir(), paths.fetched_scene_dir()) if d is not None]
+    unique: dict[Path, Path] = {}  # the shared folder listed again is searched once
+    for d in dirs:
+        unique.setdefault(d.resolve(), d)
+    return list(unique.values())
 
 
 def _mesh_in(folder: Path) -> Path | None:

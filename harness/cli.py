@@ -257,11 +257,23 @@ def cmd_compare(a) -> int:
     return 0
 
 
+class _Version(argparse.Action):
+    """--version, told when asked: the commit is read from git, which no other command should wait for."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print("\n".join(provenance.version_lines()))
+        parser.exit()
+
+
 def main(argv=None) -> int:
     from harness import config
     from harness.stops import exit_status, install_stop_handlers
     install_stop_handlers()
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
+    parser.add_argument("--version", action=_Version, help="the version, the commit and the folder the code runs from")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
     p.add_argument("--device", default=None)

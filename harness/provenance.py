@@ -46,6 +46,30 @@ def git_commit() -> str:
     return t["commit"] + ("-dirty" if t["dirty"] else "")
 
 
+def package_version() -> str:
+    """The version of the code that runs: a checkout's pyproject.toml (the environment's installed
+    metadata may be another checkout's), else the installed distribution's."""
+    repo = paths.repository()
+    if repo is not None:
+        import tomllib
+        try:
+            return tomllib.loads((repo / "pyproject.toml").read_text())["project"]["version"]
+        except (OSError, KeyError, tomllib.TOMLDecodeError):
+            return "unknown"
+    return _package("decalbench")
+
+
+def version_lines() -> list[str]:
+    """What `decalbench --version` says: the version, the commit and the folder the code runs
+    from, so a report of a problem names the code that showed it."""
+    t = tree_state()
+    changed = ": " + ", ".join(t["changed"][:4]) + (" ..." if len(t["changed"]) > 4 else "") if t["changed"] else ""
+    dirty = {True: f" (dirty{changed})", False: "", None: " (whether the tree differs from it is unknown)"}[t["dirty"]]
+    repo = paths.repository()
+    where = f"{repo} (a checkout)" if repo is not None else f"{Path(__file__).resolve().parent} (an installed package)"
+    return [f"decalbench {package_version()}", f"commit: {t['commit']}{dirty}", f"running from: {where}"]
+
+
 def _cpu_model() -> str:
     import platform
     try:

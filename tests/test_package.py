@@ -97,3 +97,32 @@ def test_a_variant_not_prebuilt_without_a_compiler_is_one_line_naming_glslang(in
     with pytest.raises(GpuError) as e:
         shaders.compile_file("fill.comp", defines={"VARIANT": 2})
     assert "\n" not in str(e.value) and "fill.comp" in str(e.value) and "glslang" in str(e.value)
+
+
+def _version(capsys) -> list[str]:
+    from harness.cli import main
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code in (0, None)
+    out = capsys.readouterr()
+    assert out.err == ""
+    return out.out.splitlines()
+
+
+def test_version_names_the_checkout_and_its_commit(capsys):
+    import subprocess
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    name, commit, where = _version(capsys)
+    assert name == f"decalbench {version}"
+    assert commit.startswith(f"commit: {head}") if head else commit.startswith("commit: ")
+    assert where == f"running from: {ROOT} (a checkout)"
+
+
+def test_version_of_an_installed_package_names_the_commit_it_was_built_from(installed, capsys):
+    from importlib import metadata
+    (installed / "COMMIT").write_text("0123abcd-dirty\n")
+    name, commit, where = _version(capsys)
+    assert name == f"decalbench {metadata.version('decalbench')}"
+    assert commit == "commit: 0123abcd (dirty)"
+    assert where == f"running from: {ROOT / 'harness'} (an installed package)"

@@ -33,6 +33,52 @@ TOP_KEY_HELP = {
 }
 
 
+# A spec using every kind of table, shown at the head of the reference. It is parsed whenever the
+# reference is generated, so an example the schema no longer takes fails the generator.
+EXAMPLE = """\
+# Decal techniques against decal count on the arena, in both blend modes; clustered also with
+# 8-pixel tiles, ray-query with both acceleration-structure layouts and two decal sizes.
+name = "arena-decals"
+description = "decal count on the arena, no local lights"
+
+[protocol]
+frames = 20
+rounds = 5
+
+[fixed]
+scene = "arena"
+resolution = "640x360"
+lights = 0
+light_technique = "none"
+
+[axes]
+decals = [100, 1000, 10000]
+decal_technique = ["brute-force", "deferred-decals", "clustered", "ray-query"]
+blend = ["ordered", "layered-wboit"]
+
+[decal_params.clustered]
+tile = [8, 16]
+
+[decal_params.ray-query]
+layout = ["aabb", "instances"]
+
+[decal_axes.ray-query]
+decal_size = [0.25, 0.5]
+"""
+
+
+def _example() -> list[str]:
+    import tomllib
+    from harness.sweep.spec import parse_spec
+    spec = parse_spec(tomllib.loads(EXAMPLE), "arena-decals.toml")
+    n = len(spec.points())
+    return ["## Example", "", "```toml", *EXAMPLE.rstrip("\n").split("\n"), "```", "",
+            f"`decalbench sweep arena-decals.toml --out out/arena-decals` measures its {n} points (the product "
+            f"of `[axes]`, times each technique's own lists), interleaved in {spec.protocol['rounds']} rounds of "
+            f"{spec.protocol['frames']} frames; a point a technique cannot run (deferred-decals blends `ordered` "
+            "only) is recorded with its reason, not timed. Every key it uses is in the tables below.", ""]
+
+
 def _value(v) -> str:
     if v is None:
         return "none"
@@ -72,7 +118,7 @@ def reference() -> str:
              "A sweep spec is a TOML file (`decalbench sweep FILE --out DIR`); the shipped ones are in "
              "`harness/specs/`. Every key below is checked before the first measurement: an unknown key or a "
              "value outside what is allowed is an error naming the file, the key and the value.", "",
-             "## Top-level keys", ""]
+             *_example(), "## Top-level keys", ""]
     lines += _table(["key", "holds"], [[f"`{k}`", TOP_KEY_HELP[k]] for k in TOP_KEY_HELP if k in TOP_KEYS])
     lines += ["", "## [protocol]", "", "All optional.", ""]
     lines += _table(["key", "type", "default", "allowed", "meaning"],

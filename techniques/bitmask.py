@@ -8,7 +8,7 @@ import numpy as np
 
 from harness import gpu
 
-from .base import TechniqueError
+from .base import Param, TechniqueError
 
 WORKGROUP = 64  # local_size_x of the build shaders: one invocation per item
 
@@ -42,6 +42,18 @@ def read_count64(buf, index: int = 0) -> int:
     """The (low, high) uint32 pair at `index` of a buffer as one integer."""
     lo, hi = buf.read(np.uint32, 2 * index + 2)[2 * index:2 * index + 2].astype(np.int64)
     return int(lo) | (int(hi) << 32)
+
+
+def order_param(kind: str, other: str, gain: str) -> Param:
+    """The `order` parameter of a bitmask technique of `kind`, told in that kind's terms: a decal's
+    bit order is its blend order, a light's only the order of a sum (any falloff takes either)."""
+    if kind == "decals":
+        text = (f"bit order: blend (packed index: exact ordered blending, brute force's summation order) or "
+                f"{other} ({gain}; with layered-wboit only)")
+    else:
+        text = (f"bit order: blend (index order: brute force's summation order) or {other} ({gain}; the same "
+                "lights summed in another order, so a pixel may differ from brute force in its last bits)")
+    return Param("blend", text, choices=("blend", other))
 
 
 def refuse_unordered(technique, other: str):

@@ -42,10 +42,10 @@ from harness.layout import IG_DIMS, IG_STATE_HEADER, words
 
 from . import register
 from .base import Param, StructureTechnique, Technique
-from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import (BitmaskStructure, check_buffer, item_centres, item_groups, order_param, read_count64,
+                      refuse_unordered, words_for)
 
 STATE_HEADER = words(IG_STATE_HEADER)  # uints before the per-row word ranges
-ORDERS = ("blend", "morton")
 
 
 class ImplicitGrid(BitmaskStructure):
@@ -98,18 +98,20 @@ class ImplicitGrid(BitmaskStructure):
                 "binned_entries": read_count64(self.counts) if self.n else 0}
 
 
+def _params(kind: str) -> dict[str, Param]:
+    return {"resolution": Param(512, "cells on the grid's longest axis (cubic cells; the paper's default 512)",
+                                low=1, high=1 << 16),
+            "order": order_param(kind, "morton", "Z-order of the item centres: fewer words per lookup"),
+            "hierarchy": Param(True, "the coarse level (a bit per non-zero 32-item word) that lets a lookup skip "
+                                     "empty words; false: every word of the cells' common range is ANDed "
+                                     "(the paper's rows without hierarchy; the same image)")}
+
+
 class _ImplicitGrid(StructureTechnique):
     name = "implicit-grid"
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": True}  # world-space cells hold every item: any point can look up
-    params = {"resolution": Param(512, "cells on the grid's longest axis (cubic cells; the paper's default 512)",
-                                  low=1, high=1 << 16),
-              "order": Param("blend", "bit order: blend (packed index: exact ordered blending, brute force's "
-                                      "summation order) or morton (Z-order of the item centres: fewer words "
-                                      "per lookup; decals only with layered-wboit)", choices=ORDERS),
-              "hierarchy": Param(True, "the coarse level (a bit per non-zero 32-item word) that lets a lookup skip "
-                                       "empty words; false: every word of the cells' common range is ANDed "
-                                       "(the paper's rows without hierarchy; the same image)")}
+    params: dict[str, Param] = {}  # each kind's: _params(kind)
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
@@ -123,6 +125,7 @@ class ImplicitGridDecals(_ImplicitGrid):
     description = ("per-axis 1D bitmask grids over the decals' world AABBs, ANDed at each point, coarse word "
                    "masks skip empty words (Ikkala et al. 2024); walked in blend order, ordered blending exact")
     gather_shader = "decals/implicit_grid.glsl"
+    params = _params(kind)
 
 
 @register
@@ -131,4 +134,5 @@ class ImplicitGridLights(_ImplicitGrid):
     description = ("per-axis 1D bitmask grids over the lights' cut-off cubes, ANDed at each point "
                    "(Ikkala et al. 2024); walked in index order")
     gather_shader = "lights/implicit_grid.glsl"
+    params = _params(kind)
     falloffs = BOUNDED_FALLOFFS

@@ -44,10 +44,10 @@ from harness.layout import ZB_DIMS, ZB_STATE_HEADER, words
 
 from . import register
 from .base import Param, StructureTechnique, Technique
-from .bitmask import BitmaskStructure, check_buffer, item_centres, item_groups, read_count64, refuse_unordered, words_for
+from .bitmask import (BitmaskStructure, check_buffer, item_centres, item_groups, order_param, read_count64,
+                      refuse_unordered, words_for)
 
 STATE_HEADER = words(ZB_STATE_HEADER)  # uints before the per-row word ranges
-ORDERS = ("blend", "depth")
 
 
 class ZBins(BitmaskStructure):
@@ -107,16 +107,18 @@ class ZBins(BitmaskStructure):
                 "bin_entries": read_count64(self.counts, 1) if self.n else 0}
 
 
+def _params(kind: str) -> dict[str, Param]:
+    return {"tile": Param(16, "screen tile edge (pixels)", low=1, high=4096),
+            "bins": Param(256, "z-bins of equal view depth between the nearest and farthest visible item",
+                          low=1, high=1 << 16),
+            "order": order_param(kind, "depth", "Drobot's sort by view depth: a bin's items are few contiguous words")}
+
+
 class _ZBinning(StructureTechnique):
     name = "z-binning"
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": False}  # screen tiles: a reflection hit has no pixel to look up
-    params = {"tile": Param(16, "screen tile edge (pixels)", low=1, high=4096),
-              "bins": Param(256, "z-bins of equal view depth between the nearest and farthest visible item",
-                            low=1, high=1 << 16),
-              "order": Param("blend", "bit order: blend (packed index: exact ordered blending, brute force's "
-                                      "summation order) or depth (Drobot's sort by view depth: a bin's items "
-                                      "are few contiguous words; decals only with layered-wboit)", choices=ORDERS)}
+    params: dict[str, Param] = {}  # each kind's: _params(kind)
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)
@@ -130,6 +132,7 @@ class ZBinningDecals(_ZBinning):
     description = ("screen-tile bitmasks AND view-depth bin bitmasks of the decals (Drobot 2017), binned each "
                    "frame; walked in blend order, ordered blending exact")
     gather_shader = "decals/zbinning.glsl"
+    params = _params(kind)
 
 
 @register
@@ -137,4 +140,5 @@ class ZBinningLights(_ZBinning):
     kind = "lights"
     description = "screen-tile bitmasks AND view-depth bin bitmasks of the light cut-off cubes (Drobot 2017)"
     gather_shader = "lights/zbinning.glsl"
+    params = _params(kind)
     falloffs = BOUNDED_FALLOFFS

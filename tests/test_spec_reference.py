@@ -35,3 +35,27 @@ def test_a_key_declared_without_a_description_fails_the_generator(monkeypatch):
     monkeypatch.setitem(config.PROTOCOL, "new_knob", config.Knob("new_knob", config.as_int, 1, ""))
     with pytest.raises(KeyError, match="new_knob"):
         spec_reference.reference()
+
+
+def test_the_reference_opens_with_an_example_spec_that_runs_as_written(tmp_path):
+    import re
+    import tomllib
+    from harness.sweep.spec import load_spec
+    text = DOC.read_text()
+    block = re.search(r"## Example\n\n```toml\n(.*?)```\n\n.*? measures its (\d+) points", text, re.S)
+    assert block, "docs/specs.md has no example spec"
+    example = tmp_path / "arena-decals.toml"
+    example.write_text(block.group(1))
+    spec = load_spec(example)
+    assert len(spec.points()) == int(block.group(2))
+    data = tomllib.loads(block.group(1))
+    assert {"protocol", "fixed", "axes"} <= set(data) and any(k.endswith(("_params", "_axes")) for k in data)
+
+
+def test_a_light_parameter_is_told_in_terms_of_lights():
+    import re
+    import techniques
+    for cls in techniques.all_techniques():
+        if cls.kind == "lights":
+            for key, prm in cls.params.items():
+                assert not re.search(r"decal|blending|wboit", prm.help), (cls.name, key, prm.help)

@@ -1,5 +1,6 @@
 """One answer to "can this technique run this configuration here": Technique.supports decides it,
-and the renderer, a sweep's recorded status and `compare`'s printed notes all say what it says."""
+and the renderer, a sweep's recorded status, `compare`'s printed notes and the README's table
+all say what it says."""
 import pandas as pd
 import pytest
 
@@ -89,3 +90,22 @@ def test_compare_prints_what_supports_says(ctx, monkeypatch):
         if reason is not None:
             assert f"unsupported: {reason}" in text
     assert {r["status"] == "ok" for r in rows} == {True, False}
+
+
+def test_the_readme_table_lists_every_technique_with_the_needs_it_declares():
+    import re
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text.split("\n## Techniques\n", 1)[1].split("\n## ", 1)[0]
+    listed = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 6 and cells[0] in ("decals", "lights"):
+            for name in re.findall(r"`([^`]+)`", cells[1]):
+                listed[(cells[0], name)] = cells[5]
+    for cls in techniques.all_techniques():
+        needs = listed.get((cls.kind, cls.name))
+        assert needs is not None, f"README's technique table has no row for {cls.kind}/{cls.name}"
+        if needs == "as for decals":
+            needs = listed[("decals", cls.name)]
+        assert needs == (", ".join(f"`{r}`" for r in cls.requires) or "—"), (cls.kind, cls.name, needs)

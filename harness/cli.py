@@ -11,7 +11,7 @@ import numpy as np
 
 from harness import gpu, provenance
 from harness.scene import SceneError
-from harness.scene_args import add_scene_args, scene_spec
+from harness.scene_args import DEVICE_HELP, add_scene_args, scene_spec
 
 
 def cmd_doctor(a) -> int:
@@ -268,15 +268,14 @@ class _Version(argparse.Action):
         parser.exit()
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The `decalbench` parser with every command's flags (each module adds its own command)."""
     from harness import config
-    from harness.stops import exit_status, install_stop_handlers
-    install_stop_handlers()
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
     parser.add_argument("--version", action=_Version, help="the version, the commit and the folder the code runs from")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
-    p.add_argument("--device", default=None)
+    p.add_argument("--device", default=None, help=DEVICE_HELP)
     p.add_argument("--calibrate", nargs="?", const="1920x1017", default=None, metavar="WxH",
                    help="also time compute ALU, fragment ALU, fill rate and the empty G-buffer at WxH "
                         "(default 1920x1017; use e.g. 320x180 on a CPU device)")
@@ -299,7 +298,8 @@ def main(argv=None) -> int:
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
                    help="also render the reference and write |difference| and FLIP error maps here")
-    p.add_argument("-o", "--output", default="out/render.png")
+    p.add_argument("-o", "--output", default="out/render.png",
+                   help="the rendered image (default %(default)s; its suffix picks the format: .png, .jpg, ...)")
     p.set_defaults(fn=cmd_render)
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
     add_scene_args(p)
@@ -326,6 +326,14 @@ def main(argv=None) -> int:
     regress.add_cli(sub)
     refit_decay.add_cli(sub)
     dynamic_report.add_cli(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    from harness import config
+    from harness.stops import exit_status, install_stop_handlers
+    install_stop_handlers()
+    parser = build_parser()
     try:
         a = parser.parse_args(argv)
     except config.ConfigError as exc:

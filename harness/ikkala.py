@@ -179,31 +179,55 @@ def write_report(out: Path, quick: bool) -> Path:
     return path
 
 
-def run(out: Path, quick: bool, log=print) -> Path:
+def specs(quick: bool, resolution: str | None = None, frames: int | None = None,
+          rounds: int | None = None) -> dict:
+    """{kind: Spec} of the lavapipe spec (quick) or the GPU spec, with the run's overrides."""
     from harness import sweep
+    from harness.run_overrides import apply_overrides
     spec_path = sweep.SPECS_DIR / (SPEC_QUICK if quick else SPEC_GPU)
     data = tomllib.loads(spec_path.read_text())
-    for kind in KINDS:
-        spec = sweep.parse_spec(json.loads(json.dumps(data[kind])), f"harness/specs/{spec_path.name}[{kind}]")
-        sweep.run_sweep(spec, out / kind)
+    return {kind: sweep.parse_spec(apply_overrides(json.loads(json.dumps(data[kind])), resolution, frames, rounds),
+                                   f"harness/specs/{spec_path.name}[{kind}]")  # no machine path in run.json
+            for kind in KINDS}
+
+
+def run(out: Path, quick: bool, resolution: str | None = None, frames: int | None = None,
+        rounds: int | None = None, device: str | None = None, log=print) -> Path:
+    from harness import gpu, sweep
+    todo = specs(quick, resolution, frames, rounds)  # every spec checked before the device opens
+    with gpu.Context(device=device) as ctx:  # one context for both sweeps: start-up is the slow part
+        for kind, spec in todo.items():
+            sweep.run_sweep(spec, out / kind, ctx=ctx, log=log)
     path = write_report(out, quick)
     log(f"wrote {path}")
     return path
 
 
 def cmd_ikkala(a) -> int:
+    from harness.files import check_output_path
     out = Path(a.out)
+    check_output_path(out, "--out", folder=True)  # before the sweeps, not after the first of them
     if a.report_only:
         print(f"wrote {write_report(out, a.quick)}")
         return 0
-    run(out, a.quick)
+    run(out, a.quick, resolution=a.resolution, frames=a.frames, rounds=a.rounds, device=a.device)
     return 0
 
 
 def add_cli(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("ikkala", help="Ikkala et al. 2024 on Sponza: count sweeps, Table 2 beside ours")
-    p.add_argument("--quick", action="store_true", help="the lavapipe spec (coarse counts, 320x180)")
+    from harness import sweep
+    from harness.run_overrides import add_run_overrides, describe
+    full, quick = sweep.SPECS_DIR / SPEC_GPU, sweep.SPECS_DIR / SPEC_QUICK
+    p = subparsers.add_parser("ikkala", help="Ikkala et al. 2024 on Sponza: count sweeps, Table 2 beside ours",
+                              description="Ikkala et al. 2024 on Sponza: a light and a decal count sweep, the "
+                                          "implicit grid's four Table 2 variants beside the paper's rows. Without "
+                                          f"--quick it runs the GPU spec ({describe(full)}), meant for a GPU; "
+                                          f"--quick runs the lavapipe spec ({describe(quick)}).")
+    p.add_argument("--quick", action="store_true",
+                   help=f"the lavapipe spec ({describe(quick)}, coarse counts) instead of the GPU spec "
+                        f"({describe(full)})")
     p.add_argument("--out", default="out/ikkala", help="results folder (resumable)")
+    add_run_overrides(p, full, quick)
     p.add_argument("--report-only", action="store_true", help="only rewrite table.md and plots from --out")
     p.set_defaults(fn=cmd_ikkala)
     return p

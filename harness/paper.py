@@ -27,6 +27,7 @@ from harness import paper_rounds, provenance, sweep, table_head
 from harness.claims import LOST_WORK_TOLERANCE, check_claims  # noqa: F401  (check_claims: paper's API)
 from harness.constants import SPREAD_MARK
 from harness.scene.loader import resolve_scene_path
+from harness.run_overrides import apply_overrides
 from harness.plots import PLOT_STATS, prepare
 from harness.point_stats import attach
 
@@ -71,13 +72,7 @@ def paper_specs(quick: bool = False, resolution: str | None = None, frames: int 
         wanted = d["axes"][key]
         d["axes"][key] = [t for t in wanted if t in have]
         missing += [f"{kind}/{t}" for t in wanted if t not in have]
-        if resolution:
-            d["fixed"]["resolution"] = resolution
-        # A shorter protocol for a lent machine's time budget (same points, fewer samples).
-        if frames is not None:  # 0 reaches the spec's check and its error
-            d["protocol"]["frames"] = frames
-        if rounds is not None:
-            d["protocol"]["rounds"] = rounds
+        apply_overrides(d, resolution, frames, rounds)
         specs[exp] = sweep.parse_spec(d, f"harness/specs/{path.name}[{exp}]")  # no machine path in run.json
     return specs, missing
 
@@ -405,17 +400,14 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("paper", help="reproduce the poster's two experiments; tables, plots, claims check")
     p.add_argument("--quick", action="store_true", help="small version (320x180, fewer counts) for a CPU device")
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
-    p.add_argument("--resolution", default=None, help="override the resolution (default 1920x1017; quick 320x180)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness import config
+    from harness.run_overrides import add_run_overrides
     from harness.scene_args import add_checked
-    add_checked(p, "--frames", config.as_int, config.at_least(1),
-                help="override the measured frames per point and round")
-    add_checked(p, "--rounds", config.as_int, config.at_least(1), help="override the number of interleaved rounds")
+    add_run_overrides(p, sweep.SPECS_DIR / "paper.toml", sweep.SPECS_DIR / "paper-quick.toml")
     add_checked(p, "--max-rounds", config.as_int, config.at_least(0), default=paper_rounds.MAX_ROUNDS,
                 help="rounds per point up to which the points of an undecided claim are measured again "
                      f"(default {paper_rounds.MAX_ROUNDS}; 0: none)")
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", action="store_true",
                    help="measure nothing: write table.md, claims and plots from the results in --out")

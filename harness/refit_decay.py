@@ -152,10 +152,11 @@ def add_cli(sub):
     p = sub.add_parser("refit-decay", help="a refit acceleration structure over many frames of motion, "
                                            "against rebuilds (every K frames or every frame)")
     add_scene_args(p)
-    p.add_argument("--kind", choices=("decals", "lights"), default="decals")
+    p.add_argument("--kind", choices=("decals", "lights"), default="decals",
+                   help="the kind whose ray-query structure is refit (the other kind: none; default %(default)s)")
     p.add_argument("--rebuild-every", default="0,100",
                    help="comma list of K for refit with a full rebuild every K frames (0: refit only)")
     p.add_argument("--count-every", type=int, default=100, help="count candidates every N frames")
-    p.add_argument("--out", default="out/refit-decay")
+    p.add_argument("--out", default="out/refit-decay", help="output folder (default %(default)s)")
     p.set_defaults(fn=cmd_refit_decay, frames=1000)
     return p

@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from harness.workload import SceneSpec
 
+DEVICE_HELP = "substring of the Vulkan device name to use"
+
 # The frame knobs every command that renders a scene takes beside the scene's own.
 SCENE_FRAME_KNOBS = ("tau", "falloff")
 
@@ -34,7 +36,7 @@ def add_scene_args(p: argparse.ArgumentParser):
     from harness import config
     config.add_arguments(p, scene_knobs())
     config.add_arguments(p, ("frames",))  # the protocol's: measured frames (after the warm-up)
-    p.add_argument("--device", default=None, help="substring of the Vulkan device name to use")
+    p.add_argument("--device", default=None, help=DEVICE_HELP)
     p.add_argument("--param", action="append", default=[], metavar="KIND.TECH.KEY=VALUE",
                    help="technique parameter, e.g. lights.clustered.capacity=512 (repeatable; "
                         "`decalbench techniques` lists them)")

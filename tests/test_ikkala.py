@@ -84,3 +84,36 @@ def test_specs_sweep_the_four_variants(spec):
     got = {(p[f"{kind}_params"]["order"], p[f"{kind}_params"]["hierarchy"])
            for p in s.points() if p[f"{kind}_technique"] == "implicit-grid"}
     assert got == set(PAPER_ROWS)
+
+
+def test_ikkala_takes_paper_s_run_flags_and_says_which_spec_it_runs(monkeypatch, tmp_path):
+    from harness import cli, gpu, ikkala, sweep
+    from test_schema import commands
+    parsers = commands()
+    flags = {name: {o for a in parsers[name]._actions for o in a.option_strings} for name in ("paper", "ikkala")}
+    assert {"--device", "--rounds", "--frames", "--resolution"} <= flags["ikkala"] & flags["paper"]
+    gpu_spec = load_spec("ikkala-gpu.toml#lights")
+    text = " ".join(parsers["ikkala"].format_help().split())
+    assert (f"Without --quick it runs the GPU spec (ikkala-gpu.toml: {gpu_spec.fixed['resolution']}, "
+            f"{gpu_spec.protocol['frames']} frames x {gpu_spec.protocol['rounds']} rounds)") in text
+
+    opened, ran = [], []
+
+    class Context:
+        def __init__(self, device=None):
+            opened.append(device)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(gpu, "Context", Context)
+    monkeypatch.setattr(sweep, "run_sweep", lambda spec, out, ctx=None, **kw: ran.append((spec, out, ctx)))
+    monkeypatch.setattr(ikkala, "write_report", lambda out, quick: out / "table.md")
+    assert cli.main(["ikkala", "--quick", "--out", str(tmp_path), "--device", "llvm", "--resolution", "64x36",
+                     "--frames", "2", "--rounds", "4"]) == 0
+    assert opened == ["llvm"]  # one context for both sweeps
+    assert [(out.name, s.fixed["resolution"], s.protocol["frames"], s.protocol["rounds"]) for s, out, _ in ran] == \
+        [("lights", "64x36", 2, 4), ("decals", "64x36", 2, 4)]
+    assert len({id(ctx) for *_, ctx in ran}) == 1

@@ -233,10 +233,14 @@ def test_sweep_whose_every_point_failed_exits_non_zero(tmp_path):
     (["render", "--seed", "-1"], "--seed -1"),
     (["paper", "--quick", "--frames", "0"], "--frames 0"),
     (["paper", "--quick", "--rounds", "0"], "--rounds 0"),
+    (["ikkala", "--quick", "--frames", "0"], "--frames 0"),
+    (["ikkala", "--rounds", "0"], "--rounds 0"),
 ])
 def test_bad_counts_and_seeds_name_the_flag(args, match, capsys, monkeypatch, tmp_path):
+    from harness import ikkala
     monkeypatch.setattr(paper, "run_paper", lambda *a, **k: pytest.fail("the paper ran"))
-    out = ["--out", str(tmp_path / "paper")] if args[0] == "paper" else \
+    monkeypatch.setattr(ikkala, "run", lambda *a, **k: pytest.fail("the comparison ran"))
+    out = ["--out", str(tmp_path / "paper")] if args[0] in ("paper", "ikkala") else \
         ["--resolution", "32x18"] + (["-o", str(tmp_path / "r.png")] if args[0] == "render" else [])
     assert cli(args + out) == 2
     err = _one_line(capsys.readouterr().err)
@@ -281,11 +285,13 @@ def _no_work(monkeypatch):
     monkeypatch.setattr(run, "build_scene", lambda *a, **k: pytest.fail("work started before the check"))
     monkeypatch.setattr(runner, "run_sweep", lambda *a, **k: pytest.fail("work started before the check"))
     monkeypatch.setattr(paper, "run_paper", lambda *a, **k: pytest.fail("work started before the check"))
+    from harness import ikkala
+    monkeypatch.setattr(ikkala, "run", lambda *a, **k: pytest.fail("work started before the check"))
 
 
 @pytest.mark.parametrize("cmd, flag", [
     ("render", "-o"), ("render", "--heatmap"), ("render", "--error-map"), ("compare", "--json"),
-    ("sweep", "--out"), ("paper", "--out"),
+    ("sweep", "--out"), ("paper", "--out"), ("ikkala", "--out"),
 ])
 def test_unwritable_outputs_are_refused_before_the_work(cmd, flag, tmp_path, monkeypatch, capsys):
     _no_work(monkeypatch)
@@ -293,7 +299,7 @@ def test_unwritable_outputs_are_refused_before_the_work(cmd, flag, tmp_path, mon
     blocker.write_text("x")
     bad = blocker / "sub" / "out.png"  # its parent cannot be created: a file is in the way
     args = {"render": ["render", "--resolution", "32x18"], "compare": ["compare", "--resolution", "32x18"],
-            "sweep": ["sweep", "decal-count"], "paper": ["paper", "--quick"]}[cmd]
+            "sweep": ["sweep", "decal-count"], "paper": ["paper", "--quick"], "ikkala": ["ikkala", "--quick"]}[cmd]
     assert cli(args + [flag, str(bad)]) == 2
     err = _one_line(capsys.readouterr().err)
     assert flag in err and str(bad) in err and str(blocker) in err, err

@@ -182,3 +182,17 @@ def test_a_knob_refuses_what_it_does_not_take_naming_it():
             k.validate(v)
     with pytest.raises(ConfigError, match=r"^--moving 'x': expected a number >= 0 and <= 1$"):
         k.from_text("x")
+
+
+def commands() -> dict:
+    """{command: its argparse parser} of `decalbench`, "decalbench" the top-level one."""
+    from harness.cli import build_parser
+    top = build_parser()
+    sub = next(a for a in top._actions if isinstance(a, argparse._SubParsersAction))
+    return {"decalbench": top, **sub.choices}
+
+
+def test_every_option_of_every_command_says_what_it_does():
+    missing = [f"{name} {'/'.join(a.option_strings)}" for name, p in commands().items() for a in p._actions
+               if a.option_strings and not (a.help or "").strip()]
+    assert missing == []

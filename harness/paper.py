@@ -398,7 +398,10 @@ def cmd_paper(a) -> int:
 
 def add_cli(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("paper", help="reproduce the poster's two experiments; tables, plots, claims check")
-    p.add_argument("--quick", action="store_true", help="small version (320x180, fewer counts) for a CPU device")
+    from harness.run_overrides import describe
+    p.add_argument("--quick", action="store_true",
+                   help=f"the small version for a CPU device ({describe(sweep.SPECS_DIR / 'paper-quick.toml')}, "
+                        f"fewer counts) instead of the poster's ({describe(sweep.SPECS_DIR / 'paper.toml')})")
     p.add_argument("--out", default="out/paper", help="output folder (resumable: rerun to continue)")
     p.add_argument("--only", nargs="*", choices=EXPERIMENTS, default=None, help="run only these experiments")
     from harness import config

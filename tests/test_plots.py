@@ -182,11 +182,88 @@ def test_print_widths_spread_and_rounded_values(figures):
     assert "Pareto front" in [t.get_text() for t in fig.legends[0].get_texts()]
     for ax in (a for a in fig.axes if a.get_visible()):
         assert any(len(ln.get_xdata()) >= 1 and ln.get_drawstyle().startswith("steps") for ln in ax.get_lines())
-    # the fixed settings are in the title: scene, resolution, device, the other kind
-    title = figures["decals/vs-count"]._suptitle.get_text()
-    for w in ("floor", "320x180", "test GPU", "no lights"):
-        assert w in title, (w, title)
-    assert "frame/total" not in title
+    # the fixed settings are in the caption: scene, resolution, device, the other kind
+    caption = " ".join(layout.caption_text(figures["decals/vs-count"]).split())
+    for w in ("floor", "320x180", "test GPU", "no lights", "p5–p95"):
+        assert w in caption, (w, caption)
+    assert "frame/total" not in caption
+
+
+def test_titles_are_one_line_and_the_context_is_a_caption_under_the_legend(figures):
+    for name, fig in figures.items():
+        r = fig.canvas.get_renderer()
+        title, caption = fig._suptitle, [t for t in fig.texts if t.get_gid() == layout.CAPTION_GID]
+        assert "\n" not in title.get_text() and title.get_window_extent(r).width <= fig.bbox.width, \
+            (name, title.get_text())
+        assert len(caption) == 1 and "test GPU" in " ".join(caption[0].get_text().split()), name  # the shared settings
+        cap, legend = caption[0].get_window_extent(r), fig.legends[0].get_window_extent(r)
+        assert cap.y1 <= legend.y0 + 1 and cap.y0 >= fig.bbox.y0 - 1 and cap.width <= fig.bbox.width, name
+        for ax in (a for a in fig.axes if a.get_visible()):
+            assert ax.get_tightbbox(r).y0 >= legend.y1 - 1, f"{name}: the legend runs into a panel"
+
+
+def _drawn(fig):
+    """What the panels draw: bar patches of some height, lines with points, collections."""
+    out = []
+    for ax in (a for a in fig.axes if a.get_visible()):
+        out += [p for p in ax.patches if p.get_height() > 0]
+        out += [ln for ln in ax.get_lines() if len(ln.get_xdata())]
+        out += list(ax.collections)
+    return out
+
+
+def _shows(handle, artist) -> bool:
+    """The legend handle stands for this drawn artist: a bar of its colour, a line of its colour
+    (a technique), of its fill (a variant) or of its line style (a mode), whiskers of its colour."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+    if isinstance(handle, Patch):
+        return isinstance(artist, Rectangle) and to_hex(artist.get_facecolor()) == to_hex(handle.get_facecolor())
+    if isinstance(artist, LineCollection):
+        return len(artist.get_segments()) > 0 and to_hex(artist.get_color()[0]) == to_hex(handle.get_color())
+    if not isinstance(artist, Line2D):
+        return False
+    if to_hex(handle.get_color()) != "#555555":  # a technique, the frame's marker or the Pareto front
+        return to_hex(artist.get_color()) == to_hex(handle.get_color())
+    if handle.get_marker() not in ("None", None, ""):
+        return artist.get_fillstyle() == handle.get_fillstyle() and artist.get_marker() not in ("None", None, "")
+    return artist.get_linestyle() == handle.get_linestyle()
+
+
+def test_every_legend_entry_stands_for_something_drawn(figures):
+    df = table()
+    # a pass measured at 0 ms everywhere (nothing to upload in a static frame) draws no bar
+    zero = df[df["pass"] == "frame/gbuffer"].assign(**{"pass": "frame/upload", "median": 0.0, "p5": 0.0, "p95": 0.0})
+    fig = plots.plot_breakdown(plots.prepare(pd.concat([df, zero], ignore_index=True)))
+    for name, f in {**figures, "decals/breakdown with a 0 ms pass": fig}.items():
+        drawn = _drawn(f)
+        for h in f.legends[0].legend_handles:
+            assert any(_shows(h, a) for a in drawn), f"{name}: legend entry {h.get_label()!r} draws nothing"
+    assert "upload" not in [t.get_text() for t in fig.legends[0].get_texts()]
+    layout.plt().close(fig)
+
+
+def _lab(colour):
+    """CIELAB (D65) of an sRGB colour, for CIE76 distances."""
+    from matplotlib.colors import to_rgb
+    c = np.array(to_rgb(colour))
+    c = np.where(c > 0.04045, ((c + 0.055) / 1.055) ** 2.4, c / 12.92)
+    xyz = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]]) @ c
+    f = np.cbrt(xyz / [0.95047, 1.0, 1.08883])
+    f = np.where(xyz / [0.95047, 1.0, 1.08883] > 0.008856, f, 7.787 * xyz / [0.95047, 1.0, 1.08883] + 16 / 116)
+    return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
+
+
+def test_no_pass_colour_passes_for_a_technique_and_bands_stay_light(figures):
+    techs = {t: _lab(c) for t, (c, _) in style.TECHNIQUES.items()}
+    for ps, colour in {**style.PASSES, **{f"fallback {i}": c for i, c in enumerate(style.PASS_FALLBACK)}}.items():
+        tech, dist = min(((t, float(np.linalg.norm(_lab(colour) - lab))) for t, lab in techs.items()),
+                         key=lambda td: td[1])
+        assert dist >= style.PASS_APART, f"pass {ps} ({colour}) looks like {tech} (delta E {dist:.1f})"
+    for name in ("decals/vs-count", "lights/vs-size"):
+        bands = [c for ax in figures[name].axes for c in ax.collections]
+        assert bands and all(c.get_facecolor()[0][3] <= 0.1 for c in bands), name
 
 
 def test_make_plots_writes_png_and_pdf_and_nothing_else(tmp_path):
@@ -202,7 +279,11 @@ def test_make_plots_writes_png_and_pdf_and_nothing_else(tmp_path):
     assert set(after) - set(before) == names | {Path(n).with_suffix(".pdf").name for n in names}
     from PIL import Image
     for p in made:
-        assert Image.open(p).size[0] in (int(style.SINGLE_IN * style.DPI), int(style.DOUBLE_IN * style.DPI))
+        img = Image.open(p)
+        assert img.size[0] in (int(style.SINGLE_IN * style.DPI), int(style.DOUBLE_IN * style.DPI))
+        # the caption travels with the files: where a figure is pasted without it, it is still there
+        assert img.text["Title"] and "320x180" in img.text["Description"] and "\n" not in img.text["Description"], p
+        assert b"/Subject" in p.with_suffix(".pdf").read_bytes(), p
 
 
 def _one_line(capsys, argv, *words):

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from harness import plots, point_stats, sweep
+from harness.plots import layout
 from harness.files import FileError
 from harness.sweep.merge import merge
 from harness.sweep.migrate import migrate
@@ -169,7 +170,7 @@ def test_plot_says_when_a_configurations_rows_come_from_different_code(tmp_path,
     assert len(err) == 1 and err[0].startswith("warning: rows from different code"), err
     assert "clustered/ordered" in err[0] and "bbbbbbbbbbbb, cccccccccccc" in err[0] and "brute-force" not in err[0]
     fig = plots.plot_vs(plots.prepare(_two_codes(mixed)), "decals")
-    caption = fig._suptitle.get_text().replace("\n", " ")
+    caption = " ".join(layout.caption_text(fig).split())
     assert "rows from different code" in caption and "clustered/ordered" in caption, caption
     assert "2 code versions" in caption and "brute-force/ordered" not in caption.split("different code")[1]
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from matplotlib.colors import to_rgb
 
 from harness.plots import layout, style
 from harness.plots.table import (COUNT_KEYS, ERROR_LABELS, X_AXES, PlotError, _at, _fmt, _one_device, _varies,
@@ -66,8 +67,10 @@ def _draw_lines(ax, g, ident, fills, x, y, lo=None, hi=None, facet=""):
         ax.plot(s[x], s[y], ls=style.mode_style(mode), marker=marker, color=colour, fillstyle=fills[var],
                 mec=style.EDGE, mew=0.5, label=label, zorder=3)
         if lo is not None and lo in s and hi in s:
+            rgb = to_rgb(colour)
             ax.fill_between(s[x].to_numpy(float), s[lo].to_numpy(float), s[hi].to_numpy(float),
-                            color=colour, alpha=0.15, lw=0, zorder=2)
+                            facecolor=(*rgb, style.BAND_ALPHA), edgecolor=(*rgb, style.BAND_EDGE_ALPHA), lw=0.4,
+                            zorder=2)
 
 
 def plot_vs(df, x: str, pass_: str = "frame/total", path=None):
@@ -82,11 +85,12 @@ def plot_vs(df, x: str, pass_: str = "frame/total", path=None):
     ident = identity(d, exclude=("tau",) if x == "light_radius" else ())
     return _lines_figure(d, ident, x, "median", "p5", "p95", facets, kind,
                          f"{layout.pass_name(pass_)} (ms, GPU)",
-                         f"{layout.pass_name(pass_).capitalize()} against {X_AXES.get(x, (x,))[0].split(' (')[0]}"
-                         " — median, band p5–p95", path, log_y=X_AXES.get(x, (x, False))[1])
+                         f"{layout.pass_name(pass_).capitalize()} against {X_AXES.get(x, (x,))[0].split(' (')[0]}",
+                         "Lines: the median of each point's timed frames; bands: p5–p95.", path,
+                         log_y=X_AXES.get(x, (x, False))[1])
 
 
-def _lines_figure(d, ident, x, y, lo, hi, facets, kind, ylabel, title, path, log_y):
+def _lines_figure(d, ident, x, y, lo, hi, facets, kind, ylabel, title, how, path, log_y):
     panels, nmodes = _panels(d, facets, kind)
     fills = _fills(ident)
     with style.paper_rc():
@@ -101,7 +105,7 @@ def _lines_figure(d, ident, x, y, lo, hi, facets, kind, ylabel, title, path, log
         ys = np.concatenate([d[c].to_numpy(float) for c in (y, lo, hi) if c and c in d])
         layout.log_axis(axes[0], "y", ys[np.isfinite(ys)], "auto" if log_y is not True else True)
         layout.label_outer(axes, label, ylabel)
-        layout.finish(fig, title, layout.fixed_settings(d, kind, extra=(x, *facets)),
+        layout.finish(fig, title, f"{how} {layout.fixed_settings(d, kind, extra=(x, *facets))}",
                       _series_handles(ident.loc[d.index], fills, modes_in_legend=len(panels) and nmodes == 1
                                       and ident.loc[d.index, "mode"].nunique() > 1))
         if path:
@@ -131,9 +135,9 @@ def plot_candidates(df, path=None):
     facets = workload_keys(d, exclude=(kind,)) + [c for c in ("shading",) if _varies(d, c)]
     ident = identity(d)
     return _lines_figure(d, ident, kind, "cand_per_overlap", None, None, facets, kind,
-                         "candidates per true overlap (ratio)",
-                         f"{kind.capitalize()} tested per true overlap against the count — exact counters (1 = no "
-                         "false positives)", path, log_y="auto")
+                         "candidates per true overlap (ratio)", f"{kind.capitalize()} tested per true overlap",
+                         "Exact counters from one untimed frame per point; 1 = no false positives.", path,
+                         log_y="auto")
 
 
 def plot_breakdown(df, at: dict | None = None, path=None):
@@ -146,6 +150,8 @@ def plot_breakdown(df, at: dict | None = None, path=None):
     total = d[d["pass"] == "frame/total"]
     parts = d[(d["pass"] != "frame/total") & d["pass"].str.startswith("frame/")]  # GPU passes (not host/)
     passes = list(dict.fromkeys(parts["pass"]))  # first-seen order follows the frame
+    colours = {ps: style.pass_colour(ps, i) for i, ps in enumerate(passes)}
+    drawn: set[str] = set()
     ident = identity(d)
     mcol = _mode_col(kind)
     modes = sorted(d[mcol].dropna().unique(), key=lambda m: (m != "ordered", m)) if _varies(d, mcol) else [None]
@@ -158,7 +164,7 @@ def plot_breakdown(df, at: dict | None = None, path=None):
             keys = sorted({(ident.at[i, "technique"], ident.at[i, "variant"]) for i in t.index},
                           key=lambda kv: (_tech_order(kv[0]), kv[1]))
             bottom = np.zeros(len(keys))
-            for pi, ps in enumerate(passes):
+            for ps in passes:
                 vals = []
                 for tech, var in keys:
                     sel = parts[(parts["pass"] == ps) & (ident.loc[parts.index, "technique"] == tech)
@@ -167,8 +173,10 @@ def plot_breakdown(df, at: dict | None = None, path=None):
                         sel = sel[sel[mcol] == mode]
                     vals.append(sel["median"].sum())
                 vals = np.asarray(vals)
-                ax.bar(range(len(keys)), vals, bottom=bottom, width=0.7, color=style.pass_colour(ps, pi),
-                       edgecolor="white", lw=0.3, label=ps.removeprefix("frame/"))
+                if (vals > 0).any():  # a pass of no time here draws no bar, so it gets no legend entry
+                    drawn.add(ps)
+                    ax.bar(range(len(keys)), vals, bottom=bottom, width=0.7, color=colours[ps],
+                           edgecolor="white", lw=0.3, label=ps.removeprefix("frame/"))
                 bottom += vals
             for i, (tech, var) in enumerate(keys):
                 r = t[(ident.loc[t.index, "technique"] == tech) & (ident.loc[t.index, "variant"] == var)].iloc[0]
@@ -188,15 +196,14 @@ def plot_breakdown(df, at: dict | None = None, path=None):
         for ax in axes:
             ax.set_xlabel("technique (one bar each)")
         from matplotlib.patches import Patch
-        handles = [Patch(color=style.pass_colour(ps, i), label=ps.removeprefix("frame/")) for i, ps in
-                   enumerate(passes)]
+        handles = [Patch(color=colours[ps], label=ps.removeprefix("frame/")) for ps in passes if ps in drawn]
         from matplotlib.lines import Line2D
         handles.append(Line2D([], [], color="#222222", marker="o", mfc="#888888", lw=0.8,
                               label="frame: median, p5–p95"))
         where = ", ".join(facet_text(k, v) for k, v in point.items())
-        layout.finish(fig, "Per-pass GPU time (median of each pass) and the frame's p5–p95"
-                      + (f" at {where}" if where else ""), layout.fixed_settings(d, kind, extra=tuple(point)),
-                      handles)
+        layout.finish(fig, "Per-pass GPU time" + (f" at {where}" if where else ""),
+                      "Bars: the median of each pass, stacked; marker and whisker: the frame's median and "
+                      f"p5–p95. {layout.fixed_settings(d, kind, extra=tuple(point))}", handles)
         if path:
             layout.save(fig, path)
     return fig
@@ -267,10 +274,11 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
         handles.append(Line2D([], [], color="#222222", lw=0.8, marker="o", ms=8, mfc="none", mew=0.6,
                               label="Pareto front"))
         where = ", ".join(facet_text(k, v) for k, v in point.items())
-        note = "; 0 = identical to the reference" + ("" if ecol == "rmse_vs_exact" else
-                                                     "; the other kind's falloff/blend error left out")
-        layout.finish(fig, f"Speed against image error{' at ' + where if where else ''} — median, bar p5–p95",
-                      layout.fixed_settings(d, kind, extra=tuple(point)) + note, handles)
+        note = "0 = identical to the reference" + ("" if ecol == "rmse_vs_exact" else
+                                                   "; the other kind's falloff/blend error left out")
+        layout.finish(fig, f"Speed against image error{' at ' + where if where else ''}",
+                      f"Markers: the median frame time; bars: p5–p95; {note}. "
+                      f"{layout.fixed_settings(d, kind, extra=tuple(point))}", handles)
         if path:
             layout.save(fig, path)
     return fig

@@ -1,8 +1,8 @@
 """Small multiples: a grid of panels from matplotlib's subplots (shared axes, constrained
-layout), one legend for the whole figure outside every panel, a title and a line of the sweep's
-fixed settings, and atomic PNG + PDF writes. matplotlib rather than seaborn: it is already a
-dependency, and the fixed per-technique identity is easier to hold with explicit artists than
-through seaborn's hue mapping."""
+layout), one legend for the whole figure outside every panel, a one-line title, a caption of how
+to read it and the sweep's fixed settings, and atomic PNG + PDF writes. matplotlib rather than
+seaborn: it is already a dependency, and the fixed per-technique identity is easier to hold with
+explicit artists than through seaborn's hue mapping."""
 from __future__ import annotations
 
 import math
@@ -100,20 +100,41 @@ def fixed_settings(df, kind: str, extra=()) -> str:
     return " · ".join(parts)
 
 
-def finish(fig, title: str, settings: str, handles: list, ncol: int | None = None):
-    """Title and fixed settings above the panels, the figure's one legend below them (outside
-    every data area: constrained layout reserves its room)."""
-    width_chars = int(fig.get_figwidth() * 17)
-    sub = "\n".join(textwrap.wrap(settings, width_chars)) if settings else ""
-    title = "\n".join(textwrap.wrap(title, int(width_chars * 0.92)))
-    fig.suptitle(title + ("\n" + sub if sub else ""), fontsize=style.RC["figure.titlesize"])
+CAPTION_GID = "caption"  # the caption's artist, found again by save() for the files' metadata
+
+
+def finish(fig, title: str, caption: str, handles: list, ncol: int | None = None):
+    """A one-line title above the panels; under them the figure's one legend (outside every
+    data area) and the caption: how to read the figure and the settings every row shares, which
+    a title of several lines would bury. The caption also goes into the PNG and PDF metadata
+    (save), where a figure pasted elsewhere keeps it."""
+    fig.suptitle(title, fontsize=style.RC["figure.titlesize"])
+    legend = None
     if handles:
         # columns as wide as the longest entry (about 0.55 em a character) that fit the width
         longest = max(len(h.get_label()) for h in handles)
         per_row = max(1, int(fig.get_figwidth() / (0.075 + longest * 0.052 + 0.45)))
         ncol = ncol or math.ceil(len(handles) / math.ceil(len(handles) / per_row))
-        fig.legend(handles=handles, loc="outside lower center", ncol=ncol, handlelength=2.2,
-                   columnspacing=1.2, borderaxespad=0.2)
+        legend = fig.legend(handles=handles, loc="outside lower center", ncol=ncol, handlelength=2.2,
+                            columnspacing=1.2, borderaxespad=0.2)
+    if not caption:
+        return
+    text = "\n".join(textwrap.wrap(caption, int(fig.get_figwidth() * 21)))  # at the caption's font
+    # The caption takes a strip of its own at the bottom, the figure growing by as much, and the
+    # legend sits on it. Constrained layout keeps the panels above the rect's bottom; it makes
+    # room for an "outside" legend only at the figure's edge, so the legend's height is part of
+    # the strip, measured here (it does not depend on the layout).
+    lines = text.count("\n") + 1
+    cap_h = lines * style.CAPTION_SIZE * 1.25 / 72 + 0.06
+    leg_h = legend.get_window_extent(fig.canvas.get_renderer()).height / fig.dpi + 0.04 if legend else 0.0
+    fig.set_figheight(fig.get_figheight() + cap_h)
+    height = fig.get_figheight()
+    fig.get_layout_engine().set(rect=(0, (cap_h + leg_h) / height, 1, 1 - (cap_h + leg_h) / height))
+    if legend:
+        legend.set_bbox_to_anchor((0.5, cap_h / height), transform=fig.transFigure)
+        legend.set_loc("lower center")  # on the top of the caption's strip
+    fig.text(0.5, 0.03 / height, text, ha="center", va="bottom", fontsize=style.CAPTION_SIZE,
+             color="#444444", gid=CAPTION_GID)
 
 
 def place_labels(ax, items, fontsize=5.5):
@@ -154,14 +175,23 @@ def fill_handle(fill: str, label: str):
     return Line2D([], [], color="#555555", marker="o", fillstyle=fill, mec="#555555", ls="none", label=label)
 
 
+def caption_text(fig) -> str:
+    """The caption finish() gave the figure ("" where none)."""
+    return next((t.get_text() for t in fig.texts if t.get_gid() == CAPTION_GID), "")
+
+
 def save(fig, path) -> Path:
     """PNG and PDF of the figure, each written to a temporary name beside it and renamed, so
     a failed write leaves no half-written file (and no other file in the folder is touched)."""
     path = Path(path)
+    title = fig._suptitle.get_text() if fig._suptitle is not None else ""
+    caption = " ".join(caption_text(fig).split())
     for p in (path, path.with_suffix(".pdf")):
         tmp = p.with_name(f".{p.name}.tmp")
+        meta = ({"Title": title, "Subject": caption} if p.suffix == ".pdf"
+                else {"Title": title, "Description": caption})
         try:
-            fig.savefig(tmp, format=p.suffix[1:], dpi=style.DPI)
+            fig.savefig(tmp, format=p.suffix[1:], dpi=style.DPI, metadata=meta)
             os.replace(tmp, p)
         except OSError as exc:
             try:

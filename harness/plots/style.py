@@ -32,11 +32,16 @@ MODES = {"ordered": "-", "layered-wboit": "--", "windowed": "-", "paper": "--", 
 # keep the technique's colour and marker and differ by marker fill.
 FILLS = ("full", "none", "left", "bottom", "right", "top")
 
-# pass (without "frame/" and the kind) -> colour; Paul Tol's "light" scheme, apart from the
-# technique colours above so that a pass is never read as a technique.
-PASSES = {"gbuffer": "#DDDDDD", "upload": "#BBCC33", "build": "#EE8866", "refit": "#FFAABB",
-          "binning": "#EEDD88", "sort": "#AAAA00", "draw": "#77AADD", "normal_copy": "#99DDFF",
-          "volumes": "#77AADD", "shading": "#44BB99"}
+# pass (without "frame/" and the kind) -> colour; light tints of Paul Tol's schemes, each at least
+# PASS_APART (CIE76 delta E) from every technique colour above, so that a pass is never read as
+# a technique (the shading pass's mint was once within 13 of clustered's green).
+PASSES = {"gbuffer": "#DDDDDD", "upload": "#CCDDAA", "build": "#EE8866", "refit": "#FFAABB",
+          "binning": "#EEDD88", "sort": "#AAAA00", "draw": "#BBAADD", "normal_copy": "#BBCCEE",
+          "volumes": "#BBAADD", "shading": "#CCBB99"}
+PASS_APART = 20.0
+# A line's p5-p95 band: a faint fill with a fainter edge, so that where the bands of several
+# techniques overlap each stays readable instead of blending into one muddy area.
+BAND_ALPHA, BAND_EDGE_ALPHA = 0.07, 0.35
 PASS_FALLBACK = ("#AA4499", "#882255", "#999933", "#332288")
 
 SINGLE_IN, DOUBLE_IN = 3.5, 7.0   # column widths of a two-column paper
@@ -46,6 +51,7 @@ RC = {"font.size": 7, "axes.titlesize": 7, "axes.labelsize": 7, "xtick.labelsize
       "lines.markersize": 3.5, "axes.linewidth": 0.6, "grid.linewidth": 0.4, "grid.alpha": 0.35,
       "legend.frameon": False, "pdf.fonttype": 42, "svg.fonttype": "none",
       "axes.formatter.use_mathtext": False}
+CAPTION_SIZE = 6  # the caption under the legend: smaller than the labels it explains
 
 
 def technique_style(name: str) -> tuple[str, str]:

@@ -1,7 +1,9 @@
 """The figures, from a table built here (no GPU): every plot kind renders with readable
-panels — no legend over a data area or a title, a unit on every axis label, plain numbers on
-log axes, each technique in its one colour in every figure — and `decalbench plot` turns every
-unusable input into one line on stderr with exit code 2, changing nothing in the input folder."""
+panels — a one-line title and the context in a caption, no legend over a data area or a title,
+no legend entry for something not drawn, a unit on every axis label, plain numbers on log axes,
+each technique in its one colour in every figure and no pass in a technique's colour — and
+`decalbench plot` turns every unusable input into one line on stderr with exit code 2, changing
+nothing in the input folder."""
 from __future__ import annotations
 
 import json

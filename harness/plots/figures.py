@@ -105,7 +105,7 @@ def _lines_figure(d, ident, x, y, lo, hi, facets, kind, ylabel, title, how, path
         ys = np.concatenate([d[c].to_numpy(float) for c in (y, lo, hi) if c and c in d])
         layout.log_axis(axes[0], "y", ys[np.isfinite(ys)], "auto" if log_y is not True else True)
         layout.label_outer(axes, label, ylabel)
-        layout.finish(fig, title, f"{how} {layout.fixed_settings(d, kind, extra=(x, *facets))}",
+        layout.finish(fig, title, layout.make_caption(how, layout.fixed_settings(d, kind, extra=(x, *facets))),
                       _series_handles(ident.loc[d.index], fills, modes_in_legend=len(panels) and nmodes == 1
                                       and ident.loc[d.index, "mode"].nunique() > 1))
         if path:
@@ -202,8 +202,9 @@ def plot_breakdown(df, at: dict | None = None, path=None):
                               label="frame: median, p5–p95"))
         where = ", ".join(facet_text(k, v) for k, v in point.items())
         layout.finish(fig, "Per-pass GPU time" + (f" at {where}" if where else ""),
-                      "Bars: the median of each pass, stacked; marker and whisker: the frame's median and "
-                      f"p5–p95. {layout.fixed_settings(d, kind, extra=tuple(point))}", handles)
+                      layout.make_caption("Bars: the median of each pass, stacked; marker and whisker: the frame's "
+                                     "median and p5–p95.", layout.fixed_settings(d, kind, extra=tuple(point))),
+                      handles)
         if path:
             layout.save(fig, path)
     return fig
@@ -277,8 +278,8 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
         note = "0 = identical to the reference" + ("" if ecol == "rmse_vs_exact" else
                                                    "; the other kind's falloff/blend error left out")
         layout.finish(fig, f"Speed against image error{' at ' + where if where else ''}",
-                      f"Markers: the median frame time; bars: p5–p95; {note}. "
-                      f"{layout.fixed_settings(d, kind, extra=tuple(point))}", handles)
+                      layout.make_caption(f"Markers: the median frame time; bars: p5–p95; {note}.",
+                                     layout.fixed_settings(d, kind, extra=tuple(point))), handles)
         if path:
             layout.save(fig, path)
     return fig

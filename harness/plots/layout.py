@@ -103,6 +103,11 @@ def fixed_settings(df, kind: str, extra=()) -> str:
 CAPTION_GID = "caption"  # the caption's artist, found again by save() for the files' metadata
 
 
+def make_caption(how: str, settings: str) -> str:
+    """A figure's caption: how to read it, then the settings its rows share (a sentence of its own)."""
+    return f"{how} {settings[:1].upper()}{settings[1:]}".strip()
+
+
 def finish(fig, title: str, caption: str, handles: list, ncol: int | None = None):
     """A one-line title above the panels; under them the figure's one legend (outside every
     data area) and the caption: how to read the figure and the settings every row shares, which

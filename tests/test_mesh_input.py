@@ -100,3 +100,7 @@ def test_an_obj_whose_mtl_names_textures_says_so_even_when_the_image_is_missing(
                                                   "surface is its material's colour, roughness and metalness factors"]
     (tmp_path / "m.mtl").write_text("newmtl plain\nKd 0 0 1\n")
     assert _texture_notes(load_scene(str(p))) == []
+    # one mtllib statement may name several files
+    (tmp_path / "more.mtl").write_text("newmtl wood\nmap_Kd wood.png\n")
+    p.write_text("mtllib m.mtl more.mtl\nusemtl plain\n" + _CUBE_OBJ)
+    assert _texture_notes(load_scene(str(p)))[0].startswith("textures: 1 of 2 materials have textures")

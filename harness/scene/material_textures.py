@@ -32,14 +32,16 @@ def _mtl_counts(obj: Path) -> tuple[int, int]:
     textured = total = 0
     text = read_scene_file(obj).decode("utf-8", "replace")
     for names in _MTLLIB.findall(text):
-        mtl = obj.parent / names.strip()
-        try:
-            blocks = re.split(r"^[ \t]*newmtl\b", read_scene_file(mtl).decode("utf-8", "replace"),
-                              flags=re.MULTILINE)[1:]
-        except SceneError:  # a missing MTL: trimesh loads the OBJ grey, and says nothing of textures either
-            continue
-        total += len(blocks)
-        textured += sum(bool(_MTL_MAP.search(b)) for b in blocks)
+        # one file whose name has spaces, else the several files the statement may name
+        files = [names] if (obj.parent / names).is_file() else names.split()
+        for name in files:
+            try:
+                blocks = re.split(r"^[ \t]*newmtl\b", read_scene_file(obj.parent / name).decode("utf-8", "replace"),
+                                  flags=re.MULTILINE)[1:]
+            except SceneError:  # a missing MTL: trimesh loads the OBJ grey, and says nothing of textures either
+                continue
+            total += len(blocks)
+            textured += sum(bool(_MTL_MAP.search(b)) for b in blocks)
     return textured, total
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -258,10 +259,22 @@ def cmd_compare(a) -> int:
     return 0
 
 
+class _Version(argparse.Action):
+    """--version, told when asked: the commit is read from git, which no other command should wait for."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print("\n".join(provenance.version_lines()))
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The `decalbench` command line: every subcommand and its flags."""
+    """The `decalbench` parser with every command's flags (each module adds its own command)."""
     from harness import config
     parser = argparse.ArgumentParser(prog="decalbench", description=__doc__)
+    parser.add_argument("--version", action=_Version, help="the version, the commit and the folder the code runs from")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("doctor", help="the device, driver, extensions, and which techniques can run")
     config.add_arguments(p, ("device",))
@@ -273,7 +286,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("techniques", help="the registered techniques, their modes and parameters")
     p.set_defaults(fn=cmd_techniques)
     p = sub.add_parser("scenes", help="the scenes --scene takes by name: built-in ones and those found beside "
-                                      "the repository, with triangles, scale, up axis and cameras")
+                                      "the repository, with triangles, scale, up axis and cameras",
+                       description="The scenes --scene takes by name: the built-in ones, then those found in "
+                                   "the folders $DECALBENCH_SCENES lists (separated by the path separator, "
+                                   f"{os.pathsep!r} here), in ../shared/scenes beside the repository, and in the "
+                                   "folder --fetch downloads into; the first folder holding a name wins it.")
     p.add_argument("--fetch", action="append", default=[], metavar="NAME|all",
                    help="download a shared scene (or all) from its public source into the user's cache, "
                         "hash checked, making it a --scene name (repeatable)")
@@ -284,7 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heatmap", default=None, help="write per-pixel candidate / false-positive heatmaps here")
     p.add_argument("--error-map", default=None,
                    help="also render the reference and write |difference| and FLIP error maps here")
-    p.add_argument("-o", "--output", default="out/render.png")
+    p.add_argument("-o", "--output", default="out/render.png",
+                   help="the rendered image (default %(default)s; its suffix picks the format: .png, .jpg, ...)")
     p.set_defaults(fn=cmd_render)
     p = sub.add_parser("compare", help="every technique that runs here against the reference")
     add_scene_args(p)

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from harness.workload import SceneSpec
 
+
 # The frame knobs every command that renders a scene takes beside the scene's own.
 SCENE_FRAME_KNOBS = ("tau", "falloff")
 

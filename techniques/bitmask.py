@@ -8,7 +8,7 @@ import numpy as np
 
 from harness import gpu
 
-from .base import Refusal, setting
+from .base import Param, Refusal, setting
 
 WORKGROUP = 64  # local_size_x of the build shaders: one invocation per item
 
@@ -65,6 +65,18 @@ def order_refusal(kind: str, name: str, params: dict, config, other: str) -> Ref
         return Refusal(f"decals/{name}: order {other!r} walks decals in {other} order; blend mode "
                        "'ordered' needs order 'blend' (or use blend mode 'layered-wboit')")
     return None
+
+
+def order_param(kind: str, other: str, gain: str) -> Param:
+    """The `order` parameter of a bitmask technique of `kind`, told in that kind's terms: a decal's
+    bit order is its blend order, a light's only the order of a sum (any falloff takes either)."""
+    if kind == "decals":
+        text = (f"bit order: blend (packed index: exact ordered blending, brute force's summation order) or "
+                f"{other} ({gain}; with layered-wboit only)")
+    else:
+        text = (f"bit order: blend (index order: brute force's summation order) or {other} ({gain}; the same "
+                "lights summed in another order, so a pixel may differ from brute force in its last bits)")
+    return Param("blend", text, choices=("blend", other))
 
 
 def item_centres(frame, kind: str) -> np.ndarray:

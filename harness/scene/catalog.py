@@ -8,8 +8,8 @@ folders, in order, the first holding a name winning it: those $DECALBENCH_SCENES
 (separated by the path separator, ':' on POSIX), the user's own; ../shared/scenes beside the
 repository (none for an installed package); and last the folder `decalbench scenes --fetch`
 downloads into (harness.scene.fetch), so a fetched scene is a name wherever the command runs.
-A listed folder that does not exist, or is a file, is left out with a one-line warning: a
-mistyped path must not look like a folder without scenes.
+A listed folder that does not exist, or is a file, is an error naming it: a mistyped path must
+not look like a folder without scenes.
 
 The listing reads what each file says (the glTF JSON, the OBJ's face lines) without loading
 the mesh or placing anything, so it stays fast; the scale and an OBJ's up axis are measured

@@ -68,8 +68,14 @@ def _one_stop(tmp_path, i, command, sig, delay):
 
 def test_a_storm_of_stops_ends_each_with_its_line_and_status(tmp_path):
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=2) as pool:  # two at a time: the machine has few cores
-        runs = list(pool.map(lambda a: _one_stop(tmp_path, *a), [(i, *s) for i, s in enumerate(_schedule())]))
+    # A child inherits an ignored SIGINT (the suite run as a shell's background job, or under
+    # nohup) and would never see the stops sent here; a handled one is reset to the default at exec.
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with ThreadPoolExecutor(max_workers=2) as pool:  # two at a time: the machine has few cores
+            runs = list(pool.map(lambda a: _one_stop(tmp_path, *a), [(i, *s) for i, s in enumerate(_schedule())]))
+    finally:
+        signal.signal(signal.SIGINT, old)
     bad = []
     for command, sig, delay, rc, err, left in runs:
         lines = err.strip().splitlines()

@@ -316,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma list of shading paths (deferred, forward, visibility-buffer) or 'all'")
     config.add_arguments(p, ("motion",))
     p.set_defaults(fn=cmd_compare)
-    from harness import dynamic_report, gpu_fold, ikkala, paper, plots, refit_decay, regress, slurm, sweep
+    from harness import dynamic_report, gpu_fold, ikkala, paper, plots, refit_decay, regress, report, slurm, sweep
     from harness.sweep import merge, migrate
     sweep.add_cli(sub)
     merge.add_cli(sub)
@@ -329,6 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     regress.add_cli(sub)
     refit_decay.add_cli(sub)
     dynamic_report.add_cli(sub)
+    report.add_cli(sub)
     return parser
 
 

@@ -37,6 +37,9 @@ run render --scene floor --decals 50 --resolution 64x36 -o x.png >/dev/null
 step "compare"
 run compare --scene floor --decals 20 --resolution 48x32 > compare.txt || { cat compare.txt; exit 1; }
 grep -q "ray-query" compare.txt || { echo "wheel-check: compare printed no ray-query row:" >&2; cat compare.txt >&2; exit 1; }
+step "report"  # its templates are package data: a wheel without them fails here
+run report "$repo/results/paper/lavapipe" --out site > report.txt || { cat report.txt; exit 1; }
+[ -s site/index.html ] || { echo "wheel-check: report wrote no site/index.html" >&2; exit 1; }
 shared=$repo/../shared/scenes
 if [ -f "$shared/zdm2/zdm2.glb" ]; then
   step "scenes --fetch zdm2 from a local server, then render it"

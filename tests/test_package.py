@@ -4,6 +4,7 @@ cache dir, nothing from beside the repository. Here the installed layout is fake
 harness.paths at a folder; scripts/wheel_check.sh checks a real wheel."""
 import shutil
 import tomllib
+from fnmatch import fnmatch
 from pathlib import Path
 
 import pytest
@@ -34,6 +35,13 @@ def test_every_python_folder_is_a_package_of_the_wheel():
         for d in [ROOT / top, *(p for p in (ROOT / top).rglob("*") if p.is_dir())]:
             if d.name != "__pycache__" and (any(d.glob("*.py")) or any(d.glob("*.toml"))):
                 assert ".".join(d.relative_to(ROOT).parts) in found, f"{d.relative_to(ROOT)} is not in the wheel"
+
+
+def test_every_report_template_is_package_data_of_the_wheel():
+    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["harness.report"]
+    base = ROOT / "harness" / "report"
+    files = [p.relative_to(base).as_posix() for p in (base / "templates").iterdir() if p.is_file()]
+    assert files and all(any(fnmatch(f, pat) for pat in patterns) for f in files), (files, patterns)
 
 
 def test_packaged_folders_come_before_the_checkouts(installed):

@@ -107,7 +107,7 @@ check_vulkan() {
 }
 
 # The system packages and what each is for.
-PKGS="libvulkan1 glslang-tools vulkan-validationlayers python3-venv vulkan-tools spirv-tools libopenctm1"
+PKGS="libvulkan1 glslang-tools vulkan-validationlayers python3-venv vulkan-tools spirv-tools libopenctm1 chromium chromium-driver"
 why() {
   case "$1" in
     libvulkan1) echo "the Vulkan loader";;
@@ -117,6 +117,7 @@ why() {
     vulkan-tools) echo "vulkaninfo, to look into a device";;
     spirv-tools) echo "spirv-dis and spirv-val, to look into a compiled shader";;
     libopenctm1) echo "decodes the OpenCTM source that scenes --fetch sponza converts";;
+    chromium|chromium-driver) echo "the results site's tests run in headless Chromium";;
   esac
 }
 missing_packages() {  # Mesa apart: it may have to come from backports

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "setup.sh"
-ALL = "libvulkan1 glslang-tools vulkan-validationlayers python3-venv vulkan-tools spirv-tools libopenctm1 mesa-vulkan-drivers"
+ALL = "libvulkan1 glslang-tools vulkan-validationlayers python3-venv vulkan-tools spirv-tools libopenctm1 chromium chromium-driver mesa-vulkan-drivers"
 
 
 def check(tmp_path, manifests=("lvp_icd.x86_64.json",), render_node=False, **env):

@@ -8,11 +8,13 @@ setup:
 	@bash scripts/setup.sh
 
 # The suite's main job: the paper reproduction, quick version, on the built-in scene;
-# writes out/paper-quick/table.md (tables, claims check) and its plots. The committed run in
-# results/paper/lavapipe/ came from `decalbench paper --quick --out results/paper/lavapipe`.
+# writes out/paper-quick/table.md (tables, claims check) and its plots, then the browsable site
+# of that run in out/site/. The committed run in results/paper/lavapipe/ came from
+# `decalbench paper --quick --out results/paper/lavapipe`.
 bench: setup
 	.venv/bin/decalbench doctor
 	.venv/bin/decalbench paper --quick --out out/paper-quick
+	.venv/bin/decalbench report out/paper-quick --out out/site
 
 test: setup
 	$(PY) -m pytest -q

@@ -204,3 +204,11 @@ def test_clicking_a_header_sorts_its_column(sites, browser):
     head.click()
     assert browser.execute_script(script) == sorted(before, reverse=True)
     assert head.get_attribute("aria-sort") == "descending"
+
+
+@pytest.mark.parametrize("make, words", [(lambda d: d / "absent", "not a folder"),
+                                         (lambda d: d, "no results run found")])
+def test_a_folder_without_runs_is_one_line(tmp_path, capsys, make, words):
+    assert main(["report", str(make(tmp_path)), "--out", str(tmp_path / "site")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err

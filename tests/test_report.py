@@ -22,6 +22,7 @@ LIGHTS = PAPER / "lights"
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 WIDTH = 1280
 SLOWER = 1.5  # the second device's times: this many times the first's
+SVG = '<svg xmlns="http://www.w3.org/2000/svg" width="120" height="60"><rect width="120" height="60"/></svg>'
 
 
 def _drop_points(folder: Path, keep: int) -> list[str]:
@@ -62,10 +63,15 @@ def sites(tmp_path_factory):
     partial = root / "partial" / "lights"
     shutil.copytree(LIGHTS, partial)
     kept = _drop_points(partial, 5)
+    (partial / "breakdown.svg").write_text(SVG)
     a, b = root / "dev-a" / "lights", root / "dev-b" / "lights"
     shutil.copytree(LIGHTS, a)
     shutil.copytree(LIGHTS, b)
     _other_device(b, "Other GPU")
+    claims = json.loads((PAPER / "claims.json").read_text())
+    (a / "claims.json").write_text(json.dumps(claims))
+    claims["claims"][1]["verdict"] = "supported"  # the other device decides the undecided claim
+    (b / "claims.json").write_text(json.dumps(claims))
     return {"undecided": _build([PAPER], root / "site-undecided"),
             "partial": _build([partial.parent], root / "site-partial"),
             "two-devices": _build([a.parent, b.parent], root / "site-two"),
@@ -177,10 +183,23 @@ def test_partial_run_says_how_much_was_measured(sites, browser):
     assert f"partial: {len(sites['kept'])} of 42 points measured" in text, text
 
 
+def test_an_svg_takes_its_pngs_place_with_the_png_linked(sites, browser):
+    (run,) = sites["partial"].glob("run-*.html")
+    _check_page(browser, run)
+    figure = browser.execute_script(
+        "const f = Array.from(document.querySelectorAll('figure')).find(f => f.querySelector('img').src.endsWith('.svg'));"
+        "return f && {width: f.querySelector('img').naturalWidth, png: f.querySelector('a').href}")
+    assert figure and figure["width"] == 120 and figure["png"].endswith("breakdown.png"), figure
+
+
 def test_two_devices_compared_with_intervals(sites, browser):
     text = _check_page(browser, sites["two-devices"] / "index.html")["text"]
     assert "Other GPU" in text and "1 comparison(s)" in text
     _check_page(browser, sites["two-devices"] / "compare.html")
+    changed = browser.execute_script(
+        "return Array.from(document.querySelectorAll('table.verdicts tbody tr'), r => Array.from(r.cells, c => c.textContent))")
+    assert ["its overhead grows with decal/light size", "Claims", "undecided", "supported", "yes"] in changed, changed
+    assert [r[4] for r in changed] == ["no", "yes", "no", "no", "no"], changed  # the real level's two unchanged
     rows = browser.execute_script(
         "return Array.from(document.querySelectorAll('table.ratios tbody tr'), r => Array.from(r.cells, c => c.textContent))")
     assert len(rows) == 42

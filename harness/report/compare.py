@@ -75,10 +75,12 @@ def ratio_rows(a: Side, b: Side) -> list[dict]:
 
 
 def verdict_changes(a: Side, b: Side) -> list[dict]:
-    """The claims both runs checked, with each verdict and whether it changed."""
-    va = {c["claim"]: c["verdict"] for _, cs in a.run.claims for c in cs if "claim" in c}
-    vb = {c["claim"]: c["verdict"] for _, cs in b.run.claims for c in cs if "claim" in c}
-    return [{"claim": k, "a": va[k], "b": vb[k], "changed": va[k] != vb[k]} for k in va if k in vb]
+    """The claims both runs checked, with each verdict and whether it changed; a claim is one per
+    list of claims (the paper checks the same three on the built-in scene and on the real level)."""
+    def verdicts(run):
+        return {(title, c["claim"]): c["verdict"] for title, cs in run.claims for c in cs if "claim" in c}
+    va, vb = verdicts(a.run), verdicts(b.run)
+    return [{"set": k[0], "claim": k[1], "a": va[k], "b": vb[k], "changed": va[k] != vb[k]} for k in va if k in vb]
 
 
 def comparisons(runs) -> list[dict]:

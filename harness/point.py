@@ -36,8 +36,11 @@ def point_id(p: Mapping) -> str:
 class _PointMethods:
     @classmethod
     def of(cls, p: Mapping) -> "Point":
-        """The point of a mapping (a sweep's point dict): its declared keys, defaults for the rest."""
-        return cls(**{f.name: p[f.name] for f in fields(cls) if f.name in p})
+        """The point of a mapping (a sweep's point dict): its declared keys, each checked by its
+        knob (the spec parser's check and message: a mapping made by hand gets the same answer),
+        defaults for the rest."""
+        return cls(**{f.name: KNOB[f.name].validate(p[f.name], f"point: {f.name} =") if f.name in KNOB
+                      else p[f.name] for f in fields(cls) if f.name in p})
 
     def to_dict(self) -> dict:
         """The sweep's point dict (with its point_id)."""

@@ -129,3 +129,20 @@ def test_a_spec_key_gets_the_same_message():
     with contextlib.redirect_stderr(io.StringIO()) as e:
         cli(["render", "--frames", "0"])
     assert e.getvalue().strip().endswith(f"--frames 0: {knob.problem(0)}")
+
+
+def test_a_knob_out_of_range_gets_one_message_from_a_spec_a_flag_and_a_point():
+    from harness.point import Point
+    from harness.schema import ConfigError
+    knob = config.KNOB["decals"]
+    problem = knob.problem(-1)
+    assert problem
+    with pytest.raises(sweep.SweepError) as err:
+        sweep.parse_spec({"fixed": {"decals": -1}}, "t.toml")
+    assert str(err.value).endswith(f"decals = -1: {problem}"), err.value
+    with pytest.raises(ConfigError) as err:
+        Point.of({"decals": -1})  # a point made by hand is checked by the same declaration
+    assert str(err.value) == f"point: decals = -1: {problem}"
+    with contextlib.redirect_stderr(io.StringIO()) as e:
+        assert cli(["render", "--decals=-1"]) == 2
+    assert e.getvalue().strip().endswith(f"--decals -1: {problem}")

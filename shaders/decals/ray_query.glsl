@@ -15,6 +15,9 @@ layout(std430, set = 1, binding = 2) buffer RqdStats { uint rqd_overflow_pixels;
 // tmax = 0 makes boxes half-open on lavapipe; any tiny positive value gives closed boxes.
 #define RQD_TMAX 1e-30
 
+#define KBUF_K RQD_K
+#include "kbuffer.glsl"
+
 uint rqd_candidate_index(rayQueryEXT rq) {
 #if RQD_LAYOUT == 1
     return uint(rayQueryGetIntersectionInstanceCustomIndexEXT(rq, false));
@@ -38,18 +41,7 @@ void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 
 #if BLEND_MODE == BLEND_ORDERED
         if (!decal_inside(decals[i], p)) continue;
         cnt.y++;
-        if (nk < uint(RQD_K)) {  // insert, ascending
-            uint j = nk++;
-            while (j > 0u && kb[j - 1u] > i) { kb[j] = kb[j - 1u]; --j; }
-            kb[j] = i;
-        } else {                 // full: keep the RQD_K topmost (largest index) hits
-            ++dropped;
-            if (i > kb[0]) {
-                uint j = 0u;
-                while (j + 1u < uint(RQD_K) && kb[j + 1u] < i) { kb[j] = kb[j + 1u]; ++j; }
-                kb[j] = i;
-            }
-        }
+        kbuf_insert(kb, nk, dropped, i);
 #else
         DecalSample x;
         if (decal_eval(decals[i], p, n, x)) {
@@ -59,10 +51,7 @@ void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 
 #endif
     }
 #if BLEND_MODE == BLEND_ORDERED
-    for (uint j = 0u; j < nk; ++j) {
-        DecalSample x;
-        if (decal_eval(decals[kb[j]], p, n, x)) accum_add(acc, decals[kb[j]], x);
-    }
+    kbuf_blend(acc, kb, nk, p, n);
     if (dropped > 0u) {
         atomicAdd(rqd_overflow_pixels, 1u);
         atomicAdd(rqd_dropped, dropped);

@@ -75,7 +75,27 @@ UPDATE_PARAMS = {
 VARIANT_BUILD, VARIANT_REFIT = 0, 1
 
 
-class _RayQueryBase(Technique):
+class RebuildOrRefit:
+    """Which frames of a technique with UPDATE_PARAMS rebuild and which refit (the renderer records
+    a frame of each variant): everything rebuilds without items or with update 'rebuild'."""
+
+    @property
+    def refits(self) -> bool:
+        return self.p["update"] == "refit"
+
+    def variants(self):
+        if not self.refits or self.n == 0:
+            return (VARIANT_BUILD,)
+        return (VARIANT_BUILD, VARIANT_REFIT) if self.p["rebuild_every"] else (VARIANT_REFIT,)
+
+    def frame_variant(self, frame):
+        if not self.refits or self.n == 0:
+            return VARIANT_BUILD
+        k = self.p["rebuild_every"]
+        return VARIANT_BUILD if k and frame % k == 0 else VARIANT_REFIT
+
+
+class _RayQueryBase(RebuildOrRefit, Technique):
     requires = ("acceleration_structure", "ray_query")
     shading_paths = ("deferred", "forward", "visibility-buffer")
     glsl_extensions = ("GL_EXT_ray_query",)
@@ -84,10 +104,6 @@ class _RayQueryBase(Technique):
 
     def _own(self, res):
         return self.frame.own(res)
-
-    @property
-    def refits(self) -> bool:
-        return self.p["update"] == "refit"
 
     @property
     def gpu_motion(self) -> bool:
@@ -112,17 +128,6 @@ class _RayQueryBase(Technique):
             return Refusal(f"{cls.kind}/{cls.name}: {n} {cls.kind} are more keys than the GPU radix sort takes "
                            f"({MAX_KEYS}, one dispatch of tiles); use motion 'host' or fewer {cls.kind}")
         return None
-
-    def variants(self):
-        if not self.refits or self.n == 0:
-            return (VARIANT_BUILD,)
-        return (VARIANT_BUILD, VARIANT_REFIT) if self.p["rebuild_every"] else (VARIANT_REFIT,)
-
-    def frame_variant(self, frame):
-        if not self.refits or self.n == 0:
-            return VARIANT_BUILD
-        k = self.p["rebuild_every"]
-        return VARIANT_BUILD if k and frame % k == 0 else VARIANT_REFIT
 
     def _update_pass(self, build, refit):
         """The frame's structure passes by the recorded variant: ("build", rebuild) or ("refit",

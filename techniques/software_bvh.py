@@ -9,7 +9,7 @@ item, node j of level l + 1 is the union of nodes 2j and 2j + 1 of level l, up t
 the shape depends only on the item count (fixed per frame), the shader walks it with a small
 stack, and only the order comes from the codes.
 
-Build, every frame, nothing on the host ("sort", "boxes", "build": frame/decals/..., frame/lights/...):
+Build, every frame, nothing on the host (passes "sort", "boxes", "build": frame/decals/..., frame/lights/...):
   sort:  the Morton codes of the items' box centres and their GPU radix sort (techniques/
          as_boxes.py GpuBoxes and techniques/gpu_sort.py: the codes and order ray-query's
          GPU path builds from);
@@ -27,8 +27,14 @@ k-buffer (shaders/include/kbuffer.glsl, param `k`; overflows are counted). The t
 camera-relative world space and holds every item, so it finds items at reflection hits too.
 With the frame's counters on, the nodes tested are summed too (stats: nodes_visited).
 
-Moving scenes: the tree is rebuilt from the moved packed items every frame anyway (motion host or
-gpu alike), so a moving frame costs what a static one does; there is no refit.
+Moving scenes (motion host or gpu alike: everything comes from the frame's packed items on the
+GPU): with update 'rebuild' (the default) every frame sorts again, so a moving frame costs what a
+static one does. With update 'refit' a frame skips the sort (passes "boxes", "refit") and keeps the last rebuild's leaf order
+(the set-up frame's, or every `rebuild_every` frames'): the leaf boxes and the levels are made
+again from the moved items, so it finds the same candidates (a leaf is one item's box); what
+changes is how many nodes a point visits as items leave their Morton neighbours (measured with
+200 lights, half moving, 12 frames: 2 % fewer nodes than a rebuild, so on small motions the
+implicit tree's fixed pairing matters more than the order).
 """
 from __future__ import annotations
 
@@ -38,10 +44,10 @@ from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
-from .as_boxes import GpuBoxes
+from .as_boxes import GpuBoxes, box_centres, decal_boxes, light_boxes, morton_order
 from .base import Param, Refusal, Technique
 from .gpu_sort import MAX_KEYS
-from .ray_query import PADS
+from .ray_query import PADS, UPDATE_PARAMS, VARIANT_BUILD, VARIANT_REFIT, RebuildOrRefit
 
 BUILD_SHADER = "bvh_build.comp"
 GROUP = 64  # local_size_x of shaders/bvh_build.comp
@@ -61,7 +67,7 @@ def node_count(n: int) -> int:
     return sum(level_sizes(n))
 
 
-class _SoftwareBvh(Technique):
+class _SoftwareBvh(RebuildOrRefit, Technique):
     shading_paths = ("deferred", "forward", "visibility-buffer")
     capabilities = {"reflections": True}
 
@@ -94,7 +100,12 @@ class _SoftwareBvh(Technique):
         self.stats_buf = own(ctx.buffer(4 * STATS_WORDS))
         if n == 0:  # the gather returns before reading anything
             return
-        self.boxes = GpuBoxes(frame, self.kind, "aabb", self.nodes, self.order, n, PADS, sorts=True)
+        # the set-up frame's Morton order, the GPU sort's bit for bit: a refit's order until a rebuild
+        boxes = decal_boxes(frame.packed_decals, PADS) if self.kind == "decals" else light_boxes(frame.packed_lights,
+                                                                                                  PADS)
+        self.order.write(morton_order(box_centres(boxes)).astype(np.uint32))
+        self.boxes = GpuBoxes(frame, self.kind, "aabb", self.nodes, self.order, n, PADS,
+                              sorts=VARIANT_BUILD in self.variants())
         self.layout = own(gpu.SetLayout(ctx, [(0, "storage_buffer")]))
         self.group = own(gpu.BindGroup(self.layout, {0: self.nodes}))
         self.pipeline = own(gpu.ComputePipeline(ctx, gpu.compile_file(BUILD_SHADER), [self.layout], push_bytes=16))
@@ -122,8 +133,9 @@ class _SoftwareBvh(Technique):
     def passes_before_shading(self):
         if self.n == 0:
             return []
-        return [("sort", self.boxes.record_sort), ("boxes", self.boxes.record_records),
-                ("build", self._record_levels)]
+        if self.variant == VARIANT_REFIT:  # named as ray-query's refit, which dynamic reports look for
+            return [("boxes", self.boxes.record_records), ("refit", self._record_levels)]
+        return [("sort", self.boxes.record_sort), ("boxes", self.boxes.record_records), ("build", self._record_levels)]
 
     def stats(self):
         s = self.stats_buf.read(np.uint32, STATS_WORDS)
@@ -141,7 +153,7 @@ class SoftwareBvhDecals(_SoftwareBvh):
     blend_modes = ("layered-wboit", "ordered")
     gather_shader = "decals/software_bvh.glsl"
     params = {"k": Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)",
-                         low=1, high=64)}
+                         low=1, high=64), **UPDATE_PARAMS}
 
     def bindings(self):
         # the k-buffer's overflow counters: pixels that dropped hits, hits dropped
@@ -173,3 +185,4 @@ class SoftwareBvhLights(_SoftwareBvh):
                    "frame, walked per shading point with a stack")
     falloffs = BOUNDED_FALLOFFS
     gather_shader = "lights/software_bvh.glsl"
+    params = UPDATE_PARAMS

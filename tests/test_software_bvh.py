@@ -14,6 +14,7 @@ import pytest
 from conftest import render
 from harness.metrics import agrees, image_error
 from harness.scene import Decals, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
+from harness.render.frame import FrameConfig, Renderer
 from harness.workload import SceneSpec, build_scene
 from techniques.software_bvh import level_sizes
 
@@ -51,6 +52,31 @@ def test_floor_matches_brute_force(ctx, blend, falloff):
     assert c["decal_candidates"] < rc["decal_candidates"] / 10
     assert c["light_candidates"] < rc["light_candidates"] / 5
     assert c["decals_nodes_visited"] > c["decal_candidates"] and c["lights_nodes_visited"] > c["light_candidates"]
+
+
+@pytest.mark.parametrize("path", ["forward", "visibility-buffer"])
+def test_shading_paths_match_brute_force(ctx, path):
+    s = floor_scene(n_decals=80, n_lights=30)
+    ref, _, rcnt = render(ctx, s, decals="brute-force", lights="brute-force", blend="ordered")
+    img, _, cnt = render(ctx, s, decals="software-bvh", lights="software-bvh", blend="ordered", shading=path,
+                         decal_params={"k": 32})
+    assert agrees(image_error(img, ref), W * H)
+    np.testing.assert_array_equal(cnt[..., [1, 3]], rcnt[..., [1, 3]])
+
+
+def test_finds_decals_and_lights_at_reflection_hits(ctx):
+    """The paint and the light seen only in the mirror (test_shading_paths' scene) are found at
+    the reflection hits, as brute force finds them."""
+    from test_shading_paths import MAX_ABS, mirror_scene, run
+    if not ctx.info.has("ray_query"):
+        pytest.skip("reflections need ray queries")
+    s = mirror_scene(lights=True)
+    ref, _, mask, _ = run(ctx, s, reflections=True)
+    bare, *_ = run(ctx, mirror_scene(with_paint=False, lights=True), reflections=True)
+    img, _, m, _ = run(ctx, s, decals="software-bvh", lights="software-bvh", reflections=True)
+    assert image_error(ref, bare, mask)["max_abs"] > 0.1, "the mirror must show the paint"
+    e = image_error(img, ref)
+    assert e["max_abs"] <= MAX_ABS and e["bad_pixels"] <= 2, e
 
 
 def test_small_kbuffer_drops_hits_and_says_so(ctx):
@@ -106,3 +132,29 @@ def test_sponza_matches_brute_force(ctx):
                               width=W, height=H), ctx)
     for blend in ("layered-wboit", "ordered"):
         _check(ctx, s, blend, k=64)
+
+
+@pytest.mark.parametrize("kind", ["decals", "lights"])
+def test_refit_finds_what_a_rebuild_finds(ctx, kind):
+    moving = build_scene(SceneSpec(decals=300, lights=200, width=W, height=H, moving=0.5, spawn_per_frame=4,
+                                   travel=2.0), ctx)
+    out = {}
+    for update in ("rebuild", "refit"):
+        cfg = FrameConfig(**{kind: "software-bvh", f"{kind[:-1]}_params": {"update": update}}, blend="layered-wboit")
+        with Renderer(ctx, moving, cfg) as r:
+            times = r.render(12)
+            out[update] = (r.counter_totals(), r.image())
+        assert (f"frame/{kind}/sort" in times[-1]) == (update == "rebuild")
+        assert f"frame/{kind}/{'refit' if update == 'refit' else 'build'}" in times[-1]
+    (a, ia), (b, ib) = out["rebuild"], out["refit"]
+    for k in (f"{kind[:-1]}_candidates", f"{kind[:-1]}_overlaps"):  # a leaf is one item's box either way
+        assert a[k] == b[k] > 0, k
+    assert np.abs(ia - ib).max() < 1e-5
+
+
+def test_rebuild_every_k_frames(ctx):
+    moving = build_scene(SceneSpec(decals=100, width=W, height=H, moving=0.5), ctx)
+    cfg = FrameConfig(decals="software-bvh", decal_params={"update": "refit", "rebuild_every": 4})
+    with Renderer(ctx, moving, cfg) as r:
+        sorts = ["frame/decals/sort" in t for t in r.render(8)]
+    assert sorts == [f % 4 == 0 for f in range(1, 9)]

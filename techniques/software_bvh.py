@@ -80,6 +80,11 @@ class _SoftwareBvh(RebuildOrRefit, Technique):
             return Refusal(f"{cls.kind}/{cls.name}: {n} {cls.kind} are more keys than the GPU radix sort takes "
                            f"({MAX_KEYS}, one dispatch of tiles)")
         if device_info is not None:
+            groups, most = (n + GROUP - 1) // GROUP, int(device_info.limits["max_compute_work_group_count_x"])
+            if groups > most:  # the leaves' passes are one dispatch of an invocation an item
+                return Refusal.of_device(f"{cls.kind}/{cls.name}: {n} {cls.kind} need {groups} workgroups of {GROUP} "
+                                         f"in one dispatch, more than maxComputeWorkGroupCount[0] = {most} on "
+                                         f"{device_info.name}")
             limit = int(device_info.limits["max_storage_buffer_range"])
             nbytes = NODE_BYTES * node_count(n)
             if nbytes > limit:

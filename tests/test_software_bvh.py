@@ -158,3 +158,22 @@ def test_rebuild_every_k_frames(ctx):
     with Renderer(ctx, moving, cfg) as r:
         sorts = ["frame/decals/sort" in t for t in r.render(8)]
     assert sorts == [f % 4 == 0 for f in range(1, 9)]
+
+
+def test_refused_before_anything_is_allocated(ctx, monkeypatch):
+    import techniques
+    from techniques.base import SceneSize
+    from techniques.gpu_sort import MAX_KEYS
+    cls = techniques.get("lights", "software-bvh")
+    small = SceneSize(64, 64, lights=1000)
+    assert cls.supports({}, ctx.info, small) is None
+    assert "radix sort" in cls.supports({}, ctx.info, SceneSize(64, 64, lights=MAX_KEYS + 1))
+    monkeypatch.setitem(ctx.info.limits, "max_storage_buffer_range", 1000)
+    assert "storage buffer range" in cls.supports({}, ctx.info, small)
+    monkeypatch.setitem(ctx.info.limits, "max_compute_work_group_count_x", 8)
+    r = cls.supports({}, ctx.info, small)
+    assert "maxComputeWorkGroupCount" in r and r.device
+    before = ctx.live_resources
+    with pytest.raises(Exception, match="maxComputeWorkGroupCount"):
+        Renderer(ctx, floor_scene(n_decals=0, n_lights=1000), FrameConfig(lights="software-bvh"))
+    assert ctx.live_resources == before

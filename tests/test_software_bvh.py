@@ -6,6 +6,7 @@ compared exactly, pixel by pixel: both sides run the same exact test on the same
 a tree that lost an item shows as a missing overlap even where the image hides it."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 
 from conftest import render
 from harness.metrics import agrees, image_error
-from harness.scene import Decals, builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
+from harness.scene import builtin_scene, scatter_decals, scatter_lights, with_decals, with_lights
 from harness.render.frame import FrameConfig, Renderer
 from harness.workload import SceneSpec, build_scene
 from techniques.software_bvh import level_sizes
@@ -100,13 +101,10 @@ def test_far_from_origin_and_degenerate_boxes(ctx):
     he[1::7, 0] = 1e-6
     centre = d.center.copy()
     centre[-1] += np.float32(1e5)  # one far item stretches the code grid over 1e5 units
-    far = Decals(center=centre, rotation=d.rotation, half_extents=he, layer=d.layer, weight=d.weight,
-                 material=d.material, opacity=d.opacity)
-    s = with_decals(s, far)
+    s = with_decals(s, dataclasses.replace(d, center=centre, half_extents=he))
     pos = s.lights.position.copy()
     pos[-1] -= np.float32(1e5)
-    s = with_lights(s, s.lights.__class__(**{**{f: getattr(s.lights, f) for f in s.lights.__dataclass_fields__},
-                                             "position": pos}))
+    s = with_lights(s, dataclasses.replace(s.lights, position=pos))
     for blend in ("layered-wboit", "ordered"):
         _check(ctx, s, blend, k=32)
 

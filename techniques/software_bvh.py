@@ -18,7 +18,8 @@ Build, every frame, nothing on the host (passes "sort", "boxes", "build": frame/
          children. The node boxes come from the true padded AABBs, never from quantised codes,
          so a coarse or degenerate Morton grid (far-from-origin items, boxes of size 0) only
          loosens the tree, it never loses an item.
-Memory: about 2n nodes of 24 bytes, n order entries, the sort's 5 uints an item.
+Memory: about 2n nodes of 24 bytes, n order entries, the radix sort's 4 uints an item (keys and
+values, twice) and its tile histograms.
 
 Gather (shaders/bvh_walk.glsl): every leaf whose box holds p is a candidate for the exact test
 (decal_inside / decal_eval, light_inside); candidates per true overlap measure the loose leaf

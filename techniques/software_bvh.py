@@ -22,8 +22,8 @@ Memory: about 2n nodes of 24 bytes, n order entries, the radix sort's 4 uints an
 values, twice) and its tile histograms.
 
 Gather (shaders/bvh_walk.glsl): every leaf whose box holds p is a candidate for the exact test
-(decal_inside / decal_eval, light_inside); candidates per true overlap measure the loose leaf
-boxes and nodes. Decals blend layered-wboit as they come, or `ordered` through ray-query's
+(decal_inside / decal_eval, light_inside); candidates per true overlap measure only how loose the
+leaf AABBs are (the same count as ray-query's aabb layout), the nodes visited measure the tree. Decals blend layered-wboit as they come, or `ordered` through ray-query's
 k-buffer (shaders/include/kbuffer.glsl, param `k`; overflows are counted). The tree lives in
 camera-relative world space and holds every item, so it finds items at reflection hits too.
 With the frame's counters on, the nodes tested are summed too (stats: nodes_visited).

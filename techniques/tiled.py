@@ -1,0 +1,142 @@
+"""tiled-2.5d: tiled culling with per-tile depth bounds and a 2.5D depth mask (Harada, McKee and
+Yang, "Forward+: Bringing deferred lighting to the next level", Eurographics 2012; Harada, "A 2.5D
+culling for Forward+", SIGGRAPH Asia 2012 technical briefs), for decals and for lights.
+
+One compute pass ("cull": frame/decals/cull, frame/lights/cull), every frame on the GPU
+(shaders/tiled_cull.comp), one workgroup per screen tile of `tile` pixels:
+  - the tile's view-depth range from the G-buffer positions of its geometry pixels, and a 32-slice
+    bitmask of the depths they occupy (the 2.5D mask: a tile that spans a foreground edge and a
+    far wall keeps only the slices with surfaces, not the empty depths between);
+  - every item's bounding sphere (decal: around its oriented box; light: around its cut-off
+    cube, radius r sqrt 3, or sphere, r) against the tile's four side planes, its depth range and
+    the mask, with padding, so the test is conservative;
+  - the survivors, ranked in chunks of 256 items by a prefix count over a shared-memory bitmask,
+    go to a shared list and then to the tile's global list of `capacity` entries, in ascending
+    packed index: `ordered` blending is exact with no sort. A tile's count keeps counting past
+    capacity: the entries past it are dropped and counted (stats: dropped, overflow_tiles), so an
+    overflowing frame shows as an image that differs, never as a silent cap.
+The gather walks the pixel's tile list with the exact test (decal_eval, light_inside).
+
+The depth comes from the G-buffer, so only the deferred path has it when the pass runs (the
+forward and visibility-buffer paths have a depth image but no G-buffer position): the other paths
+are refused before anything is built. Screen tiles have no lookup at a reflection hit
+(capabilities["reflections"] False), as z-binning and clustered. Built from the packed items on
+the GPU every frame, a moving scene costs nothing more than a static one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from harness import gpu
+from harness.constants import BOUNDED_FALLOFFS
+
+from . import register
+from .base import Param, Refusal, SceneSize, StructureTechnique, Technique
+
+ITEM_KINDS = {"decals": 0, "lights": 1}
+TILED_GRID = np.dtype([("fwd", "<f4", 4), ("dims", "<u4", 4)])  # std140 TiledGrid (tiled_common.glsl)
+# A light's bounding-sphere radius per cut-off radius: around the paper's cube of half-size r
+# (light_in_cube) it is r sqrt 3; the windowed cut-off is the sphere itself.
+LIGHT_SPHERE = {"paper": math.sqrt(3.0), "windowed": 1.0}
+
+
+def tile_grid(width: int, height: int, tile: int) -> tuple[int, int]:
+    """(tiles across, tiles down) of a width x height frame."""
+    return (width + tile - 1) // tile, (height + tile - 1) // tile
+
+
+def lists_refusal(kind: str, params: dict, device_info, scene: SceneSize | None) -> Refusal | None:
+    """Why the tile lists of this frame fit no storage buffer of the device, or None."""
+    if device_info is None or scene is None:
+        return None
+    tiles = math.prod(tile_grid(scene.width, scene.height, params["tile"]))
+    capacity, limit = params["capacity"], int(device_info.limits["max_storage_buffer_range"])
+    if tiles * capacity * 4 <= limit:
+        return None
+    return Refusal(f"{kind}/tiled-2.5d: {tiles} tiles x capacity {capacity} x 4 bytes exceeds the device's "
+                   f"storage buffer range ({limit} bytes): lower capacity or raise tile")
+
+
+class TileLists:
+    """The per-tile lists of one item kind, their buffers and the cull pass."""
+
+    def __init__(self, technique: Technique, kind: str, tile: int, capacity: int):
+        frame, ctx = technique.frame, technique.ctx
+        self.frame, self.ctx, self.kind = frame, ctx, kind
+        self.tile, self.capacity = tile, capacity
+        self.tiles_x, self.tiles_y = tile_grid(frame.width, frame.height, tile)
+        self.num_tiles = self.tiles_x * self.tiles_y
+        u = np.zeros(1, TILED_GRID)
+        u["fwd"] = (*frame.scene.camera.view_rotation()[2], LIGHT_SPHERE.get(frame.cfg.falloff, 1.0))
+        u["dims"] = (self.tiles_x, self.tiles_y, tile, capacity)
+        self.grid = frame.own(ctx.uniform_buffer(u))
+        # every tile's workgroup writes its count each frame: nothing to reset
+        self.counts = frame.own(ctx.buffer(self.num_tiles * 4, host_visible=False))
+        self.lists = frame.own(ctx.buffer(self.num_tiles * capacity * 4, host_visible=False))
+        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]))
+        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.grid, 1: self.counts, 2: self.lists}))
+        self.pipeline = frame.own(gpu.ComputePipeline(
+            ctx, gpu.compile_file("tiled_cull.comp", {"ITEM_KIND": ITEM_KINDS[kind]}),
+            [frame.frame_layout, self.layout]))
+
+    def bindings(self):
+        return [(0, "uniform_buffer", self.grid), (1, "storage_buffer", self.counts),
+                (2, "storage_buffer", self.lists)]
+
+    def record_cull(self, cmd):
+        cmd.bind(self.pipeline, [self.frame.frame_group, self.group])
+        cmd.dispatch(self.tiles_x, self.tiles_y)
+
+    def passes(self):
+        return [("cull", self.record_cull)]
+
+    def tile_counts(self) -> np.ndarray:
+        """(tiles_y, tiles_x) uint32 per-tile counts of the last frame (past capacity too)."""
+        return self.counts.read(np.uint32).reshape(self.tiles_y, self.tiles_x)
+
+    def tile_lists(self) -> np.ndarray:
+        """(tiles_y, tiles_x, capacity) uint32 stored entries of the last frame (valid up to the count)."""
+        return self.lists.read(np.uint32).reshape(self.tiles_y, self.tiles_x, self.capacity)
+
+    def stats(self) -> dict[str, float]:
+        c = self.tile_counts().astype(np.int64)
+        over = np.maximum(c - self.capacity, 0)
+        return {"dropped": int(over.sum()), "overflow_tiles": int((over > 0).sum()),
+                "binned_entries": int(c.sum()), "max_tile_count": int(c.max(initial=0)),
+                "tiles": int(self.num_tiles), "list_bytes": int(self.num_tiles * (self.capacity + 1) * 4)}
+
+
+class _Tiled(StructureTechnique):
+    name = "tiled-2.5d"
+    shading_paths = ("deferred",)  # the cull reads the G-buffer's positions
+    capabilities = {"reflections": False}  # screen tiles: a reflection hit has no tile to look up
+    params = {"tile": Param(16, "screen tile edge (pixels); one workgroup per tile", low=1, high=256),
+              "capacity": Param(256, "list entries per tile; entries past it are dropped and counted",
+                                low=1, high=1 << 20)}
+
+    @classmethod
+    def refuses(cls, params, config, device_info, scene):
+        return lists_refusal(cls.kind, params, device_info, scene)
+
+    def __init__(self, frame, params=None):
+        super().__init__(frame, params)
+        self.structure = TileLists(self, self.kind, self.p["tile"], self.p["capacity"])
+
+
+@register
+class TiledDecals(_Tiled):
+    kind = "decals"
+    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, decal bounding "
+                   "spheres culled per tile each frame (Harada 2012); lists in index order, ordered exact")
+    gather_shader = "decals/tiled.glsl"
+
+
+@register
+class TiledLights(_Tiled):
+    kind = "lights"
+    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, light bounding "
+                   "spheres culled per tile each frame (Harada 2012 Forward+)")
+    gather_shader = "lights/tiled.glsl"
+    falloffs = BOUNDED_FALLOFFS

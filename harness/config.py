@@ -224,7 +224,8 @@ def parse_params(items: list[str]) -> dict:
     from techniques.base import TechniqueError
     out: dict = {}
     for it in items or []:
-        m = re.fullmatch(r"(decals|lights)\.([A-Za-z0-9_-]+)\.([A-Za-z0-9_]+)=(.*)", it)
+        # a technique name may hold dots (tiled-2.5d): the key is what follows the last dot before "="
+        m = re.fullmatch(r"(decals|lights)\.([A-Za-z0-9_.-]+)\.([A-Za-z0-9_]+)=(.*)", it)
         if not m:
             raise ValueError(f"--param {it!r}: expected KIND.TECHNIQUE.KEY=VALUE, e.g. decals.clustered.capacity=512")
         kind, tech, key, val = m.groups()

@@ -202,3 +202,11 @@ def test_floor_many_decals_equal_brute_force(ctx):
     scene = with_decals(s, scatter_decals(s, 1500, size=0.4, seed=11))
     tot, tref = _equals_brute_force(ctx, scene, "decals", {"capacity": 1024}, blend="ordered")
     assert tot["decal_candidates"] < tref["decal_candidates"] / 20
+
+
+def test_param_of_a_dotted_technique_name():
+    from harness.config import parse_params
+    assert parse_params(["decals.tiled-2.5d.capacity=512", "lights.tiled-2.5d.tile=8"]) == {
+        ("decals", NAME): {"capacity": 512}, ("lights", NAME): {"tile": 8}}
+    with pytest.raises(ValueError, match="capacity"):
+        parse_params(["decals.tiled-2.5d.capacity=0"])

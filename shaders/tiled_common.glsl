@@ -7,8 +7,8 @@
 #define TILED_COMMON_GLSL
 
 struct TiledGrid {
-    vec4 fwd;    // xyz: camera forward (row 2 of the view rotation); w: a light's bounding-sphere
-                 // radius per cut-off radius (sqrt 3 for the paper's cube, 1 for the windowed sphere)
+    vec4 fwd;    // xyz: camera forward (row 2 of the view rotation); w: 1 where a light's cut-off
+                 // is the paper's cube of half-size r, 0 where it is the windowed sphere
     uvec4 dims;  // tiles_x, tiles_y, tile size in pixels, capacity per tile
 };
 

@@ -4,12 +4,13 @@
 //      (sky pixels shade nothing, so they do not widen it);
 //   2. the 2.5D mask: the range cut into 32 equal slices, bit k set where a pixel's depth falls in
 //      slice k (Harada's 2.5D culling: depth discontinuities leave empty slices between surfaces);
-//   3. every item's bounding sphere (decal: around its oriented box; light: around its cut-off
-//      cube or sphere) against the tile's four side planes, [zmin, zmax] and the mask, in chunks
+//   3. every item (decal: its oriented box; light: its cut-off cube or sphere) against the tile's
+//      four side planes, [zmin, zmax] and the mask, by its extent along each plane's normal and
+//      along the view axis (item_extent), in chunks
 //      of 256 items: the survivors of a chunk are ranked by a prefix count over a shared bitmask,
 //      so the shared list and the global list are in ascending item index with no sort, and
 //      `ordered` blending walks them in blend order.
-// All three tests are conservative (padded sphere, a pixel of margin around the tile); the exact
+// All three tests are conservative (padded extents, a pixel of margin around the tile); the exact
 // oriented-box or cut-off test is the gather's.
 #include "frame.glsl"
 #include "gbuffer_io.glsl"
@@ -50,17 +51,27 @@ bool pixel_depth(uint k, uvec2 origin, uint tile, vec3 fwd, out float z) {
     return pos.w != 0.0;
 }
 
-// The item's bounding sphere, padded for float32 rounding of the exact test and of the depths.
-void item_sphere(uint i, float light_scale, out vec3 c, out float r) {
+// The item's half-width along unit direction u (its support): an oriented box's (decal; a light's
+// cube of half-size r under the paper falloff) sum_k |u.a_k| h_k, the windowed light sphere's r.
+// Exact for a box against a plane, so the side-plane and depth tests are as tight as a box allows;
+// padded for float32 rounding of the exact test and of the depths.
+float item_extent(uint i, vec3 u, vec3 c, float light_cube) {
 #if ITEM_KIND == ITEM_DECAL
     Decal d = decals[i];
-    c = d.center.xyz;
-    r = length(vec3(d.x.w, d.y.w, d.z.w));
+    float e = abs(dot(u, d.x.xyz)) * d.x.w + abs(dot(u, d.y.xyz)) * d.y.w + abs(dot(u, d.z.xyz)) * d.z.w;
 #else
-    c = lights[i].pos_radius.xyz;
-    r = lights[i].pos_radius.w * light_scale;
+    float r = lights[i].pos_radius.w;
+    float e = light_cube != 0.0 ? r * (abs(u.x) + abs(u.y) + abs(u.z)) : r;
 #endif
-    r += 1e-4 * r + 1e-6 * length(c) + 1e-7;
+    return e + 1e-4 * e + 1e-6 * length(c) + 1e-7;
+}
+
+vec3 item_centre(uint i) {
+#if ITEM_KIND == ITEM_DECAL
+    return decals[i].center.xyz;
+#else
+    return lights[i].pos_radius.xyz;
+#endif
 }
 
 void main() {
@@ -90,7 +101,7 @@ void main() {
     uint mask = s_mask;
 
     // Side planes through the eye (positions are camera-relative) from the rows of view_proj:
-    // x_ndc >= lo.x is row0 - lo.x row3 >= 0, and so on; normalised for the sphere distance.
+    // x_ndc >= lo.x is row0 - lo.x row3 >= 0, and so on; normalised, so that n.c + w is a distance.
     vec2 size = vec2(frame.counts.zw);
     vec2 lo = (vec2(origin) - PIXEL_MARGIN) / size * 2.0 - 1.0;
     vec2 hi = (vec2(origin + tile) + PIXEL_MARGIN) / size * 2.0 - 1.0;
@@ -113,12 +124,11 @@ void main() {
         uint i = base + lid;
         bool hit = false;
         if (i < n) {
-            vec3 c;
-            float r;
-            item_sphere(i, g.fwd.w, c, r);
-            float zc = dot(c, fwd);
+            vec3 c = item_centre(i);
+            float zc = dot(c, fwd), r = item_extent(i, fwd, c, g.fwd.w);
             hit = zc + r >= zmin && zc - r <= zmax;
-            for (int s = 0; s < 4 && hit; ++s) hit = dot(planes[s].xyz, c) + planes[s].w >= -r;
+            for (int s = 0; s < 4 && hit; ++s)
+                hit = dot(planes[s].xyz, c) + planes[s].w >= -item_extent(i, planes[s].xyz, c, g.fwd.w);
             if (hit) {
                 uint s0 = depth_slice(zc - r, zmin, scale), s1 = depth_slice(zc + r, zmin, scale);
                 hit = (mask & (0xFFFFFFFFu >> (31u - s1)) & (0xFFFFFFFFu << s0)) != 0u;

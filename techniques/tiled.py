@@ -7,9 +7,10 @@ One compute pass ("cull": frame/decals/cull, frame/lights/cull), every frame on 
   - the tile's view-depth range from the G-buffer positions of its geometry pixels, and a 32-slice
     bitmask of the depths they occupy (the 2.5D mask: a tile that spans a foreground edge and a
     far wall keeps only the slices with surfaces, not the empty depths between);
-  - every item's bounding sphere (decal: around its oriented box; light: around its cut-off
-    cube, radius r sqrt 3, or sphere, r) against the tile's four side planes, its depth range and
-    the mask, with padding, so the test is conservative;
+  - every item (decal: its oriented box; light: its cut-off cube of half-size r under the paper
+    falloff, its sphere under the windowed one) against the tile's four side planes, its depth
+    range and the mask, by the item's extent along each plane's normal and the view axis (exact
+    for a box against a plane, tighter than a bounding sphere), padded, so the test is conservative;
   - the survivors, ranked in chunks of 256 items by a prefix count over a shared-memory bitmask,
     go to a shared list and then to the tile's global list of `capacity` entries, in ascending
     packed index: `ordered` blending is exact with no sort. A tile's count keeps counting past
@@ -37,9 +38,6 @@ from .base import Param, Refusal, SceneSize, StructureTechnique, Technique
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 TILED_GRID = np.dtype([("fwd", "<f4", 4), ("dims", "<u4", 4)])  # std140 TiledGrid (tiled_common.glsl)
-# A light's bounding-sphere radius per cut-off radius: around the paper's cube of half-size r
-# (light_in_cube) it is r sqrt 3; the windowed cut-off is the sphere itself.
-LIGHT_SPHERE = {"paper": math.sqrt(3.0), "windowed": 1.0}
 
 
 def tile_grid(width: int, height: int, tile: int) -> tuple[int, int]:
@@ -69,7 +67,7 @@ class TileLists:
         self.tiles_x, self.tiles_y = tile_grid(frame.width, frame.height, tile)
         self.num_tiles = self.tiles_x * self.tiles_y
         u = np.zeros(1, TILED_GRID)
-        u["fwd"] = (*frame.scene.camera.view_rotation()[2], LIGHT_SPHERE.get(frame.cfg.falloff, 1.0))
+        u["fwd"] = (*frame.scene.camera.view_rotation()[2], float(frame.cfg.falloff == "paper"))
         u["dims"] = (self.tiles_x, self.tiles_y, tile, capacity)
         self.grid = frame.own(ctx.uniform_buffer(u))
         # every tile's workgroup writes its count each frame: nothing to reset
@@ -128,15 +126,15 @@ class _Tiled(StructureTechnique):
 @register
 class TiledDecals(_Tiled):
     kind = "decals"
-    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, decal bounding "
-                   "spheres culled per tile each frame (Harada 2012); lists in index order, ordered exact")
+    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, decal boxes "
+                   "culled per tile each frame (Harada 2012); lists in index order, ordered exact")
     gather_shader = "decals/tiled.glsl"
 
 
 @register
 class TiledLights(_Tiled):
     kind = "lights"
-    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, light bounding "
-                   "spheres culled per tile each frame (Harada 2012 Forward+)")
+    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, light cut-off "
+                   "volumes culled per tile each frame (Harada 2012 Forward+)")
     gather_shader = "lights/tiled.glsl"
     falloffs = BOUNDED_FALLOFFS

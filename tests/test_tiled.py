@@ -7,7 +7,7 @@ index, so `ordered` is in practice bit-identical. True-overlap counters (decals 
 cnt.w) equal brute force's exactly, per pixel: a tile list is a subset of all items, so a miss of
 the conservative culling shows up there. The lists are read back and checked against a float64
 re-derivation of each tile's depth bounds and 2.5D mask: they hold every true overlap, and no item
-whose bounding sphere misses the tile's occupied depth slices (one slice of slack for rounding).
+whose view-depth extent misses the tile's occupied depth slices (one slice of slack for rounding).
 """
 from __future__ import annotations
 
@@ -117,7 +117,9 @@ def test_lists_ascending_conservative_and_masked(ctx, kind):
         hit = scene.decals.contains(p + cam.position)[:, r.decal_order]  # columns in packed order
         d = scene.decals
         centre = (d.center[r.decal_order] - cam.position).astype(np.float64)
-        radius = np.linalg.norm(d.half_extents[r.decal_order].astype(np.float64), axis=1)
+        axes = d.rotation[r.decal_order].astype(np.float64)                  # columns: local axes
+        fwd_ = cam.view_rotation()[2].astype(np.float64)
+        radius = np.sum(np.abs(fwd_ @ axes) * d.half_extents[r.decal_order], axis=1)  # extent along the view axis
     else:
         lp = r.lights_np["pos_radius"].astype(np.float64)
         hit = np.sum((p[:, None, :] - lp[None, :, :3]) ** 2, -1) <= lp[None, :, 3] ** 2
@@ -125,7 +127,7 @@ def test_lists_ascending_conservative_and_masked(ctx, kind):
     assert hit.sum() > 100
     assert np.all(member[t][hit])  # every true overlap is in its pixel's tile list
 
-    # the lists hold nothing whose sphere misses the tile's depth bounds or occupied slices
+    # the lists hold nothing whose view-depth extent misses the tile's depth bounds or occupied slices
     zc = centre @ fwd
     grow = 1e-3 * (radius + np.linalg.norm(centre, axis=1)) + 1e-6
     lo, hi = zc - radius - grow, zc + radius + grow                          # (items,)

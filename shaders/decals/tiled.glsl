@@ -1,5 +1,5 @@
-// Tiled 2.5D decals (Harada et al. 2012): the pixel's screen tile holds the decals whose bounding
-// spheres pass its side planes, depth bounds and 2.5D mask (tiled_cull.comp), in ascending packed
+// Tiled 2.5D decals (Harada et al. 2012): the pixel's screen tile holds the decals whose oriented
+// boxes pass its side planes, depth bounds and 2.5D mask (tiled_cull.comp), in ascending packed
 // index = (layer, weight, index) blend order; the exact oriented-box test is decal_eval's.
 #include "tiled_common.glsl"
 

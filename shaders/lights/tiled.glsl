@@ -1,5 +1,5 @@
-// Tiled 2.5D lights (Harada et al. 2012): the pixel's screen tile holds the lights whose bounding
-// spheres pass its side planes, depth bounds and 2.5D mask (tiled_cull.comp), in ascending index,
+// Tiled 2.5D lights (Harada et al. 2012): the pixel's screen tile holds the lights whose cut-off
+// volumes pass its side planes, depth bounds and 2.5D mask (tiled_cull.comp), in ascending index,
 // so sums match brute force; light_inside is the exact cut-off test.
 #include "tiled_common.glsl"
 

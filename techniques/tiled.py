@@ -110,8 +110,10 @@ class _Tiled(StructureTechnique):
     name = "tiled-2.5d"
     shading_paths = ("deferred",)  # the cull reads the G-buffer's positions
     capabilities = {"reflections": False}  # screen tiles: a reflection hit has no tile to look up
+    # capacity: 10k lights on the floor scene at 1920x1017 put 540 in the fullest tile; 1024 costs
+    # 30 MiB of lists there
     params = {"tile": Param(16, "screen tile edge (pixels); one workgroup per tile", low=1, high=256),
-              "capacity": Param(256, "list entries per tile; entries past it are dropped and counted",
+              "capacity": Param(1024, "list entries per tile; entries past it are dropped and counted",
                                 low=1, high=1 << 20)}
 
     @classmethod

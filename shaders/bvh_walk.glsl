@@ -1,5 +1,5 @@
 // software-bvh's traversal for one item kind (decals/software_bvh.glsl, lights/software_bvh.glsl
-// define BVH(name), BVH_SET and BVH_ROOT_LEVEL first; both kinds share one shading source, so the
+// define BVH(name) and BVH_SET first; both kinds share one shading source, so the
 // names are the kind's own and there is no include guard). The tree is the one bvh_build.comp
 // makes: level 0 the leaves (one item's padded AABB each, in Morton order; BVH(order)[j] is leaf
 // j's packed item), node j of level l + 1 over nodes 2j, 2j + 1 of level l.
@@ -30,7 +30,11 @@ bool BVH(holds)(uint node, vec3 p) {
 }
 
 void BVH(begin)() {
-    BVH(stack)[0] = uint(BVH_ROOT_LEVEL) << BVH_LEVEL_SHIFT;
+    // The root is the level of one node. Read from the levels, not compiled in: a define of the
+    // depth would make a shader variant per item count (none prebuilt, a compile per sweep point).
+    uint root = 0u;
+    while (BVH(levels)[root].y > 1u) ++root;
+    BVH(stack)[0] = root << BVH_LEVEL_SHIFT;
     BVH(top) = 1u;
     BVH(visited) = 0u;
 }

@@ -130,9 +130,6 @@ class _SoftwareBvh(RebuildOrRefit, Technique):
         return [(0, "storage_buffer", self.nodes), (1, "storage_buffer", self.order),
                 (2, "storage_buffer", self.levels), (3, "storage_buffer", self.stats_buf)]
 
-    def defines(self):
-        return {f"{self.kind[:-1].upper()}_BVH_ROOT": len(self.sizes) - 1}
-
     def record_reset(self, cmd):
         cmd.fill(self.stats_buf, 0)
 

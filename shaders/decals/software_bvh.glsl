@@ -5,7 +5,6 @@
 // composited in blend order after the walk; dropped hits are counted.
 #define BVH(name) bvh_decal_##name
 #define BVH_SET 1
-#define BVH_ROOT_LEVEL DECAL_BVH_ROOT
 #include "bvh_walk.glsl"
 layout(std430, set = 1, binding = 4) buffer SbvhdKbStats { uint sbvhd_overflow_pixels; uint sbvhd_dropped; };
 #define KBUF_K SBVH_K
@@ -44,4 +43,3 @@ void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 
 }
 #undef BVH
 #undef BVH_SET
-#undef BVH_ROOT_LEVEL

@@ -4,7 +4,6 @@
 // it equals brute force's up to float rounding.
 #define BVH(name) bvh_light_##name
 #define BVH_SET 2
-#define BVH_ROOT_LEVEL LIGHT_BVH_ROOT
 #include "bvh_walk.glsl"
 
 vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix) {
@@ -25,4 +24,3 @@ vec3 gather_lights(Surface s, vec3 p, vec3 v, inout uvec4 cnt, uvec2 pix) {
 }
 #undef BVH
 #undef BVH_SET
-#undef BVH_ROOT_LEVEL

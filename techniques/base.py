@@ -256,3 +256,12 @@ class StructureTechnique(Technique):
 
     def stats(self):
         return self.structure.stats()
+
+
+def list_stats(counts: np.ndarray, capacity: int, unit: str) -> dict[str, int]:
+    """What per-`unit` lists of at most `capacity` entries held, from their counts (which go on
+    counting past it): the entries dropped, the overflowing units, all entries and the largest."""
+    c = counts.astype(np.int64)
+    over = np.maximum(c - capacity, 0)
+    return {"dropped": int(over.sum()), f"overflow_{unit}s": int((over > 0).sum()),
+            "binned_entries": int(c.sum()), f"max_{unit}_count": int(c.max(initial=0))}

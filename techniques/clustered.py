@@ -28,7 +28,7 @@ from harness.constants import BOUNDED_FALLOFFS
 from harness.layout import CLUSTER_GRID
 
 from . import register
-from .base import Param, Refusal, SceneSize, StructureTechnique, Technique
+from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
@@ -118,11 +118,7 @@ class ClusteredGrid:
         return self.counts.read(np.uint32).reshape(self.slices, self.tiles_y, self.tiles_x)
 
     def stats(self) -> dict[str, float]:
-        c = self.cluster_counts().astype(np.int64)
-        over = np.maximum(c - self.capacity, 0)
-        return {"dropped": int(over.sum()), "overflow_clusters": int((over > 0).sum()),
-                "binned_entries": int(c.sum()), "max_cluster_count": int(c.max(initial=0)),
-                "clusters": int(self.num_clusters)}
+        return {**list_stats(self.cluster_counts(), self.capacity, "cluster"), "clusters": int(self.num_clusters)}
 
 
 class _Clustered(StructureTechnique):

@@ -72,6 +72,8 @@ UPDATE_PARAMS = {
     "update": Param("rebuild", "how the structures follow a moving scene each frame: rebuild (a full build) or "
                                "refit (an update of the last build: same tree, boxes moved)", choices=UPDATES),
     "rebuild_every": Param(0, "with update refit: a full rebuild every K frames (0: never)", low=0, high=1 << 20)}
+# The k-buffer of `ordered` decal blending (shaders/include/kbuffer.glsl), for every technique that uses it.
+KBUFFER_PARAM = Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)", low=1, high=64)
 VARIANT_BUILD, VARIANT_REFIT = 0, 1
 
 
@@ -203,8 +205,7 @@ class RayQueryDecals(_RayQueryBase):
     LAYOUTS = ("aabb", "instances")
     params = {"layout": Param("aabb", "aabb: one BLAS of decal AABBs (the poster's); instances: a unit-box "
                                       "BLAS instanced per decal with its own transform", choices=LAYOUTS),
-              "k": Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)",
-                         low=1, high=64),
+              "k": KBUFFER_PARAM,
               "aabb_scale": Param(1.0, "multiplies the decal AABBs' half sizes (layout aabb; 1 = tight; never "
                                        "below 1, so boxes stay conservative), for what-if checks", low=1, high=1e3),
               "sort": Param("host", "motion host, layout aabb, update rebuild: where a moving frame's boxes are put "

@@ -46,9 +46,9 @@ from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
 from .as_boxes import GpuBoxes, box_centres, decal_boxes, light_boxes, morton_order
-from .base import Param, Refusal, Technique
+from .base import Refusal, Technique
 from .gpu_sort import MAX_KEYS
-from .ray_query import PADS, UPDATE_PARAMS, VARIANT_BUILD, VARIANT_REFIT, RebuildOrRefit
+from .ray_query import KBUFFER_PARAM, PADS, UPDATE_PARAMS, VARIANT_BUILD, VARIANT_REFIT, RebuildOrRefit
 
 BUILD_SHADER = "bvh_build.comp"
 GROUP = 64  # local_size_x of shaders/bvh_build.comp
@@ -155,8 +155,7 @@ class SoftwareBvhDecals(_SoftwareBvh):
                    "walked per shading point with a stack")
     blend_modes = ("layered-wboit", "ordered")
     gather_shader = "decals/software_bvh.glsl"
-    params = {"k": Param(8, "k-buffer size of `ordered` blending (the k topmost true hits a pixel keeps)",
-                         low=1, high=64), **UPDATE_PARAMS}
+    params = {"k": KBUFFER_PARAM, **UPDATE_PARAMS}
 
     def bindings(self):
         # the k-buffer's overflow counters: pixels that dropped hits, hits dropped

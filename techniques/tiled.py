@@ -34,7 +34,7 @@ from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
-from .base import Param, Refusal, SceneSize, StructureTechnique, Technique
+from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
 TILED_GRID = np.dtype([("fwd", "<f4", 4), ("dims", "<u4", 4)])  # std140 TiledGrid (tiled_common.glsl)
@@ -99,11 +99,8 @@ class TileLists:
         return self.lists.read(np.uint32).reshape(self.tiles_y, self.tiles_x, self.capacity)
 
     def stats(self) -> dict[str, float]:
-        c = self.tile_counts().astype(np.int64)
-        over = np.maximum(c - self.capacity, 0)
-        return {"dropped": int(over.sum()), "overflow_tiles": int((over > 0).sum()),
-                "binned_entries": int(c.sum()), "max_tile_count": int(c.max(initial=0)),
-                "tiles": int(self.num_tiles), "list_bytes": int(self.num_tiles * (self.capacity + 1) * 4)}
+        return {**list_stats(self.tile_counts(), self.capacity, "tile"), "tiles": int(self.num_tiles),
+                "list_bytes": int(self.num_tiles * (self.capacity + 1) * 4)}
 
 
 class _Tiled(StructureTechnique):

@@ -33,9 +33,10 @@ def test_out_of_memory_is_a_clear_error(ctx):
     ctx.validation_errors.clear()  # the layer may also flag the absurd size; that is the point
 
 
-def test_unknown_device_lists_the_available_ones():
-    with pytest.raises(gpu.GpuError, match="available: 'llvmpipe"):
+def test_unknown_device_lists_the_available_ones(ctx):
+    with pytest.raises(gpu.GpuError, match="available: ") as err:
         gpu.Context(device="no-such-gpu", validation=False)
+    assert repr(ctx.info.name) in str(err.value), "the device this suite runs on is listed"
 
 
 def test_validation_errors_are_raised():

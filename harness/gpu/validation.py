@@ -37,6 +37,10 @@ def _debug_callback(severity, types, data, user_data):
     if severity & lib.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT:
         for ctx in targets:
             ctx.validation_errors.append(f"{msg_id}: {msg}")
+        # VK_TRUE makes the validation layer skip the invalid call instead of passing it on: the
+        # error is raised at the next check either way, but a hardware driver (NVIDIA's) may crash
+        # the process on a call the spec leaves undefined, and then nothing is raised at all.
+        return 1 if types & lib.VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT else 0
     elif severity & lib.VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT:
         for ctx in targets:
             ctx.validation_warnings.append(f"{msg_id}: {msg}")

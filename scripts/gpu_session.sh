@@ -40,8 +40,8 @@ for part in "$@"; do
   case "$part" in
     doctor) { nvidia-smi || true; off decalbench doctor; } > "$res/logs/doctor-$stamp.txt" 2>&1
             grep -iE "device|driver|technique" "$res/logs/doctor-$stamp.txt" | head -20 ;;
-    # Every technique once under the validation layers (a minute).
-    quick) within bash "$root/scripts/run_offline.sh" pytest -q -rfEs tests/test_gpu.py tests/test_compare.py \
+    # Every technique once under the validation layers (a minute; cut at two, so sweeps keep their time).
+    quick) within timeout -s INT 120 bash "$root/scripts/run_offline.sh" pytest -q -rfEs tests/test_gpu.py tests/test_compare.py \
              > "$res/logs/quick-$stamp.log" 2>&1; tail -3 "$res/logs/quick-$stamp.log" ;;
     ikkala-point) sweep ikkala-point-gpu.toml ikkala-point ;;
     paper-decals) sweep "paper.toml#decals" paper-decals ;;

@@ -61,6 +61,11 @@ def label_outer(axes, xlabel: str, ylabel: str):
             ax.set_ylabel(ylabel)
 
 
+# Up to this many configurations of mixed code are named in a caption; more are counted: a dozen
+# configurations with their parameters made a caption taller than the panels it explains.
+MIXED_NAMED = 3
+
+
 def fixed_settings(df, kind: str, extra=()) -> str:
     """The settings every row of the figure shares: scene, resolution, device, what else is in
     the frame, the fixed workload values and the number of timed frames per point; and a note
@@ -94,9 +99,12 @@ def fixed_settings(df, kind: str, extra=()) -> str:
     if "count" in d and d["count"].nunique() == 1 and d["count"].notna().all():
         rounds = f" in {int(d['rounds'].iloc[0])} rounds" if one("rounds") and d["rounds"].notna().all() else ""
         parts.append(f"{int(d['count'].iloc[0])} timed frames per point{rounds}")
-    note = code_versions.mixed_note(mixed_code(d))
-    if note:  # the figure says it too, not only the terminal that drew it
-        parts.append(f"note: {note}")
+    found = mixed_code(d)  # the figure says it too, not only the terminal that drew it
+    if len(found) > MIXED_NAMED:
+        parts.append(f"note: rows from different code in {len(found)} configurations (results.csv: code_version; "
+                     "`decalbench plot` names them)")
+    elif found:
+        parts.append(f"note: {code_versions.mixed_note(found)}")
     return " · ".join(parts)
 
 

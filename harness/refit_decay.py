@@ -12,7 +12,8 @@ Candidates per true overlap cannot decay: a zero-length query reports exactly th
 contain the point, whatever the tree (the counts are the same as a rebuild's; tests/test_dynamic.py
 checks it). What decays is the work to find them, so the plot is of time.
 
-Output: decay.csv (tidy: frame, update, rebuild_every, pass, ms), counts.csv, decay.png.
+Output: decay.csv (tidy: frame, update, rebuild_every, pass, ms), counts.csv, run.json, decay.png
+and decay.pdf; --report-only draws the figure again from the first three.
 """
 from __future__ import annotations
 
@@ -49,36 +50,100 @@ def run(ctx, scene, kind: str, frames: int, rebuild_every: list[int], count_ever
     return rows, counts
 
 
-def plot(rows: list[dict], counts: list[dict], path: Path, title: str, window: int = 25):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def title_and_caption(info: dict, counts: "pd.DataFrame", window: int) -> tuple[str, str]:
+    """The figure's one-line title and its caption (how to read it, then the run's settings),
+    from run.json's record of the run, so a redraw from the folder says what the run said."""
+    from harness.plots import layout
+    from harness.plots.table import facet_text
+    spec, kind = info.get("spec", {}), info["kind"]
+    items = (kind, "decal_size") if kind == "decals" else (kind,)
+    title = f"Ray-query {kind}: refit against rebuild over {info['frames']} frames of motion"
+    every = int(counts["frame"].min()) if len(counts) else 0  # the first counted frame is --count-every
+    how = (f"Lines: GPU time per frame (counters off), rolling median of {window} frames; right: candidates per "
+           f"true overlap from exact counters on one frame every {every}, the same for every tree.")
+    settings = [f"scene {facet_text('scene', spec['scene'])}" if spec.get("scene") else "",
+                f"{spec['width']}x{spec['height']}" if spec.get("width") else "",
+                *(facet_text(k, spec[k]) for k in items if spec.get(k)),
+                *(facet_text(k, spec[k]) for k in ("moving", "travel", "spawn_per_frame") if k in spec),
+                " ".join(f"{k}={v}" for k, v in info.get("params", {}).items()), str(info.get("device", ""))]
+    return title, layout.make_caption(how, " · ".join(s for s in settings if s))
+
+
+def plot(rows, counts, path: Path, info: dict, window: int = 25):
+    """The shading and structure passes per frame (rolling medians) and the candidates per true
+    overlap, a line per update variant; the suite's figure conventions (harness.plots.layout):
+    one-line title, one legend under the panels, the run's settings in a caption and in the
+    PNG/PDF metadata. Returns the figure (closed once written when `path` is given)."""
+    import pandas as pd
+    from matplotlib.lines import Line2D
+
+    from harness.plots import layout, style
+    df, c = pd.DataFrame(rows), pd.DataFrame(counts)
+    colours = {label: f"C{i}" for i, label in enumerate(df["update"].unique())}  # run order: rebuild first
+    title, caption = title_and_caption(info, c, window)
+    with style.paper_rc():
+        fig, axes = layout.grid(3, sharex=True, sharey=False)
+        for ax, name, what in zip(axes[:2], ("shading", "structure"), ("shading pass (the ray queries)",
+                                                                       "structure pass (build or refit)")):
+            for label, d in df[df["pass"] == name].groupby("update", sort=False):
+                d = d.sort_values("frame")
+                ax.plot(d["frame"], d["ms"].rolling(window, min_periods=1, center=True).median(),
+                        color=colours[label], label=label)
+            ax.set_ylabel(f"GPU time, rolling median of {window} (ms)")
+            ax.set_title(what)
+            ax.set_ylim(bottom=0)
+        for label, d in c.groupby("update", sort=False):
+            axes[2].plot(d["frame"], d["candidates_per_overlap"], marker="o", ms=2.5, color=colours[label],
+                         label=label)
+        axes[2].set_ylabel("candidates per true overlap (ratio)")
+        axes[2].set_title("candidates per true overlap")
+        for ax in axes:
+            ax.set_xlabel("frame (index)")
+            ax.grid(True, which="major")
+            style.set_plain_ticks(ax, "y", False)
+        handles = [Line2D([], [], color=colour, label=label) for label, colour in colours.items()]
+        layout.finish(fig, title, caption, handles)
+        if path:
+            layout.save(fig, path)
+    return fig
+
+
+def summary(rows, counts, frames: int) -> list[str]:
+    """The first frames against the last fifth, per variant and pass, and the counted ratios."""
     import pandas as pd
     df = pd.DataFrame(rows)
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), dpi=110)
-    for ax, name, what in zip(axes[:2], ("shading", "structure"), ("shading pass (the ray queries)",
-                                                                   "structure pass (build or refit)")):
-        for i, (label, d) in enumerate(df[df["pass"] == name].groupby("update", sort=False)):
-            ms = d.sort_values("frame")["ms"].rolling(window, min_periods=1, center=True).median()
-            ax.plot(d.sort_values("frame")["frame"], ms, label=label, color=f"C{i}")
-        ax.set_xlabel("frame")
-        ax.set_ylabel(f"GPU ms, rolling median of {window}")
-        ax.set_title(what, fontsize=9)
-        ax.set_ylim(bottom=0)
-    axes[0].legend(fontsize=7)
-    c = pd.DataFrame(counts)
-    for i, (label, d) in enumerate(c.groupby("update", sort=False)):
-        axes[2].plot(d["frame"], d["candidates_per_overlap"], marker="o", ms=3, label=label, color=f"C{i}")
-    axes[2].set_xlabel("frame")
-    axes[2].set_ylabel("candidates per true overlap")
-    axes[2].set_title("candidates per true overlap (tree-independent)", fontsize=9)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    from harness.files import save_figure
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    late = df[df["frame"] > frames * 0.8].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
+    early = df[df["frame"] <= max(10, frames // 20)].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
+    lines = ["median GPU ms, first frames -> last fifth:"]
+    for label in late.index:
+        lines.append(f"  {label:28s} " + "   ".join(f"{p} {early.loc[label, p]:.3f} -> {late.loc[label, p]:.3f}"
+                                                      for p in ("shading", "structure", "total")))
+    cp = pd.DataFrame(counts).groupby("update", sort=False)["candidates_per_overlap"]
+    lines.append("candidates per true overlap (min .. max over the counted frames): "
+                 + "; ".join(f"{k} {v.min():.4f}..{v.max():.4f}" for k, v in cp))
+    return lines
+
+
+def report(out: Path, rows, counts, info: dict) -> Path:
+    """decay.png (+ .pdf) and the summary on stdout, from the run's rows, counts and record."""
+    path = out / "decay.png"
+    plot(rows, counts, path, info)
+    print("\n".join(summary(rows, counts, info["frames"])))
+    return path
+
+
+def report_only(out: Path) -> int:
+    """The figure and summary again from a run's folder (decay.csv, counts.csv, run.json), with
+    no device: a figure drawn by older code is redrawn from the data it shows."""
+    import pandas as pd
+    missing = [n for n in ("decay.csv", "counts.csv", "run.json") if not (out / n).is_file()]
+    if missing:
+        raise ValueError(f"--out {out}: no {', '.join(missing)}: not a refit-decay folder (run it first)")
+    rows = pd.read_csv(out / "decay.csv").to_dict("records")
+    counts = pd.read_csv(out / "counts.csv").to_dict("records")
+    path = report(out, rows, counts, json.loads((out / "run.json").read_text()))
+    print(f"wrote {path} (+ {path.with_suffix('.pdf').name})")
+    return 0
 
 
 def cmd_refit_decay(a) -> int:
@@ -89,6 +154,8 @@ def cmd_refit_decay(a) -> int:
     from harness.files import check_output_path
     from harness.config import parse_params
     out = check_output_path(a.out, "--out", folder=True)
+    if a.report_only:
+        return report_only(Path(out))
     try:
         ks = [int(v) for v in a.rebuild_every.split(",") if v.strip()]
     except ValueError:
@@ -126,26 +193,11 @@ def cmd_refit_decay(a) -> int:
     out.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(out / "decay.csv", index=False)
     pd.DataFrame(counts).to_csv(out / "counts.csv", index=False)
-    (out / "run.json").write_text(json.dumps({"device": device, "kind": a.kind, "frames": a.motion_frames,
-                                              "rebuild_every": ks, "params": params,
-                                              "spec": vars(spec)}, indent=1, default=str) + "\n")
-    title = (f"{a.kind}/ray-query on {device}: {spec.scene} {spec.width}x{spec.height}, "
-             f"{spec.decals or spec.lights} {a.kind}, moving {spec.moving:g}, travel {spec.travel:g}, "
-             f"{spec.spawn_per_frame} re-placed a frame")
-    plot(rows, counts, out / "decay.png", title)
-    df = pd.DataFrame(rows)
-    n = a.motion_frames
-    late = df[df["frame"] > n * 0.8].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
-    early = df[df["frame"] <= max(10, n // 20)].groupby(["update", "pass"], sort=False)["ms"].median().unstack()
-    print("median GPU ms, first frames -> last fifth:")
-    for label in late.index:
-        print(f"  {label:28s} shading {early.loc[label, 'shading']:.3f} -> {late.loc[label, 'shading']:.3f}   "
-              f"structure {early.loc[label, 'structure']:.3f} -> {late.loc[label, 'structure']:.3f}   "
-              f"total {early.loc[label, 'total']:.3f} -> {late.loc[label, 'total']:.3f}")
-    cp = pd.DataFrame(counts).groupby("update", sort=False)["candidates_per_overlap"]
-    print("candidates per true overlap (min .. max over the counted frames): "
-          + "; ".join(f"{k} {v.min():.4f}..{v.max():.4f}" for k, v in cp))
-    print(f"wrote {out / 'decay.csv'}, {out / 'counts.csv'}, {out / 'decay.png'}")
+    info = {"device": device, "kind": a.kind, "frames": a.motion_frames, "rebuild_every": ks, "params": params,
+            "spec": vars(spec)}
+    (out / "run.json").write_text(json.dumps(info, indent=1, default=str) + "\n")
+    path = report(out, rows, counts, json.loads(json.dumps(info, default=str)))  # as a redraw reads it back
+    print(f"wrote {out / 'decay.csv'}, {out / 'counts.csv'}, {path} (+ {path.with_suffix('.pdf').name})")
     return 0
 
 
@@ -160,5 +212,8 @@ def add_cli(sub):
                    help="comma list of K for refit with a full rebuild every K frames (0: refit only)")
     p.add_argument("--count-every", type=int, default=100, help="count candidates every N frames")
     p.add_argument("--out", default="out/refit-decay", help="output folder (default %(default)s)")
+    p.add_argument("--report-only", action="store_true",
+                   help="measure nothing: redraw decay.png (+ .pdf) and the summary from decay.csv, counts.csv "
+                        "and run.json in --out")
     p.set_defaults(fn=cmd_refit_decay)
     return p

@@ -1,4 +1,4 @@
-"""The figures, from a table built here (no GPU): every plot kind renders with readable
+"""The figures, from a table built here (no GPU): every plot kind (and refit-decay's figure) renders with readable
 panels — a one-line title and the context in a caption, no legend over a data area or a title,
 no legend entry for something not drawn, a unit on every axis label, plain numbers on log axes,
 each technique in its one colour in every figure and no pass in a technique's colour — and
@@ -79,12 +79,38 @@ def figures():
     layout.plt().close("all")
 
 
+def decay_run(frames=60, every=20):
+    """refit-decay's rows, counts and run.json record for a short made-up run: a rebuild and two
+    refit variants whose shading time grows, counted every `every` frames."""
+    labels = ("rebuild", "refit only", "refit, rebuild every 20")
+    rows = [{"frame": f, "update": u, "rebuild_every": (0, 0, 20)[i], "pass": ps,
+             "ms": {"structure": 0.3, "shading": 10.0 + i * f / 10, "total": 12.0 + i * f / 10, "host": 0.1}[ps]}
+            for i, u in enumerate(labels) for f in range(1, frames + 1)
+            for ps in ("structure", "shading", "total", "host")]
+    counts = [{"frame": f, "update": u, "candidates": 130, "overlaps": 100, "candidates_per_overlap": 1.3}
+              for u in labels for f in range(every, frames + 1, every)]
+    info = {"device": "test GPU", "kind": "lights", "frames": frames, "rebuild_every": [0, 20], "params": {},
+            "spec": {"scene": "floor", "lights": 1000, "width": 160, "height": 90, "moving": 1.0, "travel": 40.0,
+                     "spawn_per_frame": 0}}
+    return rows, counts, info
+
+
+@pytest.fixture(scope="module")
+def every_figure(figures):
+    """The sweep figures and refit-decay's, which keeps the same conventions."""
+    from harness import refit_decay
+    fig = refit_decay.plot(*decay_run()[:2], None, decay_run()[2])
+    fig.canvas.draw()
+    yield {**figures, "refit-decay": fig}
+    layout.plt().close(fig)
+
+
 def _overlaps(a, b) -> bool:
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
-def test_no_legend_over_data_or_titles(figures):
-    for name, fig in figures.items():
+def test_no_legend_over_data_or_titles(every_figure):
+    for name, fig in every_figure.items():
         r = fig.canvas.get_renderer()
         axes = [a for a in fig.axes if a.get_visible()]
         assert all(a.get_legend() is None for a in axes), f"{name}: a legend inside a panel"
@@ -113,8 +139,8 @@ def shown(ax, which):
             if t.label1.get_visible() and t.label1.get_text() and min(lo, hi) <= t.get_loc() <= max(lo, hi)]
 
 
-def test_axis_labels_have_units_and_log_ticks_are_plain(figures):
-    for name, fig in figures.items():
+def test_axis_labels_have_units_and_log_ticks_are_plain(every_figure):
+    for name, fig in every_figure.items():
         axes = [a for a in fig.axes if a.get_visible()]
         for ax in axes:
             ss = ax.get_subplotspec()
@@ -129,7 +155,7 @@ def test_axis_labels_have_units_and_log_ticks_are_plain(figures):
                 if scale == "log" and outer[which]:
                     assert labels and all(PLAIN.match(t.replace("−", "-")) for t in labels), (name, labels)
     # the time axis of the count figure is log and labelled 10, 100, 1k...
-    labels = set(shown(figures["decals/vs-count"].axes[0], "x"))
+    labels = set(shown(every_figure["decals/vs-count"].axes[0], "x"))
     assert {"10", "100", "1k", "10k"} <= labels
 
 
@@ -191,8 +217,8 @@ def test_print_widths_spread_and_rounded_values(figures):
     assert "frame/total" not in caption
 
 
-def test_titles_are_one_line_and_the_context_is_a_caption_under_the_legend(figures):
-    for name, fig in figures.items():
+def test_titles_are_one_line_and_the_context_is_a_caption_under_the_legend(every_figure):
+    for name, fig in every_figure.items():
         r = fig.canvas.get_renderer()
         title, caption = fig._suptitle, [t for t in fig.texts if t.get_gid() == layout.CAPTION_GID]
         assert "\n" not in title.get_text() and title.get_window_extent(r).width <= fig.bbox.width, \
@@ -233,12 +259,12 @@ def _shows(handle, artist) -> bool:
     return artist.get_linestyle() == handle.get_linestyle()
 
 
-def test_every_legend_entry_stands_for_something_drawn(figures):
+def test_every_legend_entry_stands_for_something_drawn(every_figure):
     df = table()
     # a pass measured at 0 ms everywhere (nothing to upload in a static frame) draws no bar
     zero = df[df["pass"] == "frame/gbuffer"].assign(**{"pass": "frame/upload", "median": 0.0, "p5": 0.0, "p95": 0.0})
     fig = plots.plot_breakdown(plots.prepare(pd.concat([df, zero], ignore_index=True)))
-    for name, f in {**figures, "decals/breakdown with a 0 ms pass": fig}.items():
+    for name, f in {**every_figure, "decals/breakdown with a 0 ms pass": fig}.items():
         drawn = _drawn(f)
         for h in f.legends[0].legend_handles:
             assert any(_shows(h, a) for a in drawn), f"{name}: legend entry {h.get_label()!r} draws nothing"
@@ -373,3 +399,33 @@ def test_read_only_input_folder_is_one_line_and_untouched(capsys, sweep_dir, mon
     monkeypatch.setattr(files.os, "replace", real_replace)
     assert main(["plot", str(sweep_dir), "--out", str(out)]) == 0
     assert (out / "time-vs-decals.png").exists() and _snapshot(sweep_dir) == before
+
+
+def test_refit_decay_report_only_redraws_its_figure_from_the_folder(capsys, tmp_path):
+    rows, counts, info = decay_run()
+    pd.DataFrame(rows).to_csv(tmp_path / "decay.csv", index=False)
+    pd.DataFrame(counts).to_csv(tmp_path / "counts.csv", index=False)
+    (tmp_path / "run.json").write_text(json.dumps(info))
+    before = _snapshot(tmp_path)
+    assert main(["refit-decay", "--report-only", "--out", str(tmp_path)]) == 0
+    assert "refit only" in capsys.readouterr().out  # the summary, as after a run
+    after = _snapshot(tmp_path)
+    assert {k: after[k] for k in before} == before and set(after) - set(before) == {"decay.png", "decay.pdf"}
+    from PIL import Image
+    text = Image.open(tmp_path / "decay.png").text
+    assert "\n" not in text["Title"] and "160x90" in text["Description"] and "test GPU" in text["Description"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _one_line(capsys, ["refit-decay", "--report-only", "--out", empty], "decay.csv", "counts.csv", "run.json")
+    assert not list(empty.iterdir())
+
+
+def test_a_caption_counts_many_configurations_of_mixed_code_instead_of_naming_them():
+    df = table()  # every configuration measured by two code versions (one per size)
+    df["code_version"] = np.where(df["decal_size"] == 0.25, "a" * 12, "b" * 12)
+    fig = plots.plot_vs(plots.prepare(df), "decals")
+    caption = " ".join(layout.caption_text(fig).split())
+    n = len(plots.mixed_code(plots.prepare(df)))
+    assert n > layout.MIXED_NAMED and f"rows from different code in {n} configurations" in caption, caption
+    assert "capacity" not in caption and "ray-query" not in caption  # no configuration named
+    layout.plt().close(fig)

@@ -97,10 +97,14 @@ def plot(rows, counts, path: Path, info: dict, window: int = 25):
                          label=label)
         axes[2].set_ylabel("candidates per true overlap (ratio)")
         axes[2].set_title("candidates per true overlap")
+        # The ratio spans a few thousandths (the same boxes every frame): plain labels of three
+        # digits would repeat (1.61, 1.61), so that axis keeps matplotlib's digits, without an offset.
+        axes[2].ticklabel_format(axis="y", useOffset=False)
+        for ax in axes[:2]:
+            style.set_plain_ticks(ax, "y", False)
         for ax in axes:
             ax.set_xlabel("frame (index)")
             ax.grid(True, which="major")
-            style.set_plain_ticks(ax, "y", False)
         handles = [Line2D([], [], color=colour, label=label) for label, colour in colours.items()]
         layout.finish(fig, title, caption, handles)
         if path:

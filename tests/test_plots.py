@@ -87,7 +87,9 @@ def decay_run(frames=60, every=20):
              "ms": {"structure": 0.3, "shading": 10.0 + i * f / 10, "total": 12.0 + i * f / 10, "host": 0.1}[ps]}
             for i, u in enumerate(labels) for f in range(1, frames + 1)
             for ps in ("structure", "shading", "total", "host")]
-    counts = [{"frame": f, "update": u, "candidates": 130, "overlaps": 100, "candidates_per_overlap": 1.3}
+    # the ratio moves by thousandths, as a real run's does (tick labels of three digits would repeat)
+    counts = [{"frame": f, "update": u, "candidates": 1600 + f // every, "overlaps": 1000,
+               "candidates_per_overlap": (1600 + f // every) / 1000}
               for u in labels for f in range(every, frames + 1, every)]
     info = {"device": "test GPU", "kind": "lights", "frames": frames, "rebuild_every": [0, 20], "params": {},
             "spec": {"scene": "floor", "lights": 1000, "width": 160, "height": 90, "moving": 1.0, "travel": 40.0,
@@ -152,6 +154,7 @@ def test_axis_labels_have_units_and_log_ticks_are_plain(every_figure):
             for which, axis, scale in (("x", ax.xaxis, ax.get_xscale()), ("y", ax.yaxis, ax.get_yscale())):
                 labels = shown(ax, which)
                 assert all("$" not in t and "×" not in t for t in labels), (name, labels)
+                assert len(set(labels)) == len(labels), f"{name}: {which} tick labels repeat: {labels}"
                 if scale == "log" and outer[which]:
                     assert labels and all(PLAIN.match(t.replace("−", "-")) for t in labels), (name, labels)
     # the time axis of the count figure is log and labelled 10, 100, 1k...

@@ -1,7 +1,10 @@
 #version 460
 // Tiled 2.5D culling: one workgroup per screen tile, for decals or lights (ITEM_KIND).
-//   1. the tile's view-depth range [zmin, zmax] from the G-buffer positions of its geometry pixels
-//      (sky pixels shade nothing, so they do not widen it);
+//   1. the tile's view-depth range [zmin, zmax] from its geometry pixels (sky pixels shade nothing,
+//      so they do not widen it): their G-buffer positions (deferred), or with DEPTH_SOURCE 1 the
+//      depth buffer (forward's pre-pass, the visibility pass), each pixel as the view-depth
+//      interval its depth +- DEPTH_SLACK maps to (the shaded point is the rasterised depth's only
+//      up to rounding and the format's step);
 //   2. the 2.5D mask: the range cut into 32 equal slices, bit k set where a pixel's depth falls in
 //      slice k (Harada's 2.5D culling: depth discontinuities leave empty slices between surfaces);
 //   3. every item (decal: its oriented box; light: its cut-off cube or sphere) against the tile's
@@ -20,6 +23,9 @@
 #ifndef ITEM_KIND
 #define ITEM_KIND ITEM_DECAL
 #endif
+#ifndef DEPTH_SOURCE
+#define DEPTH_SOURCE 0
+#endif
 #define CHUNK 256u
 #define SLICES 32u
 layout(local_size_x = 256) in;
@@ -27,6 +33,9 @@ layout(local_size_x = 256) in;
 layout(std140, set = 1, binding = 0) uniform TiledGridBlock { TiledGrid g; } tg;
 layout(std430, set = 1, binding = 1) buffer TileCounts { uint tile_counts[]; };
 layout(std430, set = 1, binding = 2) buffer TileLists { uint tile_lists[]; };
+#if DEPTH_SOURCE
+layout(set = 1, binding = 3) uniform sampler2D depth_tex;  // the frame's depth buffer (d32/d24s8/d16)
+#endif
 
 const float PIXEL_MARGIN = 1.0;  // pixels around the tile's rectangle
 
@@ -41,14 +50,38 @@ uint depth_slice(float z, float zmin, float scale) {
     return uint(clamp(floor((z - zmin) * scale), 0.0, float(SLICES - 1u)));
 }
 
-// The view-depth of geometry at tile pixel k, or false (outside the frame, or sky).
-bool pixel_depth(uint k, uvec2 origin, uint tile, vec3 fwd, out float z) {
+// Slices s0..s1 (s0 <= s1) as bits.
+uint slice_bits(uint s0, uint s1) {
+    return (0xFFFFFFFFu >> (31u - s1)) & (0xFFFFFFFFu << s0);
+}
+
+#if DEPTH_SOURCE
+// The view depth of the point at normalised depth d on the camera ray through ndc (camera-relative,
+// the camera at the origin): monotone in d.
+float view_depth(vec2 ndc, float d, vec3 fwd) {
+    vec4 q = frame.inv_view_proj * vec4(ndc, d, 1.0);
+    return dot(q.xyz, fwd) / q.w;
+}
+#endif
+
+// The view-depth interval [z0, z1] of geometry at tile pixel k (a point where the positions are
+// exact), or false (outside the frame, or sky).
+bool pixel_depth(uint k, uvec2 origin, uint tile, vec3 fwd, out float z0, out float z1) {
     uvec2 px = origin + uvec2(k % tile, k / tile);
-    z = 0.0;
+    z0 = z1 = 0.0;
     if (any(greaterThanEqual(px, frame.counts.zw))) return false;
+#if DEPTH_SOURCE
+    float d = texelFetch(depth_tex, ivec2(px), 0).r;
+    if (d >= 1.0) return false;  // the cleared depth: no fragment passed the depth test there
+    vec2 ndc = (vec2(px) + 0.5) / vec2(frame.counts.zw) * 2.0 - 1.0;
+    z0 = view_depth(ndc, max(d - DEPTH_SLACK, 0.0), fwd);
+    z1 = view_depth(ndc, min(d + DEPTH_SLACK, 1.0), fwd);
+    return true;
+#else
     vec4 pos = imageLoad(gb_position, ivec2(px));
-    z = dot(pos.xyz, fwd);
+    z0 = z1 = dot(pos.xyz, fwd);
     return pos.w != 0.0;
+#endif
 }
 
 // The item's half-width along unit direction u (its support): an oriented box's (decal; a light's
@@ -83,11 +116,11 @@ void main() {
     if (lid < 2u) s_zkey[lid] = 0xFFFFFFFFu;
     if (lid == 0u) { s_mask = 0u; s_count = 0u; }
     barrier();
-    float z;
+    float z0, z1;
     for (uint k = lid; k < tile * tile; k += CHUNK) {
-        if (pixel_depth(k, origin, tile, fwd, z)) {
-            atomicMin(s_zkey[0], float_key(z));
-            atomicMin(s_zkey[1], float_key(-z));
+        if (pixel_depth(k, origin, tile, fwd, z0, z1)) {
+            atomicMin(s_zkey[0], float_key(z0));
+            atomicMin(s_zkey[1], float_key(-z1));
         }
     }
     barrier();
@@ -95,7 +128,8 @@ void main() {
     float zmin = empty ? 1.0 : key_float(s_zkey[0]), zmax = empty ? 0.0 : -key_float(s_zkey[1]);
     float scale = float(SLICES) / max(zmax - zmin, 1e-30);
     for (uint k = lid; k < tile * tile && !empty; k += CHUNK) {
-        if (pixel_depth(k, origin, tile, fwd, z)) atomicOr(s_mask, 1u << depth_slice(z, zmin, scale));
+        if (pixel_depth(k, origin, tile, fwd, z0, z1))
+            atomicOr(s_mask, slice_bits(depth_slice(z0, zmin, scale), depth_slice(z1, zmin, scale)));
     }
     barrier();
     uint mask = s_mask;
@@ -131,7 +165,7 @@ void main() {
                 hit = dot(planes[s].xyz, c) + planes[s].w >= -item_extent(i, planes[s].xyz, c, g.fwd.w);
             if (hit) {
                 uint s0 = depth_slice(zc - r, zmin, scale), s1 = depth_slice(zc + r, zmin, scale);
-                hit = (mask & (0xFFFFFFFFu >> (31u - s1)) & (0xFFFFFFFFu << s0)) != 0u;
+                hit = (mask & slice_bits(s0, s1)) != 0u;
             }
         }
         if (hit) atomicOr(s_hit[wi], bit);

@@ -4,9 +4,9 @@ culling for Forward+", SIGGRAPH Asia 2012 technical briefs), for decals and for 
 
 One compute pass ("cull": frame/decals/cull, frame/lights/cull), every frame on the GPU
 (shaders/tiled_cull.comp), one workgroup per screen tile of `tile` pixels:
-  - the tile's view-depth range from the G-buffer positions of its geometry pixels, and a 32-slice
-    bitmask of the depths they occupy (the 2.5D mask: a tile that spans a foreground edge and a
-    far wall keeps only the slices with surfaces, not the empty depths between);
+  - the tile's view-depth range from the depths of its geometry pixels, and a 32-slice bitmask of
+    the depths they occupy (the 2.5D mask: a tile that spans a foreground edge and a far wall
+    keeps only the slices with surfaces, not the empty depths between);
   - every item (decal: its oriented box; light: its cut-off cube of half-size r under the paper
     falloff, its sphere under the windowed one) against the tile's four side planes, its depth
     range and the mask, by the item's extent along each plane's normal and the view axis (exact
@@ -18,9 +18,16 @@ One compute pass ("cull": frame/decals/cull, frame/lights/cull), every frame on 
     overflowing frame shows as an image that differs, never as a silent cap.
 The gather walks the pixel's tile list with the exact test (decal_eval, light_inside).
 
-The depth comes from the G-buffer, so only the deferred path has it when the pass runs (the
-forward and visibility-buffer paths have a depth image but no G-buffer position): the other paths
-are refused before anything is built. Screen tiles have no lookup at a reflection hit
+Where the depths come from, by shading path: deferred reads the G-buffer positions, the very
+points its shading pass shades. Forward (Forward+ proper: the depth pre-pass) and the visibility
+buffer have no position image; the cull reads the frame's depth buffer instead (FrameInputs.depth,
+written by the pre-pass or the visibility pass before the frame's barrier, in GENERAL layout,
+sampled with texelFetch as deferred-decals does). There a geometry pixel of depth d counts as the
+view-depth interval [d - slack, d + slack] maps to (reconstructed at the pixel centre with
+frame.inv_view_proj): the point the shading pass shades (the forward fragment's interpolated
+position, the visibility buffer's ray-plane intersection) lies at the stored depth only up to
+rounding and the format's step, so the bounds and the mask stay conservative; d16 and d24s8 only
+loosen them. Screen tiles have no lookup at a reflection hit
 (capabilities["reflections"] False), as z-binning and clustered. Built from the packed items on
 the GPU every frame, a moving scene costs nothing more than a static one.
 """
@@ -37,6 +44,13 @@ from . import register
 from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
 
 ITEM_KINDS = {"decals": 0, "lights": 1}
+# One step of each depth format, in normalised depth (d32: float, no fixed step).
+DEPTH_STEPS = {"d32": 0.0, "d24s8": 1.0 / (2 ** 24 - 1), "d16": 1.0 / (2 ** 16 - 1)}
+# How far a stored depth may lie from the shaded point's: the unorm conversion rounds (or
+# truncates) by at most one step; the vertex transform and the interpolation round by about a
+# float32 ulp of 1.0 each, given 8 ulps. Measured on the test scenes at d32 (floor, arena, zdm2):
+# no true overlap is missed even with no slack, and these 8 ulps add 0-0.7% candidates.
+DEPTH_FLOAT_SLACK = 8 * 2.0 ** -23
 TILED_GRID = np.dtype([("fwd", "<f4", 4), ("dims", "<u4", 4)])  # std140 TiledGrid (tiled_common.glsl)
 
 
@@ -73,11 +87,19 @@ class TileLists:
         # every tile's workgroup writes its count each frame: nothing to reset
         self.counts = frame.own(ctx.buffer(self.num_tiles * 4, host_visible=False))
         self.lists = frame.own(ctx.buffer(self.num_tiles * capacity * 4, host_visible=False))
-        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]))
-        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.grid, 1: self.counts, 2: self.lists}))
+        bindings = [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]
+        resources = {0: self.grid, 1: self.counts, 2: self.lists}
+        defines = {"ITEM_KIND": ITEM_KINDS[kind]}
+        if frame.cfg.shading != "deferred":  # no G-buffer positions: the cull reads the depth buffer
+            self.depth_sampler = frame.own(ctx.sampler(linear=False))
+            bindings.append((3, "sampled_image"))
+            resources[3] = (frame.depth, self.depth_sampler)
+            slack = DEPTH_STEPS[frame.cfg.depth_format] + DEPTH_FLOAT_SLACK
+            defines.update(DEPTH_SOURCE=1, DEPTH_SLACK=f"float({slack!r})")
+        self.layout = frame.own(gpu.SetLayout(ctx, bindings))
+        self.group = frame.own(gpu.BindGroup(self.layout, resources))
         self.pipeline = frame.own(gpu.ComputePipeline(
-            ctx, gpu.compile_file("tiled_cull.comp", {"ITEM_KIND": ITEM_KINDS[kind]}),
-            [frame.frame_layout, self.layout]))
+            ctx, gpu.compile_file("tiled_cull.comp", defines), [frame.frame_layout, self.layout]))
 
     def bindings(self):
         return [(0, "uniform_buffer", self.grid), (1, "storage_buffer", self.counts),
@@ -105,7 +127,7 @@ class TileLists:
 
 class _Tiled(StructureTechnique):
     name = "tiled-2.5d"
-    shading_paths = ("deferred",)  # the cull reads the G-buffer's positions
+    shading_paths = ("deferred", "forward", "visibility-buffer")  # depths: G-buffer positions or the depth buffer
     capabilities = {"reflections": False}  # screen tiles: a reflection hit has no tile to look up
     # capacity: 10k lights on the floor scene at 1920x1017 put 540 in the fullest tile; 1024 costs
     # 30 MiB of lists there
@@ -125,7 +147,7 @@ class _Tiled(StructureTechnique):
 @register
 class TiledDecals(_Tiled):
     kind = "decals"
-    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, decal boxes "
+    description = ("screen tiles with depth bounds and a 32-slice 2.5D depth mask, decal boxes "
                    "culled per tile each frame (Harada 2012); lists in index order, ordered exact")
     gather_shader = "decals/tiled.glsl"
 
@@ -133,7 +155,7 @@ class TiledDecals(_Tiled):
 @register
 class TiledLights(_Tiled):
     kind = "lights"
-    description = ("screen tiles with G-buffer depth bounds and a 32-slice 2.5D depth mask, light cut-off "
+    description = ("screen tiles with depth bounds and a 32-slice 2.5D depth mask, light cut-off "
                    "volumes culled per tile each frame (Harada 2012 Forward+)")
     gather_shader = "lights/tiled.glsl"
     falloffs = BOUNDED_FALLOFFS

@@ -1,13 +1,16 @@
 """tiled-2.5d (Harada et al. 2012, Forward+ with 2.5D culling), decals and lights, against the
 brute-force reference.
 
-Tolerances, as for clustered: with no list overflow the image equals brute force's within
-max_abs <= 1/255 on display values (harness.metrics.image_error); the lists are in ascending
-index, so `ordered` is in practice bit-identical. True-overlap counters (decals cnt.y, lights
-cnt.w) equal brute force's exactly, per pixel: a tile list is a subset of all items, so a miss of
-the conservative culling shows up there. The lists are read back and checked against a float64
-re-derivation of each tile's depth bounds and 2.5D mask: they hold every true overlap, and no item
-whose view-depth extent misses the tile's occupied depth slices (one slice of slack for rounding).
+Tolerances, as for clustered: with no list overflow the image agrees with brute force's on the
+same shading path by the suite's rule (harness.metrics.agrees) and, tighter, within max_abs <=
+1/255 on display values; the lists are in ascending index, so `ordered` is in practice
+bit-identical. True-overlap counters (decals cnt.y, lights cnt.w) equal brute force's exactly, per
+pixel: a tile list is a subset of all items, so a miss of the conservative culling shows up there.
+That holds on the forward and visibility-buffer paths too, where the cull reads the depth buffer
+instead of the G-buffer positions (d16 and d24s8 included: coarser depths, looser bounds). The
+lists are read back and checked against a float64 re-derivation of each tile's depth bounds and
+2.5D mask: they hold every true overlap, and no item whose view-depth extent misses the tile's
+occupied depth slices (one slice of slack for rounding).
 """
 from __future__ import annotations
 
@@ -17,25 +20,30 @@ import numpy as np
 import pytest
 
 from conftest import render
-from harness.metrics import image_error
+from harness.metrics import agrees, image_error
 from harness.render.frame import FrameConfig, Renderer
 from harness.scene import builtin_scene, scatter_decals, with_decals
 from harness.workload import SceneSpec, build_scene
 from techniques import get
 from techniques.base import SceneSize, TechniqueError
-from test_clustered import (DECAL_SCENES, LIGHT_SCENES, lights_arena, scene_overlapping, scene_rotated)
+from test_clustered import (DECAL_SCENES, LIGHT_SCENES, lights_arena, lights_floor, scene_overlapping,
+                            scene_rotated)
 
 W, H = 128, 72
 TOL = 1 / 255
 NAME = "tiled-2.5d"
+DEPTH_PATHS = ("forward", "visibility-buffer")  # the cull reads the depth buffer there
+MODES = [("decals", {"blend": "ordered"}), ("decals", {"blend": "layered-wboit"}),
+         ("lights", {"falloff": "windowed"}), ("lights", {"falloff": "paper"})]
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenes"
 ZDM2, SPONZA_GLB = SHARED / "zdm2" / "zdm2.glb", SHARED / "sponza" / "sponza.glb"
 SPONZA = Path(__file__).resolve().parents[1] / "scenes" / "sponza.toml"
 
 
 def _equals_brute_force(ctx, scene, kind, params=None, **cfg):
-    """tiled-2.5d `kind` against brute force on `scene`: nothing dropped, the image within TOL and
-    the per-pixel true overlaps equal; (totals, brute force's totals)."""
+    """tiled-2.5d `kind` against brute force on `scene` (both on cfg's shading path): nothing
+    dropped, the image agreeing and within TOL, the per-pixel true overlaps equal; (totals, brute
+    force's totals)."""
     one, other = kind[:-1], {"decals": "lights", "lights": "decals"}[kind]
     ref, tref, cref = render(ctx, scene, **{kind: "brute-force", other: "none"}, counters=True, **cfg)
     img, tot, cnt = render(ctx, scene, **{kind: NAME, other: "none", f"{one}_params": params or {}},
@@ -43,7 +51,7 @@ def _equals_brute_force(ctx, scene, kind, params=None, **cfg):
     assert tot[f"{kind}_dropped"] == 0 and tot[f"{kind}_overflow_tiles"] == 0
     assert tref[f"{one}_overlaps"] > 0
     err = image_error(img, ref)
-    assert err["max_abs"] <= TOL, err
+    assert agrees(err, img.shape[0] * img.shape[1]) and err["max_abs"] <= TOL, err
     channel = {"decals": 1, "lights": 3}[kind]
     np.testing.assert_array_equal(cnt[..., channel], cref[..., channel])
     assert np.all(cnt[..., channel - 1] >= cnt[..., channel])  # candidates hold the overlaps
@@ -62,6 +70,33 @@ def test_decals_equal_brute_force(ctx, which, blend):
 def test_lights_equal_brute_force(ctx, which, falloff):
     tot, tref = _equals_brute_force(ctx, LIGHT_SCENES[which](), "lights", falloff=falloff)
     assert tot["light_candidates"] < tref["light_candidates"]
+
+
+@pytest.mark.parametrize("kind,mode", MODES)
+@pytest.mark.parametrize("path", DEPTH_PATHS)
+def test_depth_buffer_paths_equal_brute_force(ctx, path, kind, mode):
+    scene = scene_rotated() if kind == "decals" else lights_floor()
+    tot, tref = _equals_brute_force(ctx, scene, kind, shading=path, **mode)
+    cull = 4 if kind == "decals" else 1  # what the deferred tests ask of these scenes
+    assert tot[f"{kind[:-1]}_candidates"] < tref[f"{kind[:-1]}_candidates"] / cull
+
+
+@pytest.mark.parametrize("path", DEPTH_PATHS)
+def test_depth_buffer_bounds_as_tight_as_the_gbuffers(ctx, path):
+    """The depth buffer's bounds at d32 cull (nearly) what the G-buffer positions cull: its slack
+    is a few float ulps, not a wider range or a lost mask."""
+    scene = scene_rotated()
+    _, deferred, _ = render(ctx, scene, decals=NAME, lights="none", counters=True)
+    _, tot, _ = render(ctx, scene, decals=NAME, lights="none", counters=True, shading=path)
+    assert deferred["decal_candidates"] <= tot["decal_candidates"] <= 1.02 * deferred["decal_candidates"]
+
+
+@pytest.mark.parametrize("path,depth_format", [("forward", "d16"), ("visibility-buffer", "d24s8")])
+@pytest.mark.parametrize("kind", ["decals", "lights"])
+def test_coarse_depth_formats_stay_conservative(ctx, kind, path, depth_format):
+    scene = scene_rotated() if kind == "decals" else lights_arena()
+    _equals_brute_force(ctx, scene, kind, shading=path, depth_format=depth_format,
+                        **({"blend": "ordered"} if kind == "decals" else {"falloff": "windowed"}))
 
 
 @pytest.mark.parametrize("tile", [1, 8, 37])  # 37: a tile of more pixels than the workgroup's 256 invocations
@@ -166,9 +201,8 @@ def test_overflow_is_counted_and_differs(ctx):
 def test_refusals_before_anything_is_built(ctx, kind):
     cls = get(kind, NAME)
     assert cls.capabilities["reflections"] is False
-    for path in ("forward", "visibility-buffer"):
-        assert "shading path" in cls.supports({"shading": path}, ctx.info)
-    assert cls.supports({"shading": "deferred"}, ctx.info, SceneSize(W, H, 10, 10)) is None
+    for path in ("deferred", *DEPTH_PATHS):
+        assert cls.supports({"shading": path}, ctx.info, SceneSize(W, H, 10, 10)) is None
     limit = int(ctx.info.limits["max_storage_buffer_range"])
     big = {f"{kind[:-1]}_params": {"capacity": 1 << 20, "tile": 1}}
     why = cls.supports(big, ctx.info, SceneSize(4096, 4096, 10, 10))
@@ -183,13 +217,18 @@ def _real_scene(ctx, path, **spec):
     return build_scene(SceneSpec(scene=str(path), width=W, height=H, **spec), ctx)
 
 
-@pytest.mark.skipif(not ZDM2.exists(), reason="shared/scenes/zdm2 is not present beside the repository")
-@pytest.mark.parametrize("kind,mode", [("decals", {"blend": "ordered"}), ("decals", {"blend": "layered-wboit"}),
-                                       ("lights", {"falloff": "windowed"}), ("lights", {"falloff": "paper"})])
-def test_zdm2_equals_brute_force(ctx, kind, mode):
-    scene = _real_scene(ctx, ZDM2, decals=200, decal_size=2.0, layers=3, lights=200, light_intensity=2.0,
-                        light_height=1.0)
-    _equals_brute_force(ctx, scene, kind, **mode)
+@pytest.fixture(scope="module")
+def zdm2(ctx):
+    if not ZDM2.exists():
+        pytest.skip("shared/scenes/zdm2 is not present beside the repository")
+    return _real_scene(ctx, ZDM2, decals=200, decal_size=2.0, layers=3, lights=200, light_intensity=2.0,
+                       light_height=1.0)
+
+
+@pytest.mark.parametrize("kind,mode", MODES)
+@pytest.mark.parametrize("path", ["deferred", *DEPTH_PATHS])
+def test_zdm2_equals_brute_force(ctx, zdm2, path, kind, mode):
+    _equals_brute_force(ctx, zdm2, kind, shading=path, **mode)
 
 
 @pytest.mark.skipif(not SPONZA_GLB.exists(), reason="shared/scenes/sponza is not present beside the repository")

@@ -3,8 +3,8 @@
 //   1. the tile's view-depth range [zmin, zmax] from its geometry pixels (sky pixels shade nothing,
 //      so they do not widen it): their G-buffer positions (deferred), or with DEPTH_SOURCE 1 the
 //      depth buffer (forward's pre-pass, the visibility pass), each pixel as the view-depth
-//      interval its depth +- DEPTH_SLACK maps to (the shaded point is the rasterised depth's only
-//      up to rounding and the format's step);
+//      interval its depth +- DEPTH_SLACK maps to (the point the shading pass shades lies at the
+//      stored depth only up to rounding and the format's step);
 //   2. the 2.5D mask: the range cut into 32 equal slices, bit k set where a pixel's depth falls in
 //      slice k (Harada's 2.5D culling: depth discontinuities leave empty slices between surfaces);
 //   3. every item (decal: its oriented box; light: its cut-off cube or sphere) against the tile's
@@ -64,8 +64,8 @@ float view_depth(vec2 ndc, float d, vec3 fwd) {
 }
 #endif
 
-// The view-depth interval [z0, z1] of geometry at tile pixel k (a point where the positions are
-// exact), or false (outside the frame, or sky).
+// The view-depth interval [z0, z1] that holds the point shaded at tile pixel k (z0 = z1 from the
+// G-buffer positions: they are that point), or false (outside the frame, or sky).
 bool pixel_depth(uint k, uvec2 origin, uint tile, vec3 fwd, out float z0, out float z1) {
     uvec2 px = origin + uvec2(k % tile, k / tile);
     z0 = z1 = 0.0;

@@ -432,3 +432,12 @@ def test_a_caption_counts_many_configurations_of_mixed_code_instead_of_naming_th
     assert n > layout.MIXED_NAMED and f"rows from different code in {n} configurations" in caption, caption
     assert "capacity" not in caption and "ray-query" not in caption  # no configuration named
     layout.plt().close(fig)
+
+
+def test_speed_vs_error_shows_the_largest_count_that_has_an_error():
+    """A partial run, or a reference skipped over its work limit, leaves the largest count without
+    an error: the figure shows the largest count that has one instead of failing."""
+    df = table("lights")
+    df.loc[df["lights"] == COUNTS[-1], ["rmse", "rmse_vs_exact"]] = np.nan
+    fig = plots.plot_speed_vs_error(plots.prepare(df))
+    assert f"at {COUNTS[-2]} lights" in fig._suptitle.get_text()

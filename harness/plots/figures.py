@@ -219,7 +219,7 @@ def plot_speed_vs_error(df, at: dict | None = None, pass_: str = "frame/total", 
     if ecol is None:
         raise PlotError("speed vs error: no error column with values (rmse_vs_exact, rmse)")
     # The light radius follows tau (r = sqrt(I/tau)): with tau a configuration, so is the radius.
-    point = chosen_point(df, at, exclude=("light_radius",) if _varies(ok_rows(df), "tau") else ())
+    point = chosen_point(df, at, exclude=("light_radius",) if _varies(ok_rows(df), "tau") else (), having=ecol)
     d = _at(ok_rows(df, pass_), point).dropna(subset=[ecol])
     if not len(d):
         raise PlotError(f"speed vs error: no row with {ecol} at " + ", ".join(f"{k}={_fmt(v)}" for k, v in point.items()))

@@ -271,10 +271,12 @@ def _same(u, v) -> bool:
     return math.isclose(u, v, rel_tol=1e-9, abs_tol=1e-12) or fmt_value(u) == fmt_value(v)
 
 
-def chosen_point(df, at: dict | None = None, exclude=()) -> dict:
+def chosen_point(df, at: dict | None = None, exclude=(), having: str | None = None) -> dict:
     """The workload the breakdown / error plots show: `at` where given, else the largest
-    count and the first value of every other varying axis. A value of `at` that is not in
-    the table is a PlotError naming the values that are."""
+    count and the first value of every other varying axis; with `having`, among the rows that
+    have a value in that column (the error plot: the largest count the reference ran at, as a
+    partial run or a reference skipped over its work limit leaves the largest without one).
+    A value of `at` that is not in the table is a PlotError naming the values that are."""
     at = dict(at or {})
     d = ok_rows(df)
     for k, v in at.items():
@@ -284,6 +286,8 @@ def chosen_point(df, at: dict | None = None, exclude=()) -> dict:
         if isinstance(v, float) and math.isnan(v) or not any(_same(u, v) for u in vals):
             raise PlotError(f"--at {k}={_fmt(v)}: not a value of the sweep; {k} takes "
                             f"{', '.join(_fmt(u) for u in vals) or 'no value'}")
+    if having is not None and having in d and d[having].notna().any():
+        d = d[d[having].notna()]
     out = {}
     for k in workload_keys(df, exclude):
         if k in at:

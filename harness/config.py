@@ -6,6 +6,9 @@ harness.workload.SceneSpec, harness.render.frame_config.FrameConfig and harness.
 the typed sweep point (harness.point.Point) and the spec reference (docs/specs.md) all come from
 here, so a knob is one declaration.
 
+The knobs of placed items (decals, decal_size, ..., seed) are declared in harness.scene.item_knobs,
+which the scene files below this module read too, and are put among the knobs here.
+
 Technique parameters are declared by each technique (techniques.base.Param, a Knob too) and
 reach every command the same way: `--param KIND.TECHNIQUE.KEY=VALUE`, or [decal_params.TECH]
 in a sweep.
@@ -17,6 +20,7 @@ from dataclasses import replace
 
 from harness.constants import (BLEND_MODES, DEFAULT_SIZE, DEPTH_FORMATS, FALLOFFS, MAX_REFLECTION_BOUNCES, MOTION_PATHS,
                                PAPER_TAU, SHADING_PATHS, SHADING_STAGES, WARMUP_WINDOW)
+from harness.scene import item_knobs as items
 from harness.scene.up_axis import UP_CHOICES
 from harness.scene.validation import SceneError
 from harness.schema import (ConfigError, Knob, add_flag, as_bool, as_float, as_float_or_none, as_int,  # noqa: F401
@@ -84,14 +88,8 @@ _KNOBS = (
          choices=UP_CHOICES, since=7, scene=True),
     Knob("resolution", as_str, "x".join(map(str, DEFAULT_SIZE)), "WIDTHxHEIGHT", rule=resolution_check,
          allowed="WIDTHxHEIGHT, e.g. 320x180 (each 1..16384)", scene=True),
-    Knob("decals", as_int, 0, "number of decals scattered on visible surfaces", low=0, scene=True),
-    Knob("decal_size", as_float, 0.5, "decal footprint edge length (scene units)", low=0, low_open=True, scene=True),
-    Knob("rotation_deg", as_float_or_none, None, "tilt every decal by this angle (degrees; none = on the surface)",
-         flag="--rotation", scene=True),
-    Knob("layers", as_int, 1, "decals spread over this many blend layers", low=1, high=4, scene=True),
-    Knob("lights", as_int, 0, "number of point lights above visible surfaces", low=0, scene=True),
-    Knob("light_intensity", as_float, 0.05, "light intensity I (radius sqrt(I / tau))", low=0, scene=True),
-    Knob("light_height", as_float, 0.1, "light height above the surface (scene units)", scene=True),
+    items.DECALS, items.DECAL_SIZE, items.ROTATION, items.LAYERS, items.LIGHTS, items.LIGHT_INTENSITY,
+    items.LIGHT_HEIGHT,
     Knob("tau", as_float, PAPER_TAU, "light cut-off threshold: r = sqrt(I / tau)", low=0, low_open=True,
          frame="tau"),
     Knob("falloff", as_str, "windowed", "light falloff: " + " | ".join(FALLOFFS), choices=FALLOFFS, frame="falloff"),
@@ -106,7 +104,7 @@ _KNOBS = (
          choices=("auto", "area", "pixels"), since=4, scene=True),
     Knob("camera", as_str, "", "viewpoint: a name of the scene's [cameras.NAME], or px,py,pz:tx,ty,tz[:fov_deg] "
          "(empty: the scene's own camera)", since=5, scene=True),
-    Knob("seed", as_int, 0, "seed of the placement", low=0, scene=True),  # numpy seeds are non-negative
+    items.SEED,
     Knob("moving", as_float, 0.0, "fraction of the decals and lights that move every frame (a moving scene)",
          low=0, high=1, since=6, scene=True),
     Knob("spawn_per_frame", as_int, 0, "decals re-placed every frame, oldest first (a moving scene)", low=0,

@@ -27,12 +27,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from harness.scene.item_knobs import DECAL_SIZE
+
 # footprint() of the built-in floor scene at its camera: the unit that loaded meshes are scaled to.
 FLOOR_FOOTPRINT = 1.63e-3  # measured: 1.62e-3 at 320x180, 1.68e-3 at 1920x1017, 1.59e-3 at 160x90
 SCALE_SAMPLES = 4096
 # The visible work the scale aims at: true overlaps per decal of the default size on the built-in
 # floor at 320x180 (measured: 14.7 with 2000 decals), scaled by resolution for other heights.
-DEFAULT_DECAL_SIZE = 0.5
 FLOOR_WORK_PER_DECAL = 14.7
 FLOOR_WORK_HEIGHT = 180
 CALIBRATION_WIDTH = 320
@@ -148,7 +149,7 @@ def calibrated_scale(ctx, scene, visible, scale: float, mode: str = "area") -> f
     sampler = view.pixel_sampler(small.camera) if mode == "pixels" else None
     target = FLOOR_WORK_PER_DECAL * (h / FLOOR_WORK_HEIGHT) ** 2
     for _ in range(2):
-        d = scatter_decals(small, CALIBRATION_DECALS, size=DEFAULT_DECAL_SIZE * scale, seed=0, visible=vis,
+        d = scatter_decals(small, CALIBRATION_DECALS, size=DECAL_SIZE.default * scale, seed=0, visible=vis,
                            sampler=sampler)
         counted = one_frame(ctx, with_decals(small, d), decals="brute-force", lights="none", counters=True)
         work = counted.counters["decal_overlaps"] / CALIBRATION_DECALS

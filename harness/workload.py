@@ -99,14 +99,14 @@ def check_decal_size(size: float, scale: float, label=flag_label) -> None:
     [MIN_HALF_EXTENT, MAX_COORDINATE]), else a SceneError naming the knob, not the half extents
     that scatter_decals would make of it."""
     from harness.scene import MIN_HALF_EXTENT
-    from harness.scene.scatter import DEFAULT_THICKNESS
+    from harness.scene.item_knobs import THICKNESS
     from harness.scene.validation import MAX_COORDINATE
-    half = size * scale / 2
-    if not (half * DEFAULT_THICKNESS >= MIN_HALF_EXTENT and half <= MAX_COORDINATE):
+    half, depth = size * scale / 2, THICKNESS.default
+    if not (half * depth >= MIN_HALF_EXTENT and half <= MAX_COORDINATE):
         at = f" at the scene's scale {scale:.3g}" if scale != 1 else ""
         raise SceneError(f"{label('decal_size', size)}: decals of this size{at} have half extents "
-                         f"{half:.3g} x {half * DEFAULT_THICKNESS:.3g}, outside [{MIN_HALF_EXTENT:g}, "
-                         f"{MAX_COORDINATE:g}]; use a size between {2 * MIN_HALF_EXTENT / DEFAULT_THICKNESS / scale:.3g} "
+                         f"{half:.3g} x {half * depth:.3g}, outside [{MIN_HALF_EXTENT:g}, "
+                         f"{MAX_COORDINATE:g}]; use a size between {2 * MIN_HALF_EXTENT / depth / scale:.3g} "
                          f"and {2 * MAX_COORDINATE / scale:.3g}")
 
 

@@ -1,7 +1,7 @@
 """One default and one bound per knob: the flags of every subcommand that take a count of frames
 or rounds, a resolution or a device are the declared knobs (harness.config), no code in the tree
-writes a second default for them, and an out-of-range value gets the one check's message from
-every command and from a spec."""
+writes a second default for them (nor the scene files for a decal's or light's options), and an
+out-of-range value gets the one check's message from every command, a spec and a scene file."""
 import argparse
 import ast
 import contextlib
@@ -12,6 +12,7 @@ import pytest
 
 from harness import config, sweep
 from harness.cli import build_parser, main as cli
+from harness.scene import item_knobs as items
 from harness.schema import Checked
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,13 +82,55 @@ def _second_defaults(tree: ast.AST, path: str) -> list[str]:
     return out
 
 
+# The files that read the declared item knobs (harness.scene.item_knobs): a decal or light option
+# there takes its default from the declaration, never from a literal.
+ITEM_FILES = ("harness/scene/toml_scene.py", "harness/scene/scatter.py")
+ITEM_KEYS = {*items.GENERATED_DECALS, *items.GENERATED_LIGHTS, *items.DECAL_COLUMNS, "color", "half_extents"}
+
+
+def _literal(node: ast.AST) -> bool:
+    """A value written in the code: a number or true/false, a list of them, or np.array / np.ones of them."""
+    if isinstance(node, ast.Constant):
+        return isinstance(node.value, (int, float))  # bool is an int
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return bool(node.elts) and all(_literal(e) for e in node.elts)
+    if isinstance(node, ast.Call):
+        return bool(node.args) and all(_literal(a) for a in node.args) and not node.keywords
+    return False
+
+
+def _item_defaults(tree: ast.AST, path: str) -> list[str]:
+    """Literal defaults of item options: a parameter named like one, or a call that reads a key
+    named like one (`t.num(tbl, "size", "decals", 0.5)`, `col("layer", 0, ...)`) with a literal default."""
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            pos = a.posonlyargs + a.args
+            for arg, d in [*zip(pos[len(pos) - len(a.defaults):], a.defaults), *zip(a.kwonlyargs, a.kw_defaults)]:
+                if arg.arg in ITEM_KEYS and d is not None and _literal(d):
+                    out.append(f"{path}:{node.lineno} {node.name}({arg.arg}={ast.unparse(d)})")
+        if isinstance(node, ast.Call):
+            keys = [i for i, x in enumerate(node.args) if isinstance(x, ast.Constant) and x.value in ITEM_KEYS]
+            if not keys:
+                continue
+            given = [x for x in node.args[keys[0] + 1:] if isinstance(x, ast.Constant) and _literal(x)]
+            given += [k.value for k in node.keywords if k.arg == "default" and _literal(k.value)]
+            out += [f"{path}:{node.lineno} {node.args[keys[0]].value!r} read with the default {ast.unparse(g)}"
+                    for g in given]
+    return out
+
+
 def test_no_second_default_in_the_tree():
     found = []
     for folder in ("harness", "techniques", "scripts"):
         for path in sorted((ROOT / folder).rglob("*.py")):
             rel = str(path.relative_to(ROOT))
             if rel != "harness/config.py":  # the declarations themselves
-                found += _second_defaults(ast.parse(path.read_text()), rel)
+                tree = ast.parse(path.read_text())
+                found += _second_defaults(tree, rel)
+                if rel in ITEM_FILES:
+                    found += _item_defaults(tree, rel)
     assert not found, "\n".join(found)
 
 
@@ -96,6 +139,12 @@ def test_the_scan_sees_a_second_default():
             "p.add_argument('--rounds', type=int, default=2)\np.set_defaults(fn=f, frames=1000)\n"
             "def shot(width: int = 640, height: int = 480, light_height: float = 0.1): pass\n")
     assert len(_second_defaults(ast.parse(text), "t.py")) == 5
+    items_text = ("def scatter(scene, n, size=0.5, layers=1, visible_only=True, visible=None, sampler=None): pass\n"
+                  "v = t.num(dt, 'size_jitter', 'decals', 0.0)\nw = col('weight', 1.0, np.float32)\n"
+                  "h = t.array(dt, 'half_extents', 'decals', [(n, 3), (3,)], default=np.array([0.25, 0.25, 0.1]))\n"
+                  "c = t.array(lt, 'color', 'lights', [(n, 3)], default=np.ones(3))\n"
+                  "ok = t.knob(dt, 'size', 'decals', K.DECAL_SIZE)\n")
+    assert len(_item_defaults(ast.parse(items_text), "t.py")) == 7
 
 
 BAD = {"--frames": ("0", config.PROTOCOL["frames"]), "--rounds": ("0", config.PROTOCOL["rounds"]),

@@ -155,9 +155,9 @@ def test_a_measured_scale_without_a_device_is_refused_by_name(tmp_path):
     ('base = "floor"\nscale = 1e-6\n[decals]\ncount = 5\n',
      [r"s.toml: decals.size = 0.5 at the scene's scale 1e-06: ", "half extent"]),
     # checked when the file loads, before anything is placed
-    ('base = "floor"\n[decals]\ncount = 5\nsize_jitter = 1.5\n', ["s.toml: decals.size_jitter = 1.5: must be in [0, 1)"]),
+    ('base = "floor"\n[decals]\ncount = 5\nsize_jitter = 1.5\n', ["s.toml: decals.size_jitter = 1.5: must be >= 0 and < 1"]),
     ('base = "floor"\n[lights]\ncount = 5\nintensity_jitter = -1\n',
-     ["s.toml: lights.intensity_jitter = -1", "must be in [0, 1)"]),
+     ["s.toml: lights.intensity_jitter = -1: must be >= 0 and < 1"]),
     # a view that sees no surface for the file's decals: the file, the key and the count named
     ('base = "floor"\n[camera]\nposition = [0.0, 5.0, 0.0]\ntarget = [0.0, 50.0, 1.0]\n[decals]\ncount = 5\n',
      ["s.toml: decals.count = 5: ", "surface samples visible from the camera"]),

@@ -11,14 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from .decals import MAX_LAYERS, MIN_HALF_EXTENT, Decals
+from . import item_knobs as K
+from .decals import MIN_HALF_EXTENT, Decals
 from .lights import Lights
 from .model import Scene
 from .validation import MAX_COORDINATE, SceneError, format_value
 from .vectors import X_AXIS, Y_AXIS, normalize
 
-# A decal box's depth as a fraction of its footprint edge (scatter_decals' default).
-DEFAULT_THICKNESS = 0.25
 # The visible-surface search of sample_surface stops after this many drawn points or seconds: a
 # view that sees so little of the scene that neither finds the points never will, and says so.
 # (16M points: about 7 s on one core.) After ESTIMATE_DRAWS points the visible fraction so far
@@ -29,8 +28,9 @@ MAX_SURFACE_SECONDS = 10.0
 ESTIMATE_DRAWS = 1_000_000
 
 
-def sample_surface(scene: Scene, n: int, rng: np.random.Generator, visible_only: bool = True,
-                   front_facing: bool = True, visible=None, sampler=None) -> tuple[np.ndarray, np.ndarray]:
+def sample_surface(scene: Scene, n: int, rng: np.random.Generator,
+                   visible_only: bool = K.VISIBLE_ONLY.default, front_facing: bool = True, visible=None,
+                   sampler=None) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted random surface points and their (unit, float64) face normals.
 
     With visible_only, only points inside the camera frustum are kept (oversample
@@ -124,28 +124,34 @@ def decal_frames(normals: np.ndarray, spin_rad: Any = 0.0, tilt_rad: Any = 0.0) 
     return np.stack([x, y2, z2], axis=2)
 
 
-def check_decal_options(size: float, size_jitter: float = 0.0, thickness: float = DEFAULT_THICKNESS,
-                        layers: int = 1) -> None:
+def _check_options(kind: str, table: dict, **values) -> None:
+    """Each option against its declaration (harness.scene.item_knobs), else a SceneError naming it
+    as a scene file's key (`decals.size`)."""
+    for key, v in values.items():
+        problem = table[key].problem(v)
+        if problem:
+            raise SceneError(f"{kind}.{key} = {format_value(v)}: {problem}")
+
+
+def check_decal_options(size: float, size_jitter: float = K.SIZE_JITTER.default,
+                        thickness: float = K.THICKNESS.default, layers: int = K.LAYERS.default) -> None:
     """scatter_decals' options make boxes the scene model takes, else a SceneError naming the option
     (a TOML scene checks its [decals] with it when it loads, before anything is placed)."""
-    if not (0 < size <= MAX_COORDINATE):
-        raise SceneError(f"decals.size = {format_value(size)}: must be in (0, {MAX_COORDINATE:g}]")
-    if not (0 <= size_jitter < 1):
-        raise SceneError(f"decals.size_jitter = {format_value(size_jitter)}: must be in [0, 1)")
-    if not (0 < thickness <= 1 / MIN_HALF_EXTENT):
-        raise SceneError(f"decals.thickness = {format_value(thickness)}: must be in (0, {1 / MIN_HALF_EXTENT:g}]")
+    _check_options("decals", K.GENERATED_DECALS, size=size, size_jitter=size_jitter, thickness=thickness,
+                   layers=layers)
+    # what no one option's bound says: the smallest and largest half extent of the boxes it makes
     smallest = size / 2 * min(1.0, thickness) * (1 - size_jitter)
     if smallest < MIN_HALF_EXTENT or size / 2 * max(1.0, thickness) * (1 + size_jitter) > MAX_COORDINATE:
         raise SceneError(f"decals.size = {format_value(size)}: with thickness {format_value(thickness)} and "
                          f"size_jitter {format_value(size_jitter)} a half extent reaches {format_value(smallest)}, "
                          f"outside [{MIN_HALF_EXTENT:g}, {MAX_COORDINATE:g}]")
-    if not (1 <= int(layers) <= MAX_LAYERS):
-        raise SceneError(f"decals.layers = {format_value(layers)}: must be in [1, {MAX_LAYERS}]")
 
 
-def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float = 0.0,
-                   rotation_deg: float | None = None, thickness: float = DEFAULT_THICKNESS, layers: int = 1,
-                   seed: int = 0, visible_only: bool = True, visible=None, sampler=None) -> Decals:
+def scatter_decals(scene: Scene, n: int, size: float = K.DECAL_SIZE.default,
+                   size_jitter: float = K.SIZE_JITTER.default, rotation_deg: float | None = K.ROTATION.default,
+                   thickness: float = K.THICKNESS.default, layers: int = K.LAYERS.default,
+                   seed: int = K.SEED.default, visible_only: bool = K.VISIBLE_ONLY.default, visible=None,
+                   sampler=None) -> Decals:
     """n decals centred on surface points, projecting along the surface normal.
 
     half_extents = (size/2, size/2, thickness*size/2) * s with one scale factor
@@ -168,7 +174,7 @@ def scatter_decals(scene: Scene, n: int, size: float = 0.5, size_jitter: float =
         layer=rng.integers(0, int(layers), n).astype(np.uint32),
         weight=rng.uniform(0.5, 2.0, n).astype(np.float32),
         material=rng.integers(0, len(scene.decal_materials), n).astype(np.uint32),
-        opacity=np.ones(n, np.float32),
+        opacity=np.full(n, K.OPACITY.default, np.float32),
     )
 
 
@@ -177,18 +183,15 @@ def _hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v[:, None] - v[:, None] * s[:, None] * np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0)
 
 
-def check_light_options(height: float = 0.1, intensity: float = 0.05, intensity_jitter: float = 0.0) -> None:
+def check_light_options(height: float = K.LIGHT_HEIGHT.default, intensity: float = K.LIGHT_INTENSITY.default,
+                        intensity_jitter: float = K.INTENSITY_JITTER.default) -> None:
     """scatter_lights' options are ones it takes, else a SceneError naming the option."""
-    if not (math.isfinite(height)):
-        raise SceneError(f"lights.height = {format_value(height)}: must be finite")
-    if not (intensity >= 0 and math.isfinite(intensity)):
-        raise SceneError(f"lights.intensity = {format_value(intensity)}: must be >= 0")
-    if not (0 <= intensity_jitter < 1):
-        raise SceneError(f"lights.intensity_jitter = {format_value(intensity_jitter)}: must be in [0, 1)")
+    _check_options("lights", K.GENERATED_LIGHTS, height=height, intensity=intensity, intensity_jitter=intensity_jitter)
 
 
-def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float = 0.05,
-                   seed: int = 0, visible_only: bool = True, intensity_jitter: float = 0.0,
+def scatter_lights(scene: Scene, n: int, height: float = K.LIGHT_HEIGHT.default,
+                   intensity: float = K.LIGHT_INTENSITY.default, seed: int = K.SEED.default,
+                   visible_only: bool = K.VISIBLE_ONLY.default, intensity_jitter: float = K.INTENSITY_JITTER.default,
                    visible=None, sampler=None) -> Lights:
     """n point lights at surface point + height * normal, saturated random hues.
 
@@ -205,7 +208,7 @@ def scatter_lights(scene: Scene, n: int, height: float = 0.1, intensity: float =
                   intensity=inten.astype(np.float32))
 
 
-def box_lights(n: int, low, high, intensity: float = 0.05, seed: int = 0) -> Lights:
+def box_lights(n: int, low, high, intensity: float = K.LIGHT_INTENSITY.default, seed: int = K.SEED.default) -> Lights:
     """n point lights uniformly at random in the axis-aligned box [low, high] (world units),
     saturated random hues, all of one intensity. Seeded like scatter_lights (default_rng([seed,
     1])): the same seed, box and count give the same lights; positions are drawn first, so the n
@@ -213,8 +216,7 @@ def box_lights(n: int, low, high, intensity: float = 0.05, seed: int = 0) -> Lig
     lo, hi = np.asarray(low, np.float64).reshape(3), np.asarray(high, np.float64).reshape(3)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise SceneError(f"lights.box = {format_value([lo, hi])}: needs [low, high] with high > low on every axis")
-    if not (intensity >= 0 and math.isfinite(intensity)):
-        raise SceneError(f"lights.intensity = {format_value(intensity)}: must be >= 0")
+    _check_options("lights", K.GENERATED_LIGHTS, intensity=intensity)
     n = int(n)
     if n < 0:
         raise SceneError(f"count = {n}: must be >= 0")

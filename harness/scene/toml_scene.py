@@ -60,13 +60,16 @@ import numpy as np
 
 from harness.constants import DEFAULT_SIZE
 
+from harness.schema import Knob, as_bool, as_int
+
+from . import item_knobs as K
 from .budget import check_scatter_memory
 from .builtin import BUILTIN_SCENES, builtin_scene
 from .decals import MIN_HALF_EXTENT, Decals
 from .lights import Lights
 from .mesh import MESH_SUFFIXES, load_mesh_scene
 from .model import Scene, with_decals, with_lights
-from .scatter import DEFAULT_THICKNESS, check_decal_options, check_light_options, decal_frames
+from .scatter import check_decal_options, check_light_options, decal_frames
 from .up_axis import UpError
 from .validation import MAX_COORDINATE, SceneError, first_bad, format_value, read_scene_file
 from .vectors import Y_AXIS
@@ -74,8 +77,7 @@ from .vectors import Y_AXIS
 _TOP_KEYS = {"base", "mesh", "seed", "name", "camera", "cameras", "decals", "lights",
              "sun_direction", "sun_color", "ambient", "angle_fade", "scale"}
 _CAMERA_KEYS = {"position", "target", "up", "fov_y_deg", "near", "far"}
-_DECAL_GEN_KEYS = {"count", "size", "size_jitter", "rotation_deg", "thickness", "layers", "seed",
-                   "visible_only"}
+_DECAL_GEN_KEYS = set(K.GENERATED_DECALS)
 _DECAL_RAYCAST_KEYS = {"placement", "extents", "seed"}
 # [decals] placement values: cast from the camera by harness.raycast, which is above the scene package.
 DECAL_PLACEMENTS = ("raycast",)
@@ -86,7 +88,7 @@ OWN_ITEMS = "own"
 _LIGHT_BOX_KEYS = {"box", "count", "intensity", "seed"}
 _DECAL_EXPLICIT_KEYS = {"center", "half_extents", "normal", "spin_deg", "rotation_deg", "rotation",
                         "layer", "weight", "material", "opacity"}
-_LIGHT_GEN_KEYS = {"count", "height", "intensity", "intensity_jitter", "seed", "visible_only"}
+_LIGHT_GEN_KEYS = set(K.GENERATED_LIGHTS)
 _LIGHT_EXPLICIT_KEYS = {"position", "color", "intensity"}
 
 
@@ -121,13 +123,23 @@ class _Toml:
             raise self.err(full, v, f"must be a finite number within +-{MAX_COORDINATE:g}")
         return v
 
+    def knob(self, tbl: dict, key: str, where: str, knob: Knob):
+        """A key a declared knob reads (harness.scene.item_knobs): the knob's default when left
+        out; else read as a TOML value of the knob's type, then held to the knob's bounds."""
+        if key not in tbl:
+            return knob.default
+        if knob.convert is as_bool:
+            v = self.boolean(tbl, key, where)
+        else:
+            v = self.num(tbl, key, where, integer=knob.convert is as_int)
+        typed, problem = knob.coerce(v)
+        if problem:
+            raise self.err(f"{where}.{key}" if where else key, v, problem)
+        return typed
+
     def seed(self, tbl: dict, where: str, default=None):
-        """A placement seed: numpy takes no negative seed (as the run's seed knob declares, in
-        harness.config, which sits above the scenes and cannot be imported here)."""
-        v = self.num(tbl, "seed", where, default, integer=True)
-        if "seed" in tbl and v < 0:
-            raise self.err(f"{where}.seed" if where else "seed", v, "must be >= 0")
-        return v
+        """A placement seed, the run's seed knob's bounds; `default` (the caller's) when left out."""
+        return self.knob(tbl, "seed", where, K.SEED) if "seed" in tbl else default
 
     def boolean(self, tbl: dict, key: str, where: str, default=None):
         if key not in tbl:
@@ -192,43 +204,21 @@ def _in_file(path: Path):
         raise SceneError(msg if msg.startswith(f"{path}: ") else f"{path}: {msg}") from None
 
 
-def _generated_count(t: "_Toml", table: dict, kind: str, explicit_key: str) -> int:
-    """The checked `count` of a generated [decals] / [lights] table."""
-    count = t.num(table, "count", kind, None, integer=True)
-    if count is None:
+def _generated(t: _Toml, table: dict, kind: str, explicit_key: str, seed: int) -> dict:
+    """A generated [decals] / [lights] table: its count and scatter_decals / scatter_lights options
+    (sizes in the built-in scenes' units), each read by its declaration (the file's seed, else the
+    run's), checked now so that a bad value names the file."""
+    if "count" not in table:
         raise SceneError(f"{t.path}: {kind}: needs 'count' (generated) or '{explicit_key}' (explicit)")
-    if count < 0:
-        raise t.err(f"{kind}.count", count, "must be >= 0")
-    check_scatter_memory(f"{t.path}: {kind}.count = {count}", **{kind: count})
-    return count
-
-
-def _generated_decals(t: _Toml, dt: dict, seed: int) -> dict:
-    """A generated [decals] table: its count and scatter_decals options (sizes in the built-in
-    scenes' units), checked now so that a bad value names the file."""
-    opts = {"count": _generated_count(t, dt, "decals", "center"),
-            "size": float(t.num(dt, "size", "decals", 0.5)),
-            "size_jitter": float(t.num(dt, "size_jitter", "decals", 0.0)),
-            "rotation_deg": t.num(dt, "rotation_deg", "decals", None),
-            "thickness": float(t.num(dt, "thickness", "decals", DEFAULT_THICKNESS)),
-            "layers": t.num(dt, "layers", "decals", 1, integer=True),
-            "seed": t.seed(dt, "decals", seed),
-            "visible_only": t.boolean(dt, "visible_only", "decals", True)}
-    with _in_file(t.path):
-        check_decal_options(opts["size"], opts["size_jitter"], opts["thickness"], opts["layers"])
-    return opts
-
-
-def _generated_lights(t: _Toml, lt: dict, seed: int) -> dict:
-    """A generated [lights] table: its count and scatter_lights options, checked now."""
-    opts = {"count": _generated_count(t, lt, "lights", "position"),
-            "height": float(t.num(lt, "height", "lights", 0.1)),
-            "intensity": float(t.num(lt, "intensity", "lights", 0.05)),
-            "intensity_jitter": float(t.num(lt, "intensity_jitter", "lights", 0.0)),
-            "seed": t.seed(lt, "lights", seed),
-            "visible_only": t.boolean(lt, "visible_only", "lights", True)}
-    with _in_file(t.path):
-        check_light_options(opts["height"], opts["intensity"], opts["intensity_jitter"])
+    knobs = K.GENERATED_DECALS if kind == "decals" else K.GENERATED_LIGHTS
+    opts = {key: t.seed(table, kind, seed) if key == "seed" else t.knob(table, key, kind, knob)
+            for key, knob in knobs.items()}
+    check_scatter_memory(f"{t.path}: {kind}.count = {opts['count']}", **{kind: opts["count"]})
+    with _in_file(t.path):  # what no one key's bound says (a decal box's smallest half extent)
+        if kind == "decals":
+            check_decal_options(opts["size"], opts["size_jitter"], opts["thickness"], opts["layers"])
+        else:
+            check_light_options(opts["height"], opts["intensity"], opts["intensity_jitter"])
     return opts
 
 
@@ -240,8 +230,8 @@ def _has_bool(v: Any) -> bool:
     return False
 
 
-def load_toml_scene(path: str | Path, seed: int = 0, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1],
-                    up: str = "auto") -> Scene:
+def load_toml_scene(path: str | Path, seed: int = K.SEED.default, width: int = DEFAULT_SIZE[0],
+                    height: int = DEFAULT_SIZE[1], up: str = "auto") -> Scene:
     """The scene a TOML file describes (format in the module docstring), at width x height;
     `up` is passed to its mesh (harness.scene.up_axis), and a built-in base has none to choose."""
     path = Path(path)
@@ -357,7 +347,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = DEFAULT_SIZE[0
             scene = with_decals(scene, _explicit_decals(t, dt))
         else:
             t.check_keys(dt, _DECAL_GEN_KEYS, "decals")
-            own["decals"] = _generated_decals(t, dt, seed)
+            own["decals"] = _generated(t, dt, "decals", "center", seed)
 
     # lights
     lt = t.table(doc, "lights")
@@ -368,12 +358,10 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = DEFAULT_SIZE[0
             box = t.array(lt, "box", "lights", [(2, 3)])
             if not np.all(box[1] > box[0]):
                 raise t.err("lights.box", lt["box"], "needs [low, high] with high > low on every axis")
-            rec = {"box": box.tolist(), "intensity": float(t.num(lt, "intensity", "lights", 0.05)),
+            rec = {"box": box.tolist(), "intensity": t.knob(lt, "intensity", "lights", K.LIGHT_INTENSITY),
                    "seed": t.seed(lt, "lights", None)}
             recipe["lights"] = rec
-            count = t.num(lt, "count", "lights", 0, integer=True)
-            if count < 0:
-                raise t.err("lights.count", count, "must be >= 0")
+            count = t.knob(lt, "count", "lights", K.LIGHTS)
             if count:
                 check_scatter_memory(f"{path}: lights.count = {count}", lights=count)
                 scene = with_lights(scene, box_lights(count, box[0], box[1], rec["intensity"],
@@ -382,14 +370,14 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = DEFAULT_SIZE[0
             t.check_keys(lt, _LIGHT_EXPLICIT_KEYS, "lights")
             pos = t.array(lt, "position", "lights", [(None, 3)])
             n = len(pos)
-            col = t.array(lt, "color", "lights", [(n, 3), (3,)], default=np.ones(3))
-            inten = t.array(lt, "intensity", "lights", [(n,), ()], default=np.array(0.05))
+            col = t.array(lt, "color", "lights", [(n, 3), (3,)], default=np.full(3, K.COLOR.default))
+            inten = t.array(lt, "intensity", "lights", [(n,), ()], default=np.array(K.LIGHT_INTENSITY.default))
             lights = Lights(pos, np.broadcast_to(col, (n, 3)).astype(np.float32),
                             np.broadcast_to(inten, (n,)).astype(np.float32))
             scene = with_lights(scene, lights)
         else:
             t.check_keys(lt, _LIGHT_GEN_KEYS, "lights")
-            own["lights"] = _generated_lights(t, lt, seed)
+            own["lights"] = _generated(t, lt, "lights", "position", seed)
     if own:
         recipe[OWN_ITEMS] = {"source": str(path), **own}
     if recipe:
@@ -404,7 +392,7 @@ def load_toml_scene(path: str | Path, seed: int = 0, width: int = DEFAULT_SIZE[0
 def _explicit_decals(t: _Toml, dt: dict) -> Decals:
     c = t.array(dt, "center", "decals", [(None, 3)])
     n = len(c)
-    he = t.array(dt, "half_extents", "decals", [(n, 3), (3,)], default=np.array([0.25, 0.25, 0.0625]))
+    he = t.array(dt, "half_extents", "decals", [(n, 3), (3,)], default=np.array(K.default_half_extents()))
     he = np.broadcast_to(he, (n, 3))
     if "rotation" in dt:
         for k in ("normal", "spin_deg", "rotation_deg"):
@@ -420,19 +408,19 @@ def _explicit_decals(t: _Toml, dt: dict) -> Decals:
         if i is not None:
             raise t.err(f"decals.normal[{i}]", nrm[i], "must be non-zero")
         spin = t.array(dt, "spin_deg", "decals", [(n,), ()], default=np.array(0.0))
-        tilt = t.array(dt, "rotation_deg", "decals", [(n,), ()], default=np.array(0.0))
-        R = decal_frames(nrm, np.radians(spin), np.radians(tilt))
+        tilt = t.array(dt, "rotation_deg", "decals", [(n,), ()])  # left out: on the surface, as the knob's none
+        R = decal_frames(nrm, np.radians(spin), 0.0 if tilt is None else np.radians(tilt))
 
-    def col(key, default, dtype):
-        a = t.array(dt, key, "decals", [(n,), ()], dtype=dtype, default=np.array(default, dtype))
+    def col(key, dtype):
+        a = t.array(dt, key, "decals", [(n,), ()], dtype=dtype, default=np.array(K.DECAL_COLUMNS[key].default, dtype))
         return np.broadcast_to(a, (n,)).astype(dtype)
 
     return Decals(
         center=c,
         rotation=R.astype(np.float32),
         half_extents=he.astype(np.float32),
-        layer=col("layer", 0, np.uint32),
-        weight=col("weight", 1.0, np.float32),
-        material=col("material", 0, np.uint32),
-        opacity=col("opacity", 1.0, np.float32),
+        layer=col("layer", np.uint32),
+        weight=col("weight", np.float32),
+        material=col("material", np.uint32),
+        opacity=col("opacity", np.float32),
     )

@@ -180,7 +180,7 @@ def test_a_spec_key_gets_the_same_message():
     assert e.getvalue().strip().endswith(f"--frames 0: {knob.problem(0)}")
 
 
-def test_a_knob_out_of_range_gets_one_message_from_a_spec_a_flag_and_a_point():
+def test_a_knob_out_of_range_gets_one_message_from_a_spec_a_flag_a_point_and_a_scene_file(tmp_path):
     from harness.point import Point
     from harness.schema import ConfigError
     knob = config.KNOB["decals"]
@@ -195,3 +195,32 @@ def test_a_knob_out_of_range_gets_one_message_from_a_spec_a_flag_and_a_point():
     with contextlib.redirect_stderr(io.StringIO()) as e:
         assert cli(["render", "--decals=-1"]) == 2
     assert e.getvalue().strip().endswith(f"--decals -1: {problem}")
+    # a scene file's [decals] count is the same knob: the file and its key named, the same problem
+    scene = tmp_path / "bad.toml"
+    scene.write_text('base = "floor"\n[decals]\ncount = -1\n')
+    with contextlib.redirect_stderr(io.StringIO()) as e:
+        assert cli(["render", "--scene", str(scene)]) == 2
+    out = e.getvalue()
+    assert out.count("\n") == 1 and out.endswith(f" error: {scene}: decals.count = -1: {problem}\n"), out
+
+
+@pytest.mark.parametrize("key, table, value", [("decal_size", "decals", "size = -0.5"),
+                                               ("layers", "decals", "layers = 9"),
+                                               ("light_intensity", "lights", "intensity = -1.0"),
+                                               ("seed", "lights", "seed = -3")])
+def test_a_scene_file_key_gets_its_knobs_message(tmp_path, key, table, value):
+    """A scene file's generated [decals] / [lights] keys are the run's knobs under the file's names:
+    the flag and the file say the same problem."""
+    from harness.scene import SceneError, load_scene
+    knob = config.KNOB[key]
+    name, v = (x.strip() for x in value.split("="))
+    problem = knob.problem(float(v) if "." in v else int(v))
+    assert problem
+    with contextlib.redirect_stderr(io.StringIO()) as e:
+        assert cli(["render", f"{knob.cli_flag}={v}"]) == 2
+    assert e.getvalue().strip().endswith(f"{knob.cli_flag} {v}: {problem}")
+    scene = tmp_path / "bad.toml"
+    scene.write_text(f'base = "floor"\n[{table}]\ncount = 5\n{value}\n')
+    with pytest.raises(SceneError) as err:
+        load_scene(str(scene))
+    assert str(err.value) == f"{scene}: {table}.{name} = {v}: {problem}"

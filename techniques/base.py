@@ -2,8 +2,9 @@
 lights; what a decal or light looks like lives in the shared shader includes."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -80,6 +81,29 @@ class Param(Knob):
         return self.validate(v, f"{owner}: parameter {key} =", TechniqueError)
 
 
+class CheckedParams(Mapping):
+    """A technique's parameters as its declarations took them: every key known, every value checked
+    and typed, the defaults completed; read-only. Only Technique.checked_params makes one, so a
+    layer handed one (the pre-flight, supports, the constructor) takes it without checking again."""
+    __slots__ = ("owner", "_values")
+
+    def __init__(self, owner: str, values: dict):
+        self.owner = owner      # "kind/technique": whose declarations checked them
+        self._values = dict(values)
+
+    def __getitem__(self, key):
+        return self._values[key]
+
+    def __iter__(self) -> Iterator:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __repr__(self) -> str:
+        return f"CheckedParams({self.owner}, {self._values!r})"
+
+
 @dataclass(frozen=True)
 class FrameInputs:
     """What a technique may use of the frame it is plugged into; made by the renderer before the
@@ -124,23 +148,34 @@ class Technique:
     # something on the host every frame cannot follow them and says False here.
     follows_gpu_motion: bool = True
 
-    def __init__(self, frame: FrameInputs, params: dict | None = None):
+    def __init__(self, frame: FrameInputs, params: CheckedParams):
         self.frame = frame
         self.ctx = frame.ctx
-        self.p = self.checked_params(params)
+        # checked where the configuration was made (FrameConfig): taken as it is
+        assert self._checked(params), f"{self.owner}: parameters not checked by their declarations: {params!r}"
+        self.p = params
+
+    owner = _per_class(lambda cls: f"{cls.kind}/{cls.name}")
 
     @classmethod
-    def checked_params(cls, params: dict | None) -> dict:
-        """Defaults completed and every value checked against its declaration."""
-        owner = f"{cls.kind}/{cls.name}"
+    def _checked(cls, params) -> bool:
+        return isinstance(params, CheckedParams) and params.owner == cls.owner
+
+    @classmethod
+    def checked_params(cls, params: Mapping | None) -> CheckedParams:
+        """The one check of a technique's parameters: defaults completed and every value checked
+        against its declaration (TechniqueError naming the technique, the parameter and the
+        value). Parameters it made already are returned as they are."""
+        if cls._checked(params):
+            return params
         unknown = set(params or {}) - set(cls.params)
         if unknown:
-            raise TechniqueError(f"{owner}: unknown parameter(s) {', '.join(sorted(unknown))}; "
+            raise TechniqueError(f"{cls.owner}: unknown parameter(s) {', '.join(sorted(unknown))}; "
                                  f"known: {', '.join(sorted(cls.params)) or 'none'}")
         out = {k: p.default for k, p in cls.params.items()}
         for k, v in (params or {}).items():
-            out[k] = cls.params[k].check(owner, k, v)
-        return out
+            out[k] = cls.params[k].check(cls.owner, k, v)
+        return CheckedParams(cls.owner, out)
 
     # The configuration key of this kind's mode, and the modes this technique supports.
     mode_key = _per_class(lambda cls: "blend" if cls.kind == "decals" else "falloff")
@@ -172,6 +207,7 @@ class Technique:
                 and not cls.follows_gpu_motion):
             return Refusal(f"motion = 'gpu': {who} derives arrays from the items on the host every frame "
                            "(dynamic_arrays); use motion = 'host'")
+        # a FrameConfig's are checked (taken as they are); a mapping's are checked here, its edge
         params = cls.checked_params(setting(config, f"{cls.kind[:-1]}_params"))
         return cls.refuses(params, config, device_info, scene)
 

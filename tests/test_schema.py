@@ -101,14 +101,17 @@ def test_the_defaults_agree_where_they_are_used():
 
 
 def test_the_frame_checks_are_the_declarations():
-    from harness.render.frame_config import FrameConfig, check_values
+    from harness.render.frame_config import FrameConfig
     from techniques.base import TechniqueError
+    # checked when the configuration is made: nothing below it checks again
     with pytest.raises(TechniqueError, match=r"^reflection_bounces = 9: must be >= 1 and <= 8$"):
-        check_values(FrameConfig(reflection_bounces=9))
+        FrameConfig(reflection_bounces=9)
     with pytest.raises(TechniqueError, match=r"^tau = nan: expected a finite number > 0$"):
-        check_values(FrameConfig(tau=float("nan")))
+        FrameConfig(tau=float("nan"))
     with pytest.raises(TechniqueError, match=r"^depth_format = 'd8': must be one of d32, d24s8, d16$"):
-        check_values(FrameConfig(depth_format="d8"))
+        FrameConfig(depth_format="d8")
+    with pytest.raises(TechniqueError, match=r"^decals/clustered: parameter capacity = 0: must be >= 1"):
+        FrameConfig(decals="clustered", decal_params={"capacity": 0})
 
 
 def test_every_flag_of_a_knob_is_parsed_by_the_one_action():

@@ -1,6 +1,6 @@
-"""The frame configuration (FrameConfig) and the pre-flight check that decides, before anything
-is allocated, whether a configuration can run on a device at a scene's size: values in range,
-the shading stage, what reflections need, and whether each technique supports the frame's modes,
+"""The frame configuration (FrameConfig, whose values are checked when it is made) and the
+pre-flight check that decides, before anything is allocated, whether a configuration can run on
+a device at a scene's size: the shading stage, what reflections need, and whether each technique supports the frame's modes,
 stage and sizes (Technique.supports)."""
 from __future__ import annotations
 
@@ -16,7 +16,10 @@ from harness.constants import MAX_REFLECTION_BOUNCES, SHADING_STAGES  # noqa: F4
 
 @dataclass
 class FrameConfig:
-    """A frame's configuration; the defaults of its declared fields come from harness.config."""
+    """A frame's configuration; the defaults of its declared fields come from harness.config. It is
+    checked when it is made (every declared field against its declaration, the techniques' names
+    and parameters against theirs), so the pre-flight, the techniques and the renderer take its
+    values as they are: decal_params / light_params become the techniques' CheckedParams."""
     decals: str | None = frame_default("decals")
     lights: str | None = frame_default("lights")
     blend: str = frame_default("blend")
@@ -33,13 +36,16 @@ class FrameConfig:
     shading_stage: str = frame_default("shading_stage")    # SHADING_STAGES (deferred / visibility-buffer)
     motion: str = frame_default("motion")                  # moving scenes: MOTION_PATHS
 
-
-def check_values(cfg: FrameConfig) -> None:
-    """Every declared field's value against its declaration (harness.config); TechniqueError
-    naming the field and the value. The technique names are the registry's to check."""
-    for knob in frame_knobs():
-        if knob.frame not in ("decals", "lights"):
-            knob.validate(getattr(cfg, knob.frame), f"{knob.frame} =", TechniqueError)
+    def __post_init__(self):
+        """Every declared field's value against its declaration (harness.config) and each kind's
+        parameters against its technique's; TechniqueError naming the field or parameter and the
+        value. The technique names are the registry's to check."""
+        for knob in frame_knobs():
+            if knob.frame not in ("decals", "lights"):
+                knob.validate(getattr(self, knob.frame), f"{knob.frame} =", TechniqueError)
+        for kind in ("decals", "lights"):
+            key = f"{kind[:-1]}_params"
+            setattr(self, key, get(kind, getattr(self, kind) or "none").checked_params(getattr(self, key)))
 
 
 def preflight(cfg: FrameConfig, info, scene: SceneSize | None = None) -> tuple[dict, str, Refusal | None]:
@@ -47,11 +53,8 @@ def preflight(cfg: FrameConfig, info, scene: SceneSize | None = None) -> tuple[d
     refusal that depends only on the configuration, the scene's size and the device, decided
     before anything is allocated. A sweep records the refusal as its point's status; the
     renderer raises it (check_frame). A value out of range or an unknown technique or parameter
-    is no refusal but an error: TechniqueError."""
-    check_values(cfg)
+    is no refusal but an error, raised when the FrameConfig is made: TechniqueError."""
     classes = {kind: get(kind, name or "none") for kind, name in (("decals", cfg.decals), ("lights", cfg.lights))}
-    for kind, cls in classes.items():
-        cls.checked_params(getattr(cfg, f"{kind[:-1]}_params"))
     stage, reason = choose_stage(info, cfg, classes)
     return classes, stage, reason or _frame_refusal(info, cfg, classes, stage, scene)
 

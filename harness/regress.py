@@ -36,7 +36,7 @@ from pathlib import Path
 
 from harness.regress_verdict import (MAX_ROUNDS_FACTOR, TIME_TOLERANCE, _fmt, compare,  # noqa: F401
                                      format_table, self_check, time_ratio, undecided)
-from harness.regress_worker import MATRICES
+from harness import regress_matrix
 
 ROOT = Path(__file__).resolve().parent.parent
 BASELINE_FILE = ROOT / "results" / "baselines" / "regress.json"
@@ -282,7 +282,7 @@ def cmd_regress(a) -> int:
         matrix, m = spec_matrix(a.spec)
     else:
         matrix = "quick" if a.quick else "full"
-        m = dict(MATRICES[matrix])
+        m = regress_matrix.matrix(matrix)  # harness/specs/regress-{full,quick}.toml
     for k in ("rounds", "frames"):
         v = getattr(a, k)
         if v is not None:

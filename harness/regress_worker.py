@@ -13,6 +13,10 @@ their rounds can be interleaved:
   {"cmd": "quit"}
 Errors come back as {"error": "..."}; validation errors as {"validation": [...]}.
 
+The matrix is the dict harness.regress_matrix derives from the gate's spec files
+(harness/specs/regress-full.toml, regress-quick.toml); its keys are documented there. The
+candidate sends it to the baseline's worker too, an older commit's, so it stays this dict.
+
 This protocol is the contract between trees: a baseline commit measures itself with its own
 worker, so changing the worker changes what both sides of later comparisons measure.
 """
@@ -24,25 +28,6 @@ import sys
 import time
 from contextlib import ExitStack
 from dataclasses import astuple
-
-# The matrices. "full" is the CI gate; "quick" is a reduced one for the gate's own tests.
-MATRICES = {
-    "full": {
-        "resolution": "160x90", "decal_size": 0.5, "decal_counts": [100, 1000], "light_counts": [100, 1000],
-        "rotations": [0.0], "as_rotations": [0.0, 45.0], "blend": "ordered", "falloff": "windowed",
-        "decal_techniques": None, "light_techniques": None,   # None: every registered one that runs here
-        # a moving scene: the upload ring and the acceleration structures' rebuild and refit
-        "moving": {"decals": 1000, "moving": 0.5, "spawn_per_frame": 10,
-                   "techniques": ["ray-query", "ray-tracing-pipeline"], "updates": ["rebuild", "refit"]},
-        "rounds": 10, "frames": 3, "warmup": 1,
-    },
-    "quick": {
-        "resolution": "96x64", "decal_size": 0.5, "decal_counts": [100], "light_counts": [],
-        "rotations": [0.0], "as_rotations": [0.0], "blend": "ordered", "falloff": "windowed",
-        "decal_techniques": ["brute-force", "ray-query"], "light_techniques": [],
-        "rounds": 10, "frames": 3, "warmup": 1,
-    },
-}
 
 
 def _point(**kw) -> dict:

@@ -81,10 +81,11 @@ def test_a_sweep_times_frames_with_the_counters_off(tmp_path, timed_frames):
 
 
 def test_the_gate_worker_times_frames_with_the_counters_off(timed_frames):
-    from harness.regress_worker import MATRICES, Worker
+    from harness.regress_matrix import matrix
+    from harness.regress_worker import Worker
     w = Worker()
     try:
-        setup = w.setup(MATRICES["quick"], [])
+        setup = w.setup(matrix("quick"), [])
         for key in setup["points"]:
             w.time(key, warmup=1, frames=2)
     finally:

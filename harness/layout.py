@@ -1,39 +1,78 @@
-"""The memory layouts the host writes and the shaders read, declared once on the host side as
-numpy structured dtypes whose fields are the GLSL members, in order, by name, with their std140 /
-std430 offsets. The GLSL declarations (shaders/include/frame.glsl, the techniques' *_common.glsl)
-stay the readable ones, with a comment per member; tests/test_layout.py compiles the shaders and
-compares every dtype here with the offsets, array strides, bindings and descriptor kinds of the
-SPIR-V (harness.gpu.reflect), and the state-header fields with the #defines that index them. A
-change on one side alone fails there.
+"""The host/GPU contract, declared once, here: the memory layouts the host writes and the shaders
+read (numpy structured dtypes whose fields are the GLSL members, in order, by name, with their
+std140 / std430 offsets), the binding numbers of set 0, the item-kind ids and the state headers'
+word offsets. Each member carries its GLSL type and the comment the GLSL shows beside it.
+
+The GLSL side is generated from these declarations into shaders/include/contract.glsl by
+`python -m harness.gen_contract` (harness/gen_contract.py, which also gathers the ids, workgroup
+sizes and constants declared in other modules); tests/test_layout.py fails while the committed
+file is stale, and compares the compiled shaders' offsets, strides and bindings with the dtypes
+here (what the compiler made of the generated text, and the blocks still written by hand).
 
 A vec4 member packs up to four values (e.g. `center`: xyz the centre, w the weight); which value
-sits in which component is said in the GLSL comment of the member, not again here."""
+sits in which component is said in the member's comment."""
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 F4, U4 = "<f4", "<u4"
+# GLSL type -> (numpy base, shape). Every member is 16 bytes or a multiple, so std140 and std430
+# give the same offsets and a struct is its members back to back.
+_TYPES = {"vec4": (F4, 4), "uvec4": (U4, 4), "mat4": (F4, (4, 4))}
 
 
-def _struct(*members: tuple) -> np.dtype:
-    """A dtype of (name, base, shape) members laid out back to back, as every struct here is:
-    all members are 16-byte vec4/uvec4/mat4 (or arrays of 4-byte words sized in vec4s), so std140
-    and std430 give the same offsets."""
-    return np.dtype(list(members))
+@dataclass(frozen=True)
+class Struct:
+    """A GLSL struct: its name, what the comment above it says, and its (member, type, comment)s.
+    `generated`: contract.glsl declares it (else a shader declares it by hand, as a push-constant
+    or buffer block, and only the reflection test holds it to the dtype)."""
+    glsl: str
+    doc: str
+    members: tuple[tuple[str, str, str], ...]
+    generated: bool = True
+
+    @property
+    def dtype(self) -> np.dtype:
+        return np.dtype([(name, *_TYPES[t]) for name, t, _ in self.members])
 
 
-def _vec4(name: str, base: str = F4) -> tuple:
-    return (name, base, 4)
+STRUCTS: dict[str, Struct] = {}
+
+
+def _struct(glsl: str, *members: tuple[str, str, str], doc: str = "", generated: bool = True) -> np.dtype:
+    STRUCTS[glsl] = s = Struct(glsl, doc, members, generated)
+    return s.dtype
 
 
 # -- set 0: the frame (shaders/include/frame.glsl) ------------------------------------------------
-FRAME_UNIFORMS = _struct(("view_proj", F4, (4, 4)), ("inv_view_proj", F4, (4, 4)), _vec4("sun_dir"),
-                         _vec4("sun_color"), _vec4("counts", U4), _vec4("params"))
-VERTEX = _struct(_vec4("pos_mat"), _vec4("normal"))
-MATERIAL = _struct(_vec4("albedo_rough"), _vec4("metal"))
-DECAL = _struct(_vec4("center"), _vec4("x"), _vec4("y"), _vec4("z"), _vec4("info", U4))
-DECAL_MATERIAL = _struct(_vec4("rough_metal"))
-LIGHT = _struct(_vec4("pos_radius"), _vec4("color_intensity"))
+# The frame's uniform block holds one FrameData (frame.glsl: `uniform FrameUniforms { FrameData
+# frame; }`), so that its members are generated like every other struct's.
+FRAME_UNIFORMS = _struct(
+    "FrameData",
+    ("view_proj", "mat4", "camera-relative world -> clip"),
+    ("inv_view_proj", "mat4", "clip -> camera-relative world"),
+    ("sun_dir", "vec4", "xyz towards the sun, w = ambient"),
+    ("sun_color", "vec4", "rgb radiance, w = sky brightness"),
+    ("counts", "uvec4", "decals, lights, width, height"),
+    ("params", "vec4", "x = tau, y = angle fade on (1) / off (0), z = d^2 clamp, w unused"),
+    doc="The frame's uniforms (set 0, binding 0).")
+VERTEX = _struct("Vertex", ("pos_mat", "vec4", "xyz camera-relative, w = material id (bits)"),
+                 ("normal", "vec4", "xyz the vertex normal"))
+MATERIAL = _struct("Material", ("albedo_rough", "vec4", "rgb albedo, w = roughness"),
+                   ("metal", "vec4", "x = metalness"))
+DECAL = _struct(
+    "Decal",
+    ("center", "vec4", "xyz camera-relative centre, w = weight"),
+    ("x", "vec4", "unit local axes in world; w = half extent along that axis"),
+    ("y", "vec4", ""),
+    ("z", "vec4", "projection axis (out of the decorated surface)"),
+    ("info", "uvec4", "material, layer, original index, opacity (float bits)"),
+    doc="Decals, sorted on the host by (layer, weight, index): buffer order is blend order.")
+DECAL_MATERIAL = _struct("DecalMaterial", ("rough_metal", "vec4", "x = roughness, y = metalness"))
+LIGHT = _struct("Light", ("pos_radius", "vec4", "xyz camera-relative, w = cut-off radius"),
+                ("color_intensity", "vec4", "rgb colour, w = intensity"))
 
 # The decal box's local axes: the members holding axis k (xyz) and its half extent (w).
 DECAL_AXES = ("x", "y", "z")
@@ -43,8 +82,9 @@ DECAL_BYTES, LIGHT_BYTES, TRIANGLE_BYTES = DECAL.itemsize, LIGHT.itemsize, 3 * V
 
 # Set 0 as every pass declares it: binding -> (descriptor kind, the GLSL name: the block's type
 # name for buffers, the variable's name for images, samplers and the acceleration structure).
-# Bindings 14-16 are declared only where used (the visibility buffer, reflections); 16 exists in
-# the frame's layout only with reflections on.
+# contract.glsl names each binding BINDING_<NAME> (binding_name()). Bindings 14-16 are declared
+# only where used (the visibility buffer, reflections); 16 exists in the frame's layout only
+# with reflections on.
 FRAME_SET = {
     0: ("uniform_buffer", "FrameUniforms"), 1: ("storage_buffer", "Vertices"), 2: ("storage_buffer", "Materials"),
     3: ("storage_buffer", "Decals"), 4: ("storage_buffer", "DecalMaterials"), 5: ("sampled_image", "decal_albedo_tex"),
@@ -55,42 +95,96 @@ FRAME_SET = {
 }
 REFLECTION_BINDINGS = (16,)
 
+
+def binding_name(glsl_name: str) -> str:
+    """The GLSL macro of a set-0 binding: FrameUniforms -> BINDING_FRAME_UNIFORMS, gb_albedo ->
+    BINDING_GB_ALBEDO."""
+    snake = "".join("_" + c if c.isupper() and i else c for i, c in enumerate(glsl_name))
+    return "BINDING_" + snake.upper()
+
+
+# The ITEM_KIND define of the passes that run over decals or lights (ITEM_DECAL, ITEM_LIGHT).
+ITEM_KINDS = {"decals": 0, "lights": 1}
+
 # -- the techniques' uniform blocks and state headers --------------------------------------------
-IG_DIMS = _struct(_vec4("dims", U4))  # shaders/implicit_grid_common.glsl
-ZB_DIMS = _struct(_vec4("grid", U4), _vec4("sizes", U4), _vec4("fwd_near"), _vec4("far_"))  # zbinning_common
-CLUSTER_GRID = _struct(_vec4("fwd_near"), _vec4("slicing"), _vec4("dims", U4), _vec4("cap", U4))  # clustered_common
-SORT_PARAMS = _struct(_vec4("params", U4))  # the radix sort's push constants: shaders/radix_sort_common.glsl
-GATHER_PARAMS = _struct(_vec4("params", U4))  # push constants of shaders/gather_records.comp
+IG_DIMS = _struct("IgDims", ("dims", "uvec4", "res, words, coarse_words, items"),
+                  doc="implicit-grid (shaders/implicit_grid_common.glsl)")
+ZB_DIMS = _struct(
+    "ZbDims",
+    ("grid", "uvec4", "tiles_x, tiles_y, tile size in pixels, bins"),
+    ("sizes", "uvec4", "words, coarse_words, items, num_tiles"),
+    ("fwd_near", "vec4", "xyz: camera forward (row 2 of the view rotation), w: near"),
+    ("far_", "vec4", "x: far"),
+    doc="z-binning (shaders/zbinning_common.glsl)")
+CLUSTER_GRID = _struct(
+    "ClusterGrid",
+    ("fwd_near", "vec4", "xyz: camera forward (row 2 of the view rotation), w: near"),
+    ("slicing", "vec4", "x: far, y: S / log(far / near), z: log(near), w: unused"),
+    ("dims", "uvec4", "tiles_x, tiles_y, slices S, tile size in pixels"),
+    ("cap", "uvec4", "x: capacity per cluster, y: number of clusters, z: longest list the\n"
+                     "per-invocation insertion sort handles (clustered_sort.comp)"),
+    doc="clustered (shaders/clustered_common.glsl)")
+TILED_GRID = _struct(
+    "TiledGrid",
+    ("fwd", "vec4", "xyz: camera forward (row 2 of the view rotation); w: 1 where a light's cut-off\n"
+                    "is the paper's cube of half-size r, 0 where it is the windowed sphere"),
+    ("dims", "uvec4", "tiles_x, tiles_y, tile size in pixels, capacity per tile"),
+    doc="tiled (shaders/tiled_common.glsl)")
+SORT_PARAMS = _struct(
+    "SortParams",
+    ("params", "uvec4", "x: shift of this pass's digit, y: number of keys, z: tiles (workgroups of\n"
+                        "the histogram and scatter passes), w: 1 = the values in are the indices\n"
+                        "(the first pass: the permutation starts as the identity, never uploaded)"),
+    doc="The radix sort's push constants (shaders/radix_sort_common.glsl)")
+# Push constants of shaders/gather_records.comp (a block written by hand).
+GATHER_PARAMS = _struct("GatherParams", ("params", "uvec4", "x: records, y: uint32 words a record, zw: unused"),
+                        generated=False)
 # The motion pass (shaders/motion.comp, harness/render/gpu_motion.py): its push constants, the one
 # record the host writes per frame, the table of the frames' angles, and one record per moving
 # item written once at set-up; with re-placement, one record per decal slot and one per placement
-# (the slots' own, then the pool's).
-MOTION_PARAMS = _struct(_vec4("params", U4))
-MOTION_FRAME = _struct(_vec4("frame", U4))
-MOTION_TURN = _struct(_vec4("circle"))
-MOTION_ITEM = _struct(_vec4("base_hi"), _vec4("base_lo"), _vec4("x"), _vec4("y"))
-MOTION_SLOT = _struct(_vec4("phase"))
-MOTION_PLACEMENT = _struct(_vec4("base_hi"), _vec4("base_lo"), _vec4("x"), _vec4("y"), _vec4("z"))
+# (the slots' own, then the pool's). Declared by hand in motion.comp.
+MOTION_PARAMS = _struct("MotionParams", ("params", "uvec4", ""), generated=False)
+MOTION_FRAME = _struct("MotionFrame", ("frame", "uvec4", ""), generated=False)
+MOTION_TURN = _struct("MotionTurn", ("circle", "vec4", ""), generated=False)
+MOTION_ITEM = _struct("MotionItem", *((m, "vec4", "") for m in ("base_hi", "base_lo", "x", "y")), generated=False)
+MOTION_SLOT = _struct("MotionSlot", ("phase", "vec4", ""), generated=False)
+MOTION_PLACEMENT = _struct("MotionPlacement", *((m, "vec4", "") for m in ("base_hi", "base_lo", "x", "y", "z")),
+                           generated=False)
 # Push constants of the acceleration-structure techniques' build input on the GPU
-# (shaders/as_boxes.comp, techniques/as_boxes.py).
-AS_BOX_PARAMS = _struct(_vec4("pads"), _vec4("params", U4))
+# (shaders/as_boxes.comp, techniques/as_boxes.py; a block written by hand).
+AS_BOX_PARAMS = _struct("AsBoxParams", ("pads", "vec4", ""), ("params", "uvec4", ""), generated=False)
 
-# The uints before the per-row word ranges of a bitmask technique's state buffer. Field f sits
-# at the uint the shaders' #define <PREFIX>_<F> names, and the ranges start at <PREFIX>_RANGES =
-# the header's end. keys: float_key()s of the bounds reduction, atomicMin targets.
-IG_STATE_HEADER = _struct(("keys", U4, 8), ("origin", F4, 4), ("scale", F4, 4), ("top", F4, 4), ("spare", U4, 4))
-ZB_STATE_HEADER = _struct(("keys", U4, 4), ("depth", F4, 4))
+
+@dataclass(frozen=True)
+class StateHeader:
+    """The uints before the per-row word ranges of a bitmask technique's state buffer: field f
+    (its comment says what its words hold) starts at the uint contract.glsl's #define
+    <prefix>_<F> names; the ranges start at <prefix>_RANGES, the header's end. keys: float_key()s
+    of the bounds reduction, atomicMin targets."""
+    prefix: str
+    fields: tuple[tuple[str, str, int, str], ...]  # (name, numpy base, uints, comment)
+    ranges: str  # the comment of <prefix>_RANGES
+
+    @property
+    def dtype(self) -> np.dtype:
+        return np.dtype([(name, base, n) for name, base, n, _ in self.fields])
+
+
+IG_STATE = StateHeader("IG", (
+    ("keys", U4, 8, "[0..2]: float_key(min lo), [3..5]: float_key(-max hi), per axis"),
+    ("origin", F4, 4, "[8..10]: floatBits of the grid's low corner"),
+    ("scale", F4, 4, "[12..14]: floatBits of cells per unit"),
+    ("top", F4, 4, "[16..18]: floatBits of the grid's high corner"),
+    ("spare", U4, 4, "")), "[24 + 2 row]: first non-zero word, [24 + 2 row + 1]: ~last non-zero word")
+ZB_STATE = StateHeader("ZB", (
+    ("keys", U4, 4, "[0]: float_key(min depth), [1]: float_key(-max depth) of the visible items"),
+    ("depth", F4, 4, "[4]: floatBits of the first bin's depth, [5]: of the last bin's end, [6]: bins per unit")),
+    "[8 + 2 row]: first non-zero word, [8 + 2 row + 1]: ~last non-zero word")
+IG_STATE_HEADER, ZB_STATE_HEADER = IG_STATE.dtype, ZB_STATE.dtype
+STATE_HEADERS = {h.prefix: h for h in (IG_STATE, ZB_STATE)}
 
 # GLSL struct name -> its dtype: what tests/test_layout.py compares with the SPIR-V.
-GLSL_STRUCTS = {"FrameUniforms": FRAME_UNIFORMS, "Vertex": VERTEX, "Material": MATERIAL, "Decal": DECAL,
-                "DecalMaterial": DECAL_MATERIAL, "Light": LIGHT, "IgDims": IG_DIMS, "ZbDims": ZB_DIMS,
-                "ClusterGrid": CLUSTER_GRID, "SortParams": SORT_PARAMS,
-                "GatherParams": GATHER_PARAMS, "MotionParams": MOTION_PARAMS, "MotionFrame": MOTION_FRAME,
-                "MotionTurn": MOTION_TURN, "MotionItem": MOTION_ITEM, "MotionSlot": MOTION_SLOT,
-                "MotionPlacement": MOTION_PLACEMENT, "AsBoxParams": AS_BOX_PARAMS}
-# #define prefix and GLSL file of each state header.
-STATE_HEADERS = {"IG": (IG_STATE_HEADER, "implicit_grid_common.glsl"),
-                 "ZB": (ZB_STATE_HEADER, "zbinning_common.glsl")}
+GLSL_STRUCTS = {name: s.dtype for name, s in STRUCTS.items()}
 
 
 def words(dtype: np.dtype) -> int:

@@ -26,7 +26,7 @@
 #define STAGE 0
 #endif
 
-layout(local_size_x = 64) in;
+layout(local_size_x = AS_BOXES_WG) in;
 
 // Host side: harness.layout.AS_BOX_PARAMS.
 layout(push_constant) uniform AsBoxParams {

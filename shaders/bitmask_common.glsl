@@ -10,8 +10,7 @@
 #ifndef BITMASK_COMMON_GLSL
 #define BITMASK_COMMON_GLSL
 
-#define ITEM_DECAL 0
-#define ITEM_LIGHT 1
+#include "contract.glsl"
 
 // An unsigned key with the float's order (for atomicMin on floats): positive floats get the
 // sign bit set, negative ones are inverted. Scene input is finite (validated at load).

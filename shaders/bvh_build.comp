@@ -4,7 +4,8 @@
 // level below (2j alone where the level below is odd). The union of the leaves' true padded AABBs
 // (min/max: exact), so every node holds all the boxes under it, whatever the Morton order that
 // placed them (the order only decides how tight the nodes are).
-layout(local_size_x = 64) in;
+#include "contract.glsl"
+layout(local_size_x = BVH_BUILD_WG) in;
 
 // x: the first node of the level below, y: its node count, z: this level's first node, w: its count
 layout(push_constant) uniform BvhLevel { uvec4 level; } pc;

@@ -9,13 +9,11 @@
 #include "frame.glsl"
 #include "clustered_common.glsl"
 
-#define ITEM_DECAL 0
-#define ITEM_LIGHT 1
 #ifndef ITEM_KIND
 #define ITEM_KIND ITEM_DECAL
 #endif
 
-layout(local_size_x = 64) in;
+layout(local_size_x = CLUSTERED_BIN_WG) in;
 
 layout(std140, set = 1, binding = 0) uniform ClusterGridBlock { ClusterGrid grid; } cg;
 layout(std430, set = 1, binding = 1) buffer ClusterCounts { uint cluster_counts[]; };

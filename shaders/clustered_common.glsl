@@ -7,13 +7,7 @@
 #ifndef CLUSTERED_COMMON_GLSL
 #define CLUSTERED_COMMON_GLSL
 
-struct ClusterGrid {
-    vec4 fwd_near;   // xyz: camera forward (row 2 of the view rotation), w: near
-    vec4 slicing;    // x: far, y: S / log(far / near), z: log(near), w: unused
-    uvec4 dims;      // tiles_x, tiles_y, slices S, tile size in pixels
-    uvec4 cap;       // x: capacity per cluster, y: number of clusters, z: longest list the
-                     // per-invocation insertion sort handles (clustered_sort.comp)
-};
+#include "contract.glsl"  // ClusterGrid, the grid's uniforms
 
 // Depth slice of a view depth, clamped to [0, S-1] (depths below near go to slice 0).
 int cluster_slice(ClusterGrid g, float z) {

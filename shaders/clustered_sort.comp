@@ -14,8 +14,8 @@
 #ifndef SORT_LARGE
 #define SORT_LARGE 0
 #endif
-#define SORT_N 4096
-#define SORT_WG 64
+#define SORT_N CLUSTERED_SORT_N
+#define SORT_WG CLUSTERED_SORT_WG
 layout(local_size_x = SORT_WG) in;
 
 layout(std140, set = 1, binding = 0) uniform ClusterGridBlock { ClusterGrid grid; } cg;

@@ -10,7 +10,7 @@
 #include "decal.glsl"
 layout(early_fragment_tests) in;   // depth test before the shader: counters see passing fragments only
 
-layout(set = 0, binding = 12, rgba32f) uniform readonly image2D gb_position;
+layout(set = 0, binding = BINDING_GB_POSITION, rgba32f) uniform readonly image2D gb_position;
 layout(set = 1, binding = 0, rgba16f) uniform readonly image2D ng_copy;   // G-buffer normal before decals
 layout(std430, set = 1, binding = 1) buffer DecalCounts { uvec2 dcount[]; };
 #if POSITION_FROM_DEPTH

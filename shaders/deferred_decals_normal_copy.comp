@@ -4,7 +4,7 @@
 // pass copies it first to a scratch rgba16f image (fp16 -> fp16: bit-exact).
 #include "frame.glsl"
 layout(local_size_x = 8, local_size_y = 8) in;
-layout(set = 0, binding = 10, rgba16f) uniform readonly image2D gb_normal;
+layout(set = 0, binding = BINDING_GB_NORMAL, rgba16f) uniform readonly image2D gb_normal;
 layout(set = 1, binding = 0, rgba16f) uniform writeonly image2D ng_copy;
 void main() {
     ivec2 ip = ivec2(gl_GlobalInvocationID.xy);

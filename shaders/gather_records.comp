@@ -2,7 +2,8 @@
 // dst[k] = src[perm[k]] for records of `words` uint32 each: applies a permutation the GPU radix
 // sort (radix_*.comp) made, e.g. the Morton order of the AABBs an acceleration structure is built
 // from, without the records going through the host.
-layout(local_size_x = 64) in;
+#include "contract.glsl"
+layout(local_size_x = GATHER_RECORDS_WG) in;
 
 // Host side: harness.layout.GATHER_PARAMS.
 layout(push_constant) uniform GatherParams {

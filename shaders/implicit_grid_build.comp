@@ -29,7 +29,7 @@
 #define HIERARCHY 1  // 0: no coarse masks (the gathers then walk every word of the range)
 #endif
 
-layout(local_size_x = 64) in;
+layout(local_size_x = BITMASK_BUILD_WG) in;
 
 layout(std140, set = 1, binding = 0) uniform IgDimsBlock { IgDims g; } ig;
 layout(std430, set = 1, binding = 1) buffer IgState { uint ig_state[]; };

@@ -11,17 +11,10 @@
 #ifndef IMPLICIT_GRID_COMMON_GLSL
 #define IMPLICIT_GRID_COMMON_GLSL
 
-struct IgDims {
-    uvec4 dims;  // res, words, coarse_words, items
-};
+#include "contract.glsl"
 
-// ig_state[] (uints, filled with ~0 at the start of the build; the host reads the header as
-// harness.layout.IG_STATE_HEADER):
-#define IG_KEYS 0      // [0..2]: float_key(min lo), [3..5]: float_key(-max hi), per axis
-#define IG_ORIGIN 8    // [8..10]: floatBits of the grid's low corner
-#define IG_SCALE 12    // [12..14]: floatBits of cells per unit
-#define IG_TOP 16      // [16..18]: floatBits of the grid's high corner
-#define IG_RANGES 24   // [24 + 2 row]: first non-zero word, [24 + 2 row + 1]: ~last non-zero word
+// IgDims: the grid's uniforms. ig_state[] (uints, filled with ~0 at the start of the build): the
+// header harness.layout.IG_STATE (offsets IG_KEYS .. IG_RANGES), then the rows' word ranges.
 
 // ig_masks[] (uints, filled with 0): fine rows first, then coarse rows.
 uint ig_fine(IgDims g, uint row) { return row * g.dims.y; }

@@ -8,17 +8,13 @@
 // Every step keeps index order among equal digits, so the sort is stable: equal keys keep the
 // order of their indices. The host (techniques/gpu_sort.py) records the passes once and
 // ping-pongs between two key/value buffer pairs.
-#define RADIX_BITS 4
-#define RADIX 16
-#define SORT_WG 256
+#include "contract.glsl"  // RADIX_BITS, RADIX_SORT_WG, SortParams
+#define RADIX (1 << RADIX_BITS)
+#define SORT_WG RADIX_SORT_WG
 layout(local_size_x = SORT_WG) in;
 
-// Host side: harness.layout.SORT_PARAMS.
-layout(push_constant) uniform SortParams {
-    uvec4 params;  // x: shift of this pass's digit, y: number of keys, z: tiles (workgroups of
-                   // the histogram and scatter passes), w: 1 = the values in are the indices
-                   // (the first pass: the permutation starts as the identity, never uploaded)
-} pc;
+// `pc` is the block's one member: its members are SortParams' (generated), read as pc.<member>.
+layout(push_constant) uniform SortParamsBlock { SortParams pc; };
 
 layout(std430, set = 0, binding = 0) readonly buffer KeysIn { uint keys_in[]; };
 layout(std430, set = 0, binding = 1) readonly buffer ValuesIn { uint values_in[]; };

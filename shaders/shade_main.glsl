@@ -27,9 +27,6 @@
 #if defined(REFL_RT_PIPELINE) && REFL_RT_PIPELINE && !SHADE_RAYGEN
 #error "REFL_RT_PIPELINE: reflection rays with traceRayEXT need the ray-generation shading pass (SHADE_RAYGEN 1)"
 #endif
-#define SHADE_DEFERRED 0
-#define SHADE_FORWARD 1
-#define SHADE_VBUFFER 2
 #ifndef SHADE_PATH
 #define SHADE_PATH SHADE_DEFERRED
 #endif
@@ -44,11 +41,11 @@
 #endif
 
 #if SHADE_PATH == SHADE_VBUFFER
-layout(set = 0, binding = 14, r32ui) uniform readonly uimage2D vb_id;  // triangle id + 1, 0 = empty
+layout(set = 0, binding = BINDING_VB_ID, r32ui) uniform readonly uimage2D vb_id;  // triangle id + 1, 0 = empty
 #endif
 
 vec3 sky_color() {
-    return frame.sun_color.w * vec3(0.55, 0.65, 0.8);
+    return frame.sun_color.w * SKY_COLOR;
 }
 
 // No NaN or inf may reach an output image.

@@ -6,11 +6,7 @@
 #ifndef TILED_COMMON_GLSL
 #define TILED_COMMON_GLSL
 
-struct TiledGrid {
-    vec4 fwd;    // xyz: camera forward (row 2 of the view rotation); w: 1 where a light's cut-off
-                 // is the paper's cube of half-size r, 0 where it is the windowed sphere
-    uvec4 dims;  // tiles_x, tiles_y, tile size in pixels, capacity per tile
-};
+#include "contract.glsl"  // TiledGrid, the grid's uniforms
 
 uint tiled_tile_of(TiledGrid g, uvec2 pix) {
     uvec2 t = min(pix / g.dims.z, g.dims.xy - 1u);

@@ -30,7 +30,7 @@
 #define ITEM_MAPPED 0
 #endif
 
-layout(local_size_x = 64) in;
+layout(local_size_x = BITMASK_BUILD_WG) in;
 
 layout(std140, set = 1, binding = 0) uniform ZbDimsBlock { ZbDims g; } zb;
 layout(std430, set = 1, binding = 1) buffer ZbState { uint zb_state[]; };

@@ -14,18 +14,10 @@
 #ifndef ZBINNING_COMMON_GLSL
 #define ZBINNING_COMMON_GLSL
 
-struct ZbDims {
-    uvec4 grid;      // tiles_x, tiles_y, tile size in pixels, bins
-    uvec4 sizes;     // words, coarse_words, items, num_tiles
-    vec4 fwd_near;   // xyz: camera forward (row 2 of the view rotation), w: near
-    vec4 far_;       // x: far
-};
+#include "contract.glsl"
 
-// zb_state[] (uints, filled with ~0 at the start of the build; the host reads the header as
-// harness.layout.ZB_STATE_HEADER):
-#define ZB_KEYS 0      // [0]: float_key(min depth), [1]: float_key(-max depth) of the visible items
-#define ZB_DEPTH 4     // [4]: floatBits of the first bin's depth, [5]: of the last bin's end, [6]: bins per unit
-#define ZB_RANGES 8    // [8 + 2 row]: first non-zero word, [8 + 2 row + 1]: ~last non-zero word
+// ZbDims: the grid's uniforms. zb_state[] (uints, filled with ~0 at the start of the build): the
+// header harness.layout.ZB_STATE (offsets ZB_KEYS .. ZB_RANGES), then the rows' word ranges.
 
 uint zb_rows(ZbDims g) { return g.sizes.w + g.grid.w; }
 uint zb_fine(ZbDims g, uint row) { return row * g.sizes.x; }

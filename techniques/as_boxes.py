@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness import gpu
-from harness.layout import AS_BOX_PARAMS, DECAL_AXES
+from harness.layout import AS_BOX_PARAMS, DECAL_AXES, ITEM_KINDS
 
 from .gpu_sort import GpuRadixSort
 
@@ -29,7 +29,6 @@ SHADER = "as_boxes.comp"
 GROUP = 64  # local_size_x of shaders/as_boxes.comp
 MORTON_BITS = 30  # 10 a coordinate
 STAGES = ("bounds", "codes", "records")
-ITEM_KINDS = {"decals": 0, "lights": 1}
 LAYOUT_IDS = {"aabb": 0, "instances": 1}
 INSTANCE_MASK = 0xFF
 _F = np.float32

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness import gpu
+from harness.layout import ITEM_KINDS
 
 from .base import Param, Refusal, setting
 
@@ -86,7 +87,6 @@ def item_centres(frame, kind: str) -> np.ndarray:
     return frame.packed_lights["pos_radius"][:, :3]
 
 
-ITEM_KINDS = {"decals": 0, "lights": 1}
 BUILD_STAGES = ("bounds", "finalize", "bin")
 
 

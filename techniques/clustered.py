@@ -25,12 +25,13 @@ import numpy as np
 
 from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
-from harness.layout import CLUSTER_GRID
+from harness.layout import CLUSTER_GRID, ITEM_KINDS
 
 from . import register
 from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
 
-ITEM_KINDS = {"decals": 0, "lights": 1}
+BIN_GROUP = 64         # local_size_x of shaders/clustered_bin.comp: one invocation per item
+SORT_GROUP = 64        # local_size_x of shaders/clustered_sort.comp
 SORT_SMALL_MAX = 64     # lists up to this long are insertion-sorted by one invocation
 SORT_SHARED_MAX = 4096  # longest list the shared-memory bitonic sort holds (16 KiB)
 
@@ -100,12 +101,12 @@ class ClusteredGrid:
 
     def record_binning(self, cmd):
         cmd.bind(self.bin_pipeline, [self.frame.frame_group, self.group])
-        cmd.dispatch((self.num_items + 63) // 64)
+        cmd.dispatch((self.num_items + BIN_GROUP - 1) // BIN_GROUP)
 
     def record_sort(self, cmd):
         # the two variants sort disjoint clusters: no barrier between them
         cmd.bind(self.sort_small, [self.frame.frame_group, self.group])
-        cmd.dispatch((self.num_clusters + 63) // 64)
+        cmd.dispatch((self.num_clusters + SORT_GROUP - 1) // SORT_GROUP)
         if self.sort_large is not None:
             cmd.bind(self.sort_large, [self.frame.frame_group, self.group])
             cmd.dispatch(*self.sort_groups)

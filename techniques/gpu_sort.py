@@ -22,7 +22,8 @@ from harness import gpu
 from harness.layout import GATHER_PARAMS, SORT_PARAMS
 
 RADIX_BITS = 4
-TILE = 256  # SORT_WG of the shaders: keys per workgroup
+TILE = 256  # RADIX_SORT_WG of the shaders: keys per workgroup
+GATHER_GROUP = 64  # local_size_x of shaders/gather_records.comp
 MAX_KEYS = 65535 * TILE  # one dispatch of tiles
 SHADERS = ("radix_histogram.comp", "radix_scan.comp", "radix_scatter.comp", "gather_records.comp")
 
@@ -122,7 +123,7 @@ class GpuGather:
         if self.count:
             cmd.bind(self._pipeline, [self._group])
             cmd.push(self._pipeline, self._params)
-            cmd.dispatch((self.count + 63) // 64)
+            cmd.dispatch((self.count + GATHER_GROUP - 1) // GATHER_GROUP)
 
     def release(self):
         for res in (self._pipeline, self._group, self._layout):

@@ -32,12 +32,11 @@ import numpy as np
 
 from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
+from harness.layout import ITEM_KINDS, TILED_GRID
 
 from . import register
 from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
 
-ITEM_KINDS = {"decals": 0, "lights": 1}
-TILED_GRID = np.dtype([("fwd", "<f4", 4), ("dims", "<u4", 4)])  # std140 TiledGrid (tiled_common.glsl)
 
 
 def tile_grid(width: int, height: int, tile: int) -> tuple[int, int]:

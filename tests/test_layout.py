@@ -1,6 +1,8 @@
-"""The host layouts (harness.layout) against the compiled shaders: every struct's members,
-offsets, sizes and array strides, set 0's bindings and descriptor kinds, and the state headers'
-#defines. Compiles with glslang only (no Vulkan device)."""
+"""The host/GPU contract: the committed shaders/include/contract.glsl is what harness.gen_contract
+generates from the Python declarations today, no shader defines one of its macros again, and the
+compiled shaders agree with the host layouts (harness.layout): every struct's members, offsets,
+sizes and array strides (what glslang made of the generated text, and the blocks still written by
+hand), set 0's bindings and descriptor kinds. Compiles with glslang only (no Vulkan device)."""
 from __future__ import annotations
 
 import re
@@ -11,7 +13,7 @@ import pytest
 from harness import gpu
 from harness.gpu.reflect import Member, reflect
 from harness.gpu.shaders import SHADER_DIR
-from harness import layout
+from harness import gen_contract, layout
 from harness.render import gpu_motion
 from techniques import as_boxes, gpu_sort
 from harness.render.frame import shading_source
@@ -29,8 +31,10 @@ SHADING = {
         ["GL_EXT_ray_query"]),
     "clustered decals and lights, deferred": (
         ("decals/clustered.glsl", "lights/clustered.glsl"), {"SHADE_PATH": 0, "REFLECTIONS": 0}, []),
+    "tiled decals and lights, deferred": (
+        ("decals/tiled.glsl", "lights/tiled.glsl"), {"SHADE_PATH": 0, "REFLECTIONS": 0}, []),
 }
-BUILDS = ("implicit_grid_build.comp", "zbinning_build.comp", "clustered_bin.comp")
+BUILDS = ("implicit_grid_build.comp", "zbinning_build.comp", "clustered_bin.comp", "tiled_cull.comp")
 
 
 @pytest.fixture(scope="module")
@@ -106,11 +110,29 @@ def test_frame_bindings_match_glsl(modules):
         assert {(k, n) for k, n, _ in found} == {layout.FRAME_SET[b]}, f"binding {b}: {found}"
 
 
-@pytest.mark.parametrize("prefix", sorted(layout.STATE_HEADERS))
-def test_state_header_matches_defines(prefix):
-    dtype, path = layout.STATE_HEADERS[prefix]
-    text = (SHADER_DIR / path).read_text()
-    defines = {m[1].lower(): int(m[2]) for m in re.finditer(rf"#define {prefix}_(\w+) (\d+)", text)}
-    assert defines.pop("ranges") == layout.words(dtype), "the word ranges start where the header ends"
-    fields = {n: dtype.fields[n][1] // 4 for n in dtype.names if n != "spare"}
-    assert defines == fields
+def test_contract_is_current():
+    """The committed include, byte for byte, is what the declarations generate now."""
+    committed = gen_contract.output_path().read_bytes()
+    assert committed == gen_contract.render().encode(), (
+        f"shaders/{gen_contract.OUTPUT.as_posix()} is stale: run `{gen_contract.COMMAND}` and commit it")
+
+
+def test_a_stale_contract_is_caught(tmp_path, monkeypatch, capsys):
+    """--check fails on a stale include and names the command; writing it makes it pass."""
+    out = tmp_path / "contract.glsl"
+    out.write_text(gen_contract.render().replace("#define MAX_LAYERS", "#define MAX_LAYERS 1 //"))
+    monkeypatch.setattr(gen_contract, "output_path", lambda: out)
+    assert gen_contract.main(["--check"]) == 1
+    assert gen_contract.COMMAND in capsys.readouterr().err
+    assert gen_contract.main([]) == 0 and gen_contract.main(["--check"]) == 0
+
+
+def test_no_shader_defines_a_contract_macro_again():
+    """A number the contract owns is written nowhere else: no shader #defines one of its macros."""
+    own = set(re.findall(r"^#define (\w+) ", gen_contract.render(), re.M)) - {"CONTRACT_GLSL"}
+    again = []
+    for path in sorted(SHADER_DIR.rglob("*")):
+        if path.is_file() and path.name != gen_contract.OUTPUT.name:
+            again += [f"{path.relative_to(SHADER_DIR)}: {m}" for m in
+                      re.findall(r"^\s*#\s*define\s+(\w+)", path.read_text(), re.M) if m in own]
+    assert again == []

@@ -18,8 +18,8 @@
 #ifndef REFLECT_GLSL
 #define REFLECT_GLSL
 
-layout(set = 0, binding = 15, r32ui) uniform writeonly uimage2D refl_mask;  // reflection rays traced
-layout(set = 0, binding = 16) uniform accelerationStructureEXT scene_accel;
+layout(set = 0, binding = BINDING_REFL_MASK, r32ui) uniform writeonly uimage2D refl_mask;  // reflection rays traced
+layout(set = 0, binding = BINDING_SCENE_ACCEL) uniform accelerationStructureEXT scene_accel;
 
 #ifndef REFL_ROUGHNESS
 #define REFL_ROUGHNESS 0.1

@@ -76,6 +76,7 @@ def _state_header(h: layout.StateHeader) -> list[str]:
 def _workgroups() -> list[tuple[str, int, str]]:
     """(macro, value, the Python name that owns it) of every workgroup size and shared-memory
     size the host computes dispatches or limits with."""
+    from harness.render import gpu_motion
     from techniques import as_boxes, bitmask, clustered, gpu_sort, software_bvh
     return [
         ("AS_BOXES_WG", as_boxes.GROUP, "techniques.as_boxes.GROUP"),
@@ -87,6 +88,7 @@ def _workgroups() -> list[tuple[str, int, str]]:
         ("RADIX_SORT_WG", gpu_sort.TILE, "techniques.gpu_sort.TILE"),
         ("RADIX_BITS", gpu_sort.RADIX_BITS, "techniques.gpu_sort.RADIX_BITS"),
         ("GATHER_RECORDS_WG", gpu_sort.GATHER_GROUP, "techniques.gpu_sort.GATHER_GROUP"),
+        ("MOTION_WG", gpu_motion.GROUP, "harness.render.gpu_motion.GROUP"),
     ]
 
 

@@ -6,7 +6,8 @@
 // decal slot: picks the slot's own frame-0 placement or the pool placement of its latest
 // re-placement, then moves it if the slot moves. Host side: harness/render/gpu_motion.py (why
 // the arithmetic is as it is) and harness/layout.py (MOTION_*).
-layout(local_size_x = 64) in;
+#include "contract.glsl"  // Decal, Light, MOTION_WG
+layout(local_size_x = MOTION_WG) in;
 
 #ifndef REPLACE
 #define REPLACE 0
@@ -30,11 +31,9 @@ struct MotionTurn {
 };
 layout(std430, set = 0, binding = 3) readonly buffer MotionTurns { MotionTurn turns[]; };
 
-#if ITEM_KIND == 0
-struct Decal { vec4 center; vec4 x; vec4 y; vec4 z; uvec4 info; };  // as shaders/include/frame.glsl
+#if ITEM_KIND == ITEM_DECAL
 layout(std430, set = 0, binding = 2) buffer Decals { Decal decals[]; };
 #else
-struct Light { vec4 pos_radius; vec4 color_intensity; };  // as shaders/include/frame.glsl
 layout(std430, set = 0, binding = 2) buffer Lights { Light lights[]; };
 #endif
 
@@ -75,7 +74,7 @@ void main() {
     vec4 circle = turns[motion.frame.x].circle;
     vec3 pos = circled(it.base_hi.xyz, it.base_lo.xyz, it.base_hi.w, it.base_lo.w, it.x.w, it.x.xyz, it.y.xyz,
                        circle);
-#if ITEM_KIND == 0
+#if ITEM_KIND == ITEM_DECAL
     float cs = circle.z, sn = circle.w;
     precise vec3 x = cs * it.x.xyz + sn * it.y.xyz;  // turned about local z
     precise vec3 y = cs * it.y.xyz - sn * it.x.xyz;

@@ -36,6 +36,7 @@
 #define RADIX_SORT_WG 256      // techniques.gpu_sort.TILE
 #define RADIX_BITS 4           // techniques.gpu_sort.RADIX_BITS
 #define GATHER_RECORDS_WG 64   // techniques.gpu_sort.GATHER_GROUP
+#define MOTION_WG 64           // harness.render.gpu_motion.GROUP
 
 // -- set 0 bindings (harness.layout.FRAME_SET) --------------------------------------------
 #define BINDING_FRAME_UNIFORMS 0    // uniform_buffer

@@ -39,11 +39,11 @@ import numpy as np
 
 from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
+from harness.layout import ITEM_KINDS, TILED_GRID
 
 from . import register
 from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
 
-ITEM_KINDS = {"decals": 0, "lights": 1}
 # One step of each depth format, in normalised depth (d32: float, no fixed step).
 DEPTH_STEPS = {"d32": 0.0, "d24s8": 1.0 / (2 ** 24 - 1), "d16": 1.0 / (2 ** 16 - 1)}
 # How far a stored depth may lie from the shaded point's: the unorm conversion rounds (or
@@ -51,7 +51,6 @@ DEPTH_STEPS = {"d32": 0.0, "d24s8": 1.0 / (2 ** 24 - 1), "d16": 1.0 / (2 ** 16 -
 # float32 ulp of 1.0 each, given 8 ulps. Measured on the test scenes at d32 (floor, arena, zdm2):
 # no true overlap is missed even with no slack, and these 8 ulps add 0-0.7% candidates.
 DEPTH_FLOAT_SLACK = 8 * 2.0 ** -23
-TILED_GRID = np.dtype([("fwd", "<f4", 4), ("dims", "<u4", 4)])  # std140 TiledGrid (tiled_common.glsl)
 
 
 def tile_grid(width: int, height: int, tile: int) -> tuple[int, int]:

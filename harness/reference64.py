@@ -30,10 +30,9 @@ from __future__ import annotations
 import numpy as np
 
 from harness.metrics import flip_error, tonemap  # noqa: F401  (flip_error re-exported)
+from harness.constants import D2_CLAMP, SKY
 from harness.scene import MAX_LAYERS, Scene
 
-D2_CLAMP = 1e-4          # = harness.render.frame.D2_CLAMP (kept here so the harness needs no technique import)
-SKY = np.array([0.55, 0.65, 0.8])
 CHUNK_ELEMS = 1 << 21    # pixels x decals (or lights) per vectorised chunk
 
 
@@ -265,7 +264,7 @@ def shade64(scene: Scene, gb: dict, blend: str = "ordered", falloff: str = "wind
     color = color + brdf_eval(albedo, rough, metal, normal, v, sun) * scene.sun_color.astype(np.float64)
     lc, applied = apply_lights(scene, albedo, normal, rough, metal, p, v, falloff, tau)
     color = np.nan_to_num(np.clip(color + lc, 0.0, 65504.0), nan=0.0)
-    img = np.broadcast_to(SKY, (h * w, 3)).copy()
+    img = np.broadcast_to(np.array(SKY), (h * w, 3)).copy()
     img[idx] = color
     cnt = np.zeros((h * w, 2), np.int64)
     cnt[idx, 0], cnt[idx, 1] = overlaps, applied

@@ -46,8 +46,8 @@ from harness.scene.motion import LIGHT_HALF_SIZE, SPIN_TURNS, TURN_FRAMES, scene
 
 from harness.constants import PAPER_TAU
 from .dynamic import SLOTS
-from harness.layout import (DECAL_AXES, MOTION_FRAME, MOTION_ITEM, MOTION_PARAMS, MOTION_PLACEMENT, MOTION_SLOT,
-                            MOTION_TURN)
+from harness.layout import (DECAL_AXES, ITEM_KINDS, MOTION_FRAME, MOTION_ITEM, MOTION_PARAMS, MOTION_PLACEMENT,
+                            MOTION_SLOT, MOTION_TURN)
 
 SHADER = "motion.comp"
 GROUP = 64  # local_size_x of shaders/motion.comp
@@ -164,14 +164,15 @@ class GpuMotion:
         if m.pool is not None:  # every slot; its own placements (packed order), then the pool's
             own = placements(m.decals.subset(r.decal_order), m.travel, scene.camera.position)
             pool = placements(m.pool, m.travel, scene.camera.position)
-            decal_pass = (0, replacement_slots(scene, r.decal_order), n, (n % len(m.pool), len(m.pool)), r.decals,
+            decal_pass = (ITEM_KINDS["decals"], replacement_slots(scene, r.decal_order), n, (n % len(m.pool), len(m.pool)), r.decals,
                           {4: r.own(ctx.array_buffer(np.concatenate([own, pool])))})
         else:
             items = decal_items(scene, r.decal_order)
-            decal_pass = (0, items, len(items), (0, 0), r.decals, {})
+            decal_pass = (ITEM_KINDS["decals"], items, len(items), (0, 0), r.decals, {})
         items = light_items(scene)
         self.passes = []  # (pipeline, [group per slot], params, invocations)
-        for kind, items, count, yz, target, replacing in (decal_pass, (1, items, len(items), (0, 0), r.lights, {})):
+        light_pass = (ITEM_KINDS["lights"], items, len(items), (0, 0), r.lights, {})
+        for kind, items, count, yz, target, replacing in (decal_pass, light_pass):
             if not count:
                 continue
             replace = int(bool(replacing))

@@ -96,6 +96,7 @@ def render() -> str:
     """The text of contract.glsl."""
     from harness.constants import SKY
     from harness.render.frame import BLEND_IDS, FALLOFF_IDS, SHADE_PATH_IDS
+    from harness.render.rt_shading import REFL_MISS_INDEX
     from harness.scene import MAX_LAYERS
 
     lines = [
@@ -118,6 +119,8 @@ def render() -> str:
         f"#define MAX_LAYERS {int(MAX_LAYERS)}",
         "// The sky's radiance at sky brightness 1 (harness.constants.SKY).",
         f"#define SKY_COLOR {_vec3(SKY)}",
+        "// The miss shader of reflection rays (harness.render.rt_shading.REFL_MISS_INDEX).",
+        f"#define REFL_MISS {int(REFL_MISS_INDEX)}",
         "",
         "// -- workgroup and shared-memory sizes ----------------------------------------------------",
         *_commented([(f"#define {m} {int(v)}", src) for m, v, src in _workgroups()]),

@@ -11,7 +11,7 @@ instance keeps sbt offset 0 and the hit records are selected with stride 0):
   hit group n      with reflections: the scene's triangle group (closest hit rt/reflect_hit.rchit),
                    after every technique's; the shading source gets it as REFL_HIT_GROUP
   miss 0           rt/miss.rmiss: the techniques' zero-length rays
-  miss 1           with reflections: rt/reflect_miss.rmiss (REFL_MISS_INDEX, the define REFL_MISS)
+  miss 1           with reflections: rt/reflect_miss.rmiss (REFL_MISS_INDEX, contract.glsl's REFL_MISS)
 """
 from __future__ import annotations
 
@@ -29,8 +29,9 @@ def hit_groups(classes: dict[str, type]) -> dict[str, int]:
 
 
 def reflection_defines(groups: dict[str, int]) -> dict:
-    """The reflection rays' hit group and miss index, given the techniques' `hit_groups`."""
-    return {"REFL_HIT_GROUP": len(groups), "REFL_MISS": REFL_MISS_INDEX}
+    """The reflection rays' hit group, given the techniques' `hit_groups` (their miss index is
+    fixed: contract.glsl has it)."""
+    return {"REFL_HIT_GROUP": len(groups)}
 
 
 def raygen_pipeline(ctx, techniques: dict, defs: dict, extensions: list[str], layouts: list,

@@ -25,6 +25,8 @@
 #define MAX_LAYERS 4
 // The sky's radiance at sky brightness 1 (harness.constants.SKY).
 #define SKY_COLOR vec3(0.55, 0.65, 0.8)
+// The miss shader of reflection rays (harness.render.rt_shading.REFL_MISS_INDEX).
+#define REFL_MISS 1
 
 // -- workgroup and shared-memory sizes ----------------------------------------------------
 #define AS_BOXES_WG 64         // techniques.as_boxes.GROUP

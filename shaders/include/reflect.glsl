@@ -60,9 +60,6 @@ float ray_offset(vec3 p) {
 #ifndef REFL_HIT_GROUP
 #define REFL_HIT_GROUP 0
 #endif
-#ifndef REFL_MISS
-#define REFL_MISS 1
-#endif
 layout(location = REFL_PAYLOAD_LOCATION) rayPayloadEXT ReflPayload refl_pl;
 
 bool trace_scene(vec3 o, vec3 d, out uint prim, out vec2 bary) {

@@ -18,11 +18,11 @@ from __future__ import annotations
 import numpy as np
 
 YARD_INVOCATIONS = 16384
+ALU_GROUP = 64  # calibrate/alu.comp's workgroup (CALIBRATE_ALU_WG)
 # Frames each calibration measurement times (the median of their later half is kept): a
 # yardstick's own count, not the [protocol]'s measured frames.
 YARDSTICK_FRAMES = 30
 FLOPS_PER_ITER = 8  # two pairs of multiply-add on two values (shaders/calibrate/alu_loop.glsl)
-GBUFFER_TARGETS = ["rgba16f", "rgba16f", "rgba16f", "rgba32f"]
 
 
 class Yardstick:
@@ -49,7 +49,7 @@ class Yardstick:
         cmd.reset_queries(self.ts)
         cmd.timestamp(self.ts, "begin")
         cmd.bind(pipe, [group])
-        cmd.dispatch(YARD_INVOCATIONS // 64)
+        cmd.dispatch(YARD_INVOCATIONS // ALU_GROUP)
         cmd.barrier()
         cmd.timestamp(self.ts, "end")
         cmd.end()
@@ -69,7 +69,7 @@ class Yardstick:
 
 def _fullscreen_ms(ctx, width: int, height: int, iters: int, frames: int) -> float:
     from harness import gpu
-    formats = GBUFFER_TARGETS
+    from harness.render.frame import GBUFFER_FORMATS as formats  # the frame's own targets
     res = []
     try:
         targets = [ctx.image(width, height, f) for f in formats]

@@ -76,9 +76,13 @@ def _state_header(h: layout.StateHeader) -> list[str]:
 def _workgroups() -> list[tuple[str, int, str]]:
     """(macro, value, the Python name that owns it) of every workgroup size and shared-memory
     size the host computes dispatches or limits with."""
-    from harness.render import gpu_motion
-    from techniques import as_boxes, bitmask, clustered, gpu_sort, software_bvh
+    from harness import calibrate
+    from harness.render import frame, gpu_motion
+    from techniques import as_boxes, bitmask, clustered, deferred_decals, gpu_sort, software_bvh
     return [
+        ("SHADE_WG", frame.SHADE_GROUP, "harness.render.frame.SHADE_GROUP (x and y)"),
+        ("DEFERRED_COPY_WG", deferred_decals.COPY_GROUP, "techniques.deferred_decals.COPY_GROUP (x and y)"),
+        ("DEFERRED_COUNTERS_WG", deferred_decals.COUNTERS_GROUP, "techniques.deferred_decals.COUNTERS_GROUP"),
         ("AS_BOXES_WG", as_boxes.GROUP, "techniques.as_boxes.GROUP"),
         ("BITMASK_BUILD_WG", bitmask.WORKGROUP, "techniques.bitmask.WORKGROUP"),
         ("BVH_BUILD_WG", software_bvh.GROUP, "techniques.software_bvh.GROUP"),
@@ -89,6 +93,7 @@ def _workgroups() -> list[tuple[str, int, str]]:
         ("RADIX_BITS", gpu_sort.RADIX_BITS, "techniques.gpu_sort.RADIX_BITS"),
         ("GATHER_RECORDS_WG", gpu_sort.GATHER_GROUP, "techniques.gpu_sort.GATHER_GROUP"),
         ("MOTION_WG", gpu_motion.GROUP, "harness.render.gpu_motion.GROUP"),
+        ("CALIBRATE_ALU_WG", calibrate.ALU_GROUP, "harness.calibrate.ALU_GROUP"),
     ]
 
 
@@ -128,6 +133,9 @@ def render() -> str:
         "// -- set 0 bindings (harness.layout.FRAME_SET) --------------------------------------------",
         *_commented([(f"#define {layout.binding_name(name)} {b}", kind)
                      for b, (kind, name) in sorted(layout.FRAME_SET.items())]),
+        "",
+        "// -- set 0 storage-image formats (harness.layout.FRAME_IMAGE_FORMATS) ---------------------",
+        *[f"#define {layout.format_name(name)} {fmt}" for name, fmt in layout.FRAME_IMAGE_FORMATS.items()],
     ]
     for h in layout.STATE_HEADERS.values():
         lines += ["", f"// -- {h.prefix} state header: uint offsets (harness.layout.{h.prefix}_STATE) "

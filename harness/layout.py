@@ -94,13 +94,28 @@ FRAME_SET = {
     15: ("storage_image", "refl_mask"), 16: ("accel", "scene_accel"),
 }
 REFLECTION_BINDINGS = (16,)
+# The formats of set 0's storage images (the GLSL name -> the format's GLSL and harness.gpu name):
+# the host makes each image in it and contract.glsl names it FORMAT_<NAME> (format_name()) for the
+# shaders' layout qualifiers. A storage image's format qualifier must match the image's.
+FRAME_IMAGE_FORMATS = {
+    "gb_albedo": "rgba16f", "gb_normal": "rgba16f", "gb_material": "rgba16f", "gb_position": "rgba32f",
+    "out_color": "rgba32f", "vb_id": "r32ui", "refl_mask": "r32ui",
+}
 
 
 def binding_name(glsl_name: str) -> str:
     """The GLSL macro of a set-0 binding: FrameUniforms -> BINDING_FRAME_UNIFORMS, gb_albedo ->
     BINDING_GB_ALBEDO."""
-    snake = "".join("_" + c if c.isupper() and i else c for i, c in enumerate(glsl_name))
-    return "BINDING_" + snake.upper()
+    return "BINDING_" + _snake(glsl_name)
+
+
+def format_name(glsl_name: str) -> str:
+    """The GLSL macro of a set-0 storage image's format: gb_albedo -> FORMAT_GB_ALBEDO."""
+    return "FORMAT_" + _snake(glsl_name)
+
+
+def _snake(glsl_name: str) -> str:
+    return "".join("_" + c if c.isupper() and i else c for i, c in enumerate(glsl_name)).upper()
 
 
 # The ITEM_KIND define of the passes that run over decals or lights (ITEM_DECAL, ITEM_LIGHT).

@@ -10,8 +10,8 @@
 #include "decal.glsl"
 layout(early_fragment_tests) in;   // depth test before the shader: counters see passing fragments only
 
-layout(set = 0, binding = BINDING_GB_POSITION, rgba32f) uniform readonly image2D gb_position;
-layout(set = 1, binding = 0, rgba16f) uniform readonly image2D ng_copy;   // G-buffer normal before decals
+layout(set = 0, binding = BINDING_GB_POSITION, FORMAT_GB_POSITION) uniform readonly image2D gb_position;
+layout(set = 1, binding = 0, FORMAT_GB_NORMAL) uniform readonly image2D ng_copy;   // G-buffer normal before decals
 layout(std430, set = 1, binding = 1) buffer DecalCounts { uvec2 dcount[]; };
 #if POSITION_FROM_DEPTH
 layout(set = 1, binding = 2) uniform sampler2D depth_tex;   // the frame's depth buffer (d32/d24s8/d16)

@@ -3,7 +3,7 @@
 // into a buffer of its own (x: fragments = candidates, y: true overlaps); this pass, after
 // shading, adds it into counters[].xy.
 #include "frame.glsl"
-layout(local_size_x = 64) in;
+layout(local_size_x = DEFERRED_COUNTERS_WG) in;
 layout(std430, set = 1, binding = 1) readonly buffer DecalCounts { uvec2 dcount[]; };
 void main() {
     uint i = gl_GlobalInvocationID.x;

@@ -5,10 +5,10 @@
 #include "light.glsl"
 layout(early_fragment_tests) in;   // depth test first: counters see passing fragments only
 
-layout(set = 0, binding = BINDING_GB_ALBEDO, rgba16f) uniform readonly image2D gb_albedo;
-layout(set = 0, binding = BINDING_GB_NORMAL, rgba16f) uniform readonly image2D gb_normal;
-layout(set = 0, binding = BINDING_GB_MATERIAL, rgba16f) uniform readonly image2D gb_material;
-layout(set = 0, binding = BINDING_GB_POSITION, rgba32f) uniform readonly image2D gb_position;
+layout(set = 0, binding = BINDING_GB_ALBEDO, FORMAT_GB_ALBEDO) uniform readonly image2D gb_albedo;
+layout(set = 0, binding = BINDING_GB_NORMAL, FORMAT_GB_NORMAL) uniform readonly image2D gb_normal;
+layout(set = 0, binding = BINDING_GB_MATERIAL, FORMAT_GB_MATERIAL) uniform readonly image2D gb_material;
+layout(set = 0, binding = BINDING_GB_POSITION, FORMAT_GB_POSITION) uniform readonly image2D gb_position;
 
 layout(location = 0) flat in uint v_light;
 layout(location = 0) out vec4 o_color;

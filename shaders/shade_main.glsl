@@ -41,7 +41,7 @@
 #endif
 
 #if SHADE_PATH == SHADE_VBUFFER
-layout(set = 0, binding = BINDING_VB_ID, r32ui) uniform readonly uimage2D vb_id;  // triangle id + 1, 0 = empty
+layout(set = 0, binding = BINDING_VB_ID, FORMAT_VB_ID) uniform readonly uimage2D vb_id;  // triangle id + 1, 0 = empty
 #endif
 
 vec3 sky_color() {
@@ -184,7 +184,7 @@ void shade_pixel(uvec2 pix) {
 }
 
 #if !SHADE_RAYGEN
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = SHADE_WG, local_size_y = SHADE_WG) in;
 
 void main() {
     shade_pixel(gl_GlobalInvocationID.xy);

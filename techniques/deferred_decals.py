@@ -17,8 +17,8 @@ attachment, in GENERAL layout, sampled with texelFetch: then FrameConfig.depth_f
 precision, docs/accuracy.md), and runs the exact oriented-box test + evaluation (decal_eval). The angle fade needs the undecorated G-buffer
 normal, the same one brute force uses, but the normal image is an attachment being blended in
 this pass (reading it would be a feedback loop), so a tiny compute pass ("normal_copy",
-shaders/deferred_decals_normal_copy.comp) copies it to a scratch rgba16f image first (fp16 -> fp16:
-bit-exact). Only scenes with angle_fade run it.
+shaders/deferred_decals_normal_copy.comp) copies it to a scratch image of the normal's format
+first (bit-exact). Only scenes with angle_fade run it.
 
 Boxes are inflated by a small margin (params) so that rasterisation is conservative: every
 pixel whose point the exact test accepts is covered by a back face that lies measurably behind
@@ -34,6 +34,10 @@ from harness import gpu
 
 from . import register
 from .base import Param, Technique
+
+# Workgroups of the normal copy (COPY_GROUP x COPY_GROUP pixels) and of the counter merge (one
+# invocation a pixel); contract.glsl gives them to the shaders.
+COPY_GROUP, COUNTERS_GROUP = 8, 64
 
 
 @register
@@ -61,7 +65,7 @@ class DeferredDecals(Technique):
         w, h = frame.width, frame.height
         self.n = len(frame.packed_decals)
         self.counting = bool(frame.cfg.counters)
-        self.ng = frame.own(ctx.image(w, h, "rgba16f"))
+        self.ng = frame.own(ctx.image(w, h, frame.gbuffer[1].fmt))  # a copy of the normal target
         self.counts = frame.own(ctx.buffer(w * h * 8 if self.counting else 16))
         bindings, resources = [(0, "storage_image"), (1, "storage_buffer")], {0: self.ng, 1: self.counts}
         if self.from_depth:  # the pass's own (read-only) depth attachment, sampled with texelFetch
@@ -77,7 +81,7 @@ class DeferredDecals(Technique):
         layouts = [frame.frame_layout, self.layout]
         self.draw_pipeline = frame.own(gpu.GraphicsPipeline(
             ctx, gpu.compile_file("deferred_decals.vert", defs), gpu.compile_file("deferred_decals.frag", defs),
-            layouts, color_formats=["rgba16f", "rgba16f", "rgba16f"], depth_format=frame.cfg.depth_format,
+            layouts, color_formats=[img.fmt for img in frame.gbuffer[:3]], depth_format=frame.cfg.depth_format,
             blend=["over", "over", "over"], depth_test=True, depth_write=False, depth_compare="greater_equal",
             cull="front", depth_clamp=ctx.info.has("depth_clamp")))
         frame_defs = frame.defines
@@ -106,7 +110,8 @@ class DeferredDecals(Technique):
     def _record_copy(self, cmd):
         frame = self.frame
         cmd.bind(self.copy_pipeline, [frame.frame_group, self.group])
-        cmd.dispatch((frame.width + 7) // 8, (frame.height + 7) // 8)
+        g = COPY_GROUP
+        cmd.dispatch((frame.width + g - 1) // g, (frame.height + g - 1) // g)
 
     def _record_draw(self, cmd):
         frame = self.frame
@@ -120,7 +125,7 @@ class DeferredDecals(Technique):
     def _record_merge(self, cmd):
         frame = self.frame
         cmd.bind(self.merge_pipeline, [frame.frame_group, self.group])
-        cmd.dispatch((frame.width * frame.height + 63) // 64)
+        cmd.dispatch((frame.width * frame.height + COUNTERS_GROUP - 1) // COUNTERS_GROUP)
 
     def stats(self):
         return {"vertices": 36 * self.n}

@@ -102,7 +102,7 @@ class LightVolumes(Technique):
                     INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})")
         self.pipeline = frame.own(gpu.GraphicsPipeline(
             ctx, gpu.compile_file("light_volumes.vert", defs), gpu.compile_file("light_volumes.frag", defs),
-            [frame.frame_layout, self.layout], color_formats=["rgba32f"], depth_format=frame.cfg.depth_format,
+            [frame.frame_layout, self.layout], color_formats=[frame.output.fmt], depth_format=frame.cfg.depth_format,
             blend=["add"], depth_test=True, depth_write=False, depth_compare="greater_equal", cull="front",
             depth_clamp=ctx.info.has("depth_clamp")))
 

@@ -2,7 +2,8 @@
 generates from the Python declarations today, no shader defines one of its macros again, and the
 compiled shaders agree with the host layouts (harness.layout): every struct's members, offsets,
 sizes and array strides (what glslang made of the generated text, and the blocks still written by
-hand), set 0's bindings and descriptor kinds. Compiles with glslang only (no Vulkan device)."""
+hand), set 0's bindings and descriptor kinds; and no shader writes a number the host owns (an image format, a workgroup size
+the host dispatches with) as a literal. Compiles with glslang only (no Vulkan device)."""
 from __future__ import annotations
 
 import re
@@ -127,12 +128,42 @@ def test_a_stale_contract_is_caught(tmp_path, monkeypatch, capsys):
     assert gen_contract.main([]) == 0 and gen_contract.main(["--check"]) == 0
 
 
+def _shader_texts():
+    """(path under shaders/, text) of every shader file but the generated include."""
+    for path in sorted(SHADER_DIR.rglob("*")):
+        if path.is_file() and path.name != gen_contract.OUTPUT.name:
+            yield path.relative_to(SHADER_DIR).as_posix(), path.read_text()
+
+
 def test_no_shader_defines_a_contract_macro_again():
     """A number the contract owns is written nowhere else: no shader #defines one of its macros."""
     own = set(re.findall(r"^#define (\w+) ", gen_contract.render(), re.M)) - {"CONTRACT_GLSL"}
-    again = []
-    for path in sorted(SHADER_DIR.rglob("*")):
-        if path.is_file() and path.name != gen_contract.OUTPUT.name:
-            again += [f"{path.relative_to(SHADER_DIR)}: {m}" for m in
-                      re.findall(r"^\s*#\s*define\s+(\w+)", path.read_text(), re.M) if m in own]
-    assert again == []
+    assert [f"{name}: {m}" for name, text in _shader_texts()
+            for m in re.findall(r"^\s*#\s*define\s+(\w+)", text, re.M) if m in own] == []
+
+
+def test_frame_image_formats_are_the_storage_images():
+    """Every storage image of set 0 has its one format, which harness.gpu can make."""
+    images = {name for kind, name in layout.FRAME_SET.values() if kind == "storage_image"}
+    assert set(layout.FRAME_IMAGE_FORMATS) == images
+    assert set(layout.FRAME_IMAGE_FORMATS.values()) <= set(gpu.resources.FORMATS)
+
+
+# An image format qualifier: GLSL's names (rgba16f, r32ui, rgba8_snorm, ...).
+_FORMAT_LITERAL = re.compile(r"layout\s*\([^)]*\b(?:rgba|rg|r)(?:8|16|32)(?:f|i|ui|_snorm)?\b[^)]*\)")
+
+
+def test_no_shader_writes_an_image_format():
+    """The host makes the images: a shader names their formats by the contract's FORMAT_ macros."""
+    assert [f"{name}: {m}" for name, text in _shader_texts() for m in _FORMAT_LITERAL.findall(text)] == []
+
+
+# Compute shaders whose workgroup size the host never computes with: tiled_cull.comp runs one
+# workgroup per screen tile, its size that of its shared-memory chunks.
+OWN_WORKGROUP = {"tiled_cull.comp"}
+
+
+def test_no_shader_writes_a_workgroup_size():
+    """Where the host divides work into workgroups, the shader's size is a contract macro."""
+    literal = re.compile(r"local_size_[xyz]\s*=\s*\d")
+    assert [name for name, text in _shader_texts() if literal.search(text) and name not in OWN_WORKGROUP] == []

@@ -45,15 +45,17 @@ from harness.scene import MAX_LAYERS, Scene
 from techniques.base import SceneSize, TechniqueError
 from harness.constants import SKY
 from .frame_config import FrameConfig, check_frame, preflight
-from harness.layout import DECAL_MATERIAL, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
+from harness.layout import DECAL_MATERIAL, FRAME_IMAGE_FORMATS, FRAME_SET, MATERIAL, REFLECTION_BINDINGS
 from .packing import frame_uniforms, item_limits, pack_decals, pack_geometry, pack_lights
 from . import rt_shading
 
 FALLOFF_IDS = {"paper": 0, "windowed": 1, "physical": 2}
 BLEND_IDS = {"ordered": 0, "layered-wboit": 1}
 GBUFFER_TARGETS = ("albedo", "normal", "material", "position")
-GBUFFER_FORMATS = ("rgba16f", "rgba16f", "rgba16f", "rgba32f")  # of GBUFFER_TARGETS
+GBUFFER_FORMATS = tuple(FRAME_IMAGE_FORMATS[f"gb_{t}"] for t in GBUFFER_TARGETS)
 SHADE_PATH_IDS = {"deferred": 0, "forward": 1, "visibility-buffer": 2}
+# The compute shading pass runs in square workgroups of SHADE_GROUP x SHADE_GROUP pixels (SHADE_WG).
+SHADE_GROUP = 8
 
 
 class Renderer:
@@ -161,10 +163,11 @@ class Renderer:
         w, h = self.width, self.height
         self.gbuffer = [self.own(ctx.image(w, h, f)) for f in GBUFFER_FORMATS]
         self.depth = self.own(ctx.image(w, h, cfg.depth_format))
-        self.output = self.own(ctx.image(w, h, "rgba32f"))
+        self.output = self.own(ctx.image(w, h, FRAME_IMAGE_FORMATS["out_color"]))
         vb = cfg.shading == "visibility-buffer"
-        self.vbuffer = self.own(ctx.image(w if vb else 1, h if vb else 1, "r32ui"))
-        self.refl_mask = self.own(ctx.image(w if cfg.reflections else 1, h if cfg.reflections else 1, "r32ui"))
+        self.vbuffer = self.own(ctx.image(w if vb else 1, h if vb else 1, FRAME_IMAGE_FORMATS["vb_id"]))
+        rw, rh = (w, h) if cfg.reflections else (1, 1)
+        self.refl_mask = self.own(ctx.image(rw, rh, FRAME_IMAGE_FORMATS["refl_mask"]))
         bindings = [(b, kind) for b, (kind, _) in FRAME_SET.items() if b not in REFLECTION_BINDINGS]
         resources = {
             0: self.uniforms, 1: self.vertices, 2: self.materials, 3: self.decals, 4: self.decal_materials,
@@ -226,7 +229,7 @@ class Renderer:
         else:
             self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
                 ctx, vert, gpu.compile_file("vbuffer.frag", defs), [self.frame_layout],
-                color_formats=["r32ui"], depth_format=self.cfg.depth_format, cull="none"))
+                color_formats=[self.vbuffer.fmt], depth_format=self.cfg.depth_format, cull="none"))
         (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
         self.groups = [self.frame_group, dg, lg]
         self.layouts = [self.frame_layout, dl, ll]
@@ -244,7 +247,7 @@ class Renderer:
             frag = gpu.compile_source(self._shading_source(defs, exts, tail='#include "forward.glsl"\n'),
                                       "frag", name)
             self.shading_pipeline = self.own(gpu.GraphicsPipeline(
-                ctx, vert, frag, self.layouts, color_formats=["rgba32f"], depth_format=self.cfg.depth_format,
+                ctx, vert, frag, self.layouts, color_formats=[self.output.fmt], depth_format=self.cfg.depth_format,
                 depth_test=True, depth_write=False, depth_compare="equal", cull="none"))
             return
         if self.shading_stage == "compute":
@@ -316,7 +319,8 @@ class Renderer:
             cmd.end_rendering()
         elif self.shading_pipeline.bind_point == gpu.ComputePipeline.bind_point:
             cmd.bind(self.shading_pipeline, self.groups)
-            cmd.dispatch((self.width + 7) // 8, (self.height + 7) // 8)
+            g = SHADE_GROUP
+            cmd.dispatch((self.width + g - 1) // g, (self.height + g - 1) // g)
         else:
             from harness.gpu.rt_pipeline import trace_rays
             cmd.bind(self.shading_pipeline, self.groups)

@@ -29,16 +29,20 @@
 #define REFL_MISS 1
 
 // -- workgroup and shared-memory sizes ----------------------------------------------------
-#define AS_BOXES_WG 64         // techniques.as_boxes.GROUP
-#define BITMASK_BUILD_WG 64    // techniques.bitmask.WORKGROUP
-#define BVH_BUILD_WG 64        // techniques.software_bvh.GROUP
-#define CLUSTERED_BIN_WG 64    // techniques.clustered.BIN_GROUP
-#define CLUSTERED_SORT_WG 64   // techniques.clustered.SORT_GROUP
-#define CLUSTERED_SORT_N 4096  // techniques.clustered.SORT_SHARED_MAX
-#define RADIX_SORT_WG 256      // techniques.gpu_sort.TILE
-#define RADIX_BITS 4           // techniques.gpu_sort.RADIX_BITS
-#define GATHER_RECORDS_WG 64   // techniques.gpu_sort.GATHER_GROUP
-#define MOTION_WG 64           // harness.render.gpu_motion.GROUP
+#define SHADE_WG 8               // harness.render.frame.SHADE_GROUP (x and y)
+#define DEFERRED_COPY_WG 8       // techniques.deferred_decals.COPY_GROUP (x and y)
+#define DEFERRED_COUNTERS_WG 64  // techniques.deferred_decals.COUNTERS_GROUP
+#define AS_BOXES_WG 64           // techniques.as_boxes.GROUP
+#define BITMASK_BUILD_WG 64      // techniques.bitmask.WORKGROUP
+#define BVH_BUILD_WG 64          // techniques.software_bvh.GROUP
+#define CLUSTERED_BIN_WG 64      // techniques.clustered.BIN_GROUP
+#define CLUSTERED_SORT_WG 64     // techniques.clustered.SORT_GROUP
+#define CLUSTERED_SORT_N 4096    // techniques.clustered.SORT_SHARED_MAX
+#define RADIX_SORT_WG 256        // techniques.gpu_sort.TILE
+#define RADIX_BITS 4             // techniques.gpu_sort.RADIX_BITS
+#define GATHER_RECORDS_WG 64     // techniques.gpu_sort.GATHER_GROUP
+#define MOTION_WG 64             // harness.render.gpu_motion.GROUP
+#define CALIBRATE_ALU_WG 64      // harness.calibrate.ALU_GROUP
 
 // -- set 0 bindings (harness.layout.FRAME_SET) --------------------------------------------
 #define BINDING_FRAME_UNIFORMS 0    // uniform_buffer
@@ -58,6 +62,15 @@
 #define BINDING_VB_ID 14            // storage_image
 #define BINDING_REFL_MASK 15        // storage_image
 #define BINDING_SCENE_ACCEL 16      // accel
+
+// -- set 0 storage-image formats (harness.layout.FRAME_IMAGE_FORMATS) ---------------------
+#define FORMAT_GB_ALBEDO rgba16f
+#define FORMAT_GB_NORMAL rgba16f
+#define FORMAT_GB_MATERIAL rgba16f
+#define FORMAT_GB_POSITION rgba32f
+#define FORMAT_OUT_COLOR rgba32f
+#define FORMAT_VB_ID r32ui
+#define FORMAT_REFL_MASK r32ui
 
 // -- IG state header: uint offsets (harness.layout.IG_STATE) -------------------------------
 #define IG_KEYS 0     // [0..2]: float_key(min lo), [3..5]: float_key(-max hi), per axis

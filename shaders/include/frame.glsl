@@ -32,8 +32,8 @@ struct Surface { vec3 albedo; vec3 normal; float roughness; float metalness; };
 layout(std430, set = 0, binding = BINDING_COUNTERS) buffer Counters { uvec4 counters[]; };
 
 // The G-buffer and output images are declared in gbuffer_io.glsl; declared where used:
-//   vb_id, r32ui visibility buffer, triangle id + 1 (shade_main.glsl, SHADE_PATH 2);
-//   refl_mask, r32ui reflection rays traced per pixel (reflect.glsl, REFLECTIONS);
+//   vb_id, the visibility buffer: triangle id + 1 (shade_main.glsl, SHADE_PATH 2);
+//   refl_mask, the reflection rays traced per pixel (reflect.glsl, REFLECTIONS);
 //   scene_accel, the scene's triangle TLAS (reflect.glsl; only in the layout with reflections).
 
 #endif

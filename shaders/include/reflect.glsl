@@ -18,7 +18,7 @@
 #ifndef REFLECT_GLSL
 #define REFLECT_GLSL
 
-layout(set = 0, binding = BINDING_REFL_MASK, r32ui) uniform writeonly uimage2D refl_mask;  // reflection rays traced
+layout(set = 0, binding = BINDING_REFL_MASK, FORMAT_REFL_MASK) uniform writeonly uimage2D refl_mask;  // reflection rays traced
 layout(set = 0, binding = BINDING_SCENE_ACCEL) uniform accelerationStructureEXT scene_accel;
 
 #ifndef REFL_ROUGHNESS

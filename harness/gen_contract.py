@@ -56,7 +56,7 @@ def _commented(decls: list[tuple[str, str]], indent: str = "") -> list[str]:
 
 
 def _struct(s: layout.Struct) -> list[str]:
-    out = [f"// {s.doc}"] if s.doc else []
+    out = [f"// {line}" for line in s.doc.split("\n")] if s.doc else []
     out.append(f"struct {s.glsl} {{")
     out += _commented([(f"{t} {name};", comment) for name, t, comment in s.members], "    ")
     return out + ["};"]
@@ -142,8 +142,7 @@ def render() -> str:
                   .ljust(93, "-"), *_state_header(h)]
     lines += ["", "// -- structs (harness.layout.STRUCTS) " + "-" * 56]
     for s in layout.STRUCTS.values():
-        if s.generated:
-            lines += [*_struct(s)]
+        lines += _struct(s)
     return "\n".join([*lines, "", "#endif", ""])
 
 

@@ -7,7 +7,7 @@ The GLSL side is generated from these declarations into shaders/include/contract
 `python -m harness.gen_contract` (harness/gen_contract.py, which also gathers the ids, workgroup
 sizes and constants declared in other modules); tests/test_layout.py fails while the committed
 file is stale, and compares the compiled shaders' offsets, strides and bindings with the dtypes
-here (what the compiler made of the generated text, and the blocks still written by hand).
+here (what the compiler made of the generated text).
 
 A vec4 member packs up to four values (e.g. `center`: xyz the centre, w the weight); which value
 sits in which component is said in the member's comment."""
@@ -25,13 +25,12 @@ _TYPES = {"vec4": (F4, 4), "uvec4": (U4, 4), "mat4": (F4, (4, 4))}
 
 @dataclass(frozen=True)
 class Struct:
-    """A GLSL struct: its name, what the comment above it says, and its (member, type, comment)s.
-    `generated`: contract.glsl declares it (else a shader declares it by hand, as a push-constant
-    or buffer block, and only the reflection test holds it to the dtype)."""
+    """A GLSL struct: its name, what the comment above it says (lines split at \n), and its
+    (member, type, comment)s. contract.glsl declares it; a shader's block holds it as its one
+    member (`uniform FrameUniforms { FrameData frame; }`), so its members are written only here."""
     glsl: str
     doc: str
     members: tuple[tuple[str, str, str], ...]
-    generated: bool = True
 
     @property
     def dtype(self) -> np.dtype:
@@ -41,8 +40,8 @@ class Struct:
 STRUCTS: dict[str, Struct] = {}
 
 
-def _struct(glsl: str, *members: tuple[str, str, str], doc: str = "", generated: bool = True) -> np.dtype:
-    STRUCTS[glsl] = s = Struct(glsl, doc, members, generated)
+def _struct(glsl: str, *members: tuple[str, str, str], doc: str = "") -> np.dtype:
+    STRUCTS[glsl] = s = Struct(glsl, doc, members)
     return s.dtype
 
 
@@ -151,23 +150,53 @@ SORT_PARAMS = _struct(
                         "the histogram and scatter passes), w: 1 = the values in are the indices\n"
                         "(the first pass: the permutation starts as the identity, never uploaded)"),
     doc="The radix sort's push constants (shaders/radix_sort_common.glsl)")
-# Push constants of shaders/gather_records.comp (a block written by hand).
 GATHER_PARAMS = _struct("GatherParams", ("params", "uvec4", "x: records, y: uint32 words a record, zw: unused"),
-                        generated=False)
+                        doc="The record gather's push constants (shaders/gather_records.comp)")
 # The motion pass (shaders/motion.comp, harness/render/gpu_motion.py): its push constants, the one
 # record the host writes per frame, the table of the frames' angles, and one record per moving
 # item written once at set-up; with re-placement, one record per decal slot and one per placement
-# (the slots' own, then the pool's). Declared by hand in motion.comp.
-MOTION_PARAMS = _struct("MotionParams", ("params", "uvec4", ""), generated=False)
-MOTION_FRAME = _struct("MotionFrame", ("frame", "uvec4", ""), generated=False)
-MOTION_TURN = _struct("MotionTurn", ("circle", "vec4", ""), generated=False)
-MOTION_ITEM = _struct("MotionItem", *((m, "vec4", "") for m in ("base_hi", "base_lo", "x", "y")), generated=False)
-MOTION_SLOT = _struct("MotionSlot", ("phase", "vec4", ""), generated=False)
-MOTION_PLACEMENT = _struct("MotionPlacement", *((m, "vec4", "") for m in ("base_hi", "base_lo", "x", "y", "z")),
-                           generated=False)
-# Push constants of the acceleration-structure techniques' build input on the GPU
-# (shaders/as_boxes.comp, techniques/as_boxes.py; a block written by hand).
-AS_BOX_PARAMS = _struct("AsBoxParams", ("pads", "vec4", ""), ("params", "uvec4", ""), generated=False)
+# (the slots' own, then the pool's).
+MOTION_PARAMS = _struct(
+    "MotionParams",
+    ("params", "uvec4", "x: items (REPLACE: the decal slots n), y: n mod P, z: P (the pool's size), w unused"),
+    doc="The motion pass's push constants (shaders/motion.comp)")
+MOTION_FRAME = _struct(
+    "MotionFrame",
+    ("frame", "uvec4", "x the frame's row of MotionTurns, y b, z (n a) mod P, w 1 where a >= 1 (every\n"
+                       "slot re-placed)"),
+    doc="The one record the host writes per frame. Re-placement: frame f has made E = f k\n"
+        "re-placements, E = a n + b with 0 <= b < n; slot i's latest is event e = i + n a (i < b) or\n"
+        "i + n (a - 1) (i >= b), none where that is negative.")
+MOTION_TURN = _struct(
+    "MotionTurn", ("circle", "vec4", "x cos(w) - 1, y sin(w), z cos(spin), w sin(spin)"),
+    doc="The frames' angles, one row per frame of a period of the motion, written once at set-up\n"
+        "(w = 2 pi frame / TURN_FRAMES, spin = SPIN_TURNS w).")
+MOTION_ITEM = _struct(
+    "MotionItem",
+    ("base_hi", "vec4", "xyz camera-relative position at frame 0 rounded to float32, w = circle radius"),
+    ("base_lo", "vec4", "xyz what that rounding left (float64 - float32, as float32), w = cos(phase)"),
+    ("x", "vec4", "xyz the circle's first axis (a decal's local x at frame 0), w = sin(phase)"),
+    ("y", "vec4", "xyz the circle's second axis (a decal's local y), w = the packed slot (uint bits)"),
+    doc="One moving item, written once at set-up (motion.comp without REPLACE).")
+MOTION_SLOT = _struct(
+    "MotionSlot",
+    ("phase", "vec4", "x cos(phase), y sin(phase), z 1 where the slot moves (else 0), w the decal's\n"
+                      "scene index (uint bits)"),
+    doc="One decal slot (the packed index), written once at set-up (motion.comp with REPLACE).")
+MOTION_PLACEMENT = _struct(
+    "MotionPlacement",
+    ("base_hi", "vec4", "xyz camera-relative centre rounded to float32, w = circle radius (travel x half size)"),
+    ("base_lo", "vec4", "xyz what that rounding left (float64 - float32, as float32), w unused"),
+    ("x", "vec4", "xyz local x axis, w its half extent (as Decal.x)"),
+    ("y", "vec4", "as Decal.y"),
+    ("z", "vec4", "as Decal.z"),
+    doc="One placement: the n slots' own (frame 0, in packed order), then the pool's P.")
+AS_BOX_PARAMS = _struct(
+    "AsBoxParams",
+    ("pads", "vec4", "xyz the padding (pad_box: relative, distance, floor), w the decal half-size scale"),
+    ("params", "uvec4", "x: items, yz: the BLAS device address (low, high word; LAYOUT 1), w unused"),
+    doc="Push constants of the acceleration-structure techniques' build input on the GPU\n"
+        "(shaders/as_boxes.comp, techniques/as_boxes.py)")
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,8 @@
 
 layout(local_size_x = AS_BOXES_WG) in;
 
-// Host side: harness.layout.AS_BOX_PARAMS.
-layout(push_constant) uniform AsBoxParams {
-    vec4 pads;     // xyz the padding (pad_box: relative, distance, floor), w the decal half-size scale
-    uvec4 params;  // x: items, yz: the BLAS device address (low, high word; LAYOUT 1), w unused
-} pc;
+// `pc` is the block's one member: its members are AsBoxParams' (generated), read as pc.<member>.
+layout(push_constant) uniform AsBoxParamsBlock { AsBoxParams pc; };
 
 layout(std430, set = 1, binding = 0) buffer AsBounds { uint as_bounds[]; };  // float_key(min), float_key(-max) xyz
 layout(std430, set = 1, binding = 1) writeonly buffer AsKeys { uint as_keys[]; };

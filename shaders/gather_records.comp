@@ -2,13 +2,11 @@
 // dst[k] = src[perm[k]] for records of `words` uint32 each: applies a permutation the GPU radix
 // sort (radix_*.comp) made, e.g. the Morton order of the AABBs an acceleration structure is built
 // from, without the records going through the host.
-#include "contract.glsl"
+#include "contract.glsl"  // GATHER_RECORDS_WG, GatherParams
 layout(local_size_x = GATHER_RECORDS_WG) in;
 
-// Host side: harness.layout.GATHER_PARAMS.
-layout(push_constant) uniform GatherParams {
-    uvec4 params;  // x: records, y: uint32 words a record, zw: unused
-} pc;
+// `pc` is the block's one member: its members are GatherParams' (generated), read as pc.<member>.
+layout(push_constant) uniform GatherParamsBlock { GatherParams pc; };
 
 layout(std430, set = 0, binding = 0) readonly buffer Permutation { uint perm[]; };
 layout(std430, set = 0, binding = 1) readonly buffer Records { uint src[]; };

@@ -6,29 +6,17 @@
 // decal slot: picks the slot's own frame-0 placement or the pool placement of its latest
 // re-placement, then moves it if the slot moves. Host side: harness/render/gpu_motion.py (why
 // the arithmetic is as it is) and harness/layout.py (MOTION_*).
-#include "contract.glsl"  // Decal, Light, MOTION_WG
+#include "contract.glsl"  // Decal, Light, MOTION_WG, the Motion* records
 layout(local_size_x = MOTION_WG) in;
 
 #ifndef REPLACE
 #define REPLACE 0
 #endif
 
-layout(push_constant) uniform MotionParams {
-    uvec4 params;  // x: items (REPLACE: the decal slots n), y: n mod P, z: P (the pool's size), w unused
-} pc;
+// `pc` and `motion` are their blocks' one members: MotionParams and MotionFrame (generated).
+layout(push_constant) uniform MotionParamsBlock { MotionParams pc; };
+layout(std430, set = 0, binding = 0) readonly buffer MotionFrameBlock { MotionFrame motion; };
 
-// The one record the host writes per frame. Re-placement: frame f has made E = f k
-// re-placements, E = a n + b with 0 <= b < n; slot i's latest is event e = i + n a (i < b) or
-// i + n (a - 1) (i >= b), none where that is negative.
-layout(std430, set = 0, binding = 0) readonly buffer MotionFrame {
-    uvec4 frame;  // x the frame's row of MotionTurns, y b, z (n a) mod P, w 1 where a >= 1 (every slot re-placed)
-} motion;
-
-// The frames' angles, one row per frame of a period of the motion, written once at set-up
-// (w = 2 pi frame / TURN_FRAMES, spin = SPIN_TURNS w).
-struct MotionTurn {
-    vec4 circle;  // x cos(w) - 1, y sin(w), z cos(spin), w sin(spin)
-};
 layout(std430, set = 0, binding = 3) readonly buffer MotionTurns { MotionTurn turns[]; };
 
 #if ITEM_KIND == ITEM_DECAL
@@ -57,13 +45,6 @@ vec3 circled(vec3 hi, vec3 lo, float r, float cp, float sp, vec3 ax, vec3 ay, ve
 }
 
 #if REPLACE == 0
-// One moving item, written once at set-up.
-struct MotionItem {
-    vec4 base_hi;  // xyz camera-relative position at frame 0 rounded to float32, w = circle radius
-    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w = cos(phase)
-    vec4 x;        // xyz the circle's first axis (a decal's local x at frame 0), w = sin(phase)
-    vec4 y;        // xyz the circle's second axis (a decal's local y), w = the packed slot (uint bits)
-};
 layout(std430, set = 0, binding = 1) readonly buffer MotionItems { MotionItem items[]; };
 
 void main() {
@@ -86,20 +67,8 @@ void main() {
 #endif
 }
 #else
-// One decal slot (the packed index), written once at set-up.
-struct MotionSlot {
-    vec4 phase;  // x cos(phase), y sin(phase), z 1 where the slot moves (else 0), w the decal's scene index (uint bits)
-};
 layout(std430, set = 0, binding = 1) readonly buffer MotionSlots { MotionSlot slots[]; };
 
-// One placement: the n slots' own (frame 0, in packed order), then the pool's P.
-struct MotionPlacement {
-    vec4 base_hi;  // xyz camera-relative centre rounded to float32, w = circle radius (travel x half size)
-    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w unused
-    vec4 x;        // xyz local x axis, w its half extent (as Decal.x)
-    vec4 y;        // as Decal.y
-    vec4 z;        // as Decal.z
-};
 layout(std430, set = 0, binding = 4) readonly buffer MotionPlacements { MotionPlacement placements[]; };
 
 void main() {

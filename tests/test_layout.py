@@ -1,8 +1,8 @@
 """The host/GPU contract: the committed shaders/include/contract.glsl is what harness.gen_contract
 generates from the Python declarations today, no shader defines one of its macros again, and the
 compiled shaders agree with the host layouts (harness.layout): every struct's members, offsets,
-sizes and array strides (what glslang made of the generated text, and the blocks still written by
-hand), set 0's bindings and descriptor kinds; and no shader writes a number the host owns (an image format, a workgroup size
+sizes and array strides (what glslang made of the generated text), set 0's bindings and
+descriptor kinds; and no shader writes a number the host owns (an image format, a workgroup size
 the host dispatches with) as a literal. Compiles with glslang only (no Vulkan device)."""
 from __future__ import annotations
 

@@ -148,5 +148,51 @@ struct SortParams {
                    // the histogram and scatter passes), w: 1 = the values in are the indices
                    // (the first pass: the permutation starts as the identity, never uploaded)
 };
+// The record gather's push constants (shaders/gather_records.comp)
+struct GatherParams {
+    uvec4 params;  // x: records, y: uint32 words a record, zw: unused
+};
+// The motion pass's push constants (shaders/motion.comp)
+struct MotionParams {
+    uvec4 params;  // x: items (REPLACE: the decal slots n), y: n mod P, z: P (the pool's size), w unused
+};
+// The one record the host writes per frame. Re-placement: frame f has made E = f k
+// re-placements, E = a n + b with 0 <= b < n; slot i's latest is event e = i + n a (i < b) or
+// i + n (a - 1) (i >= b), none where that is negative.
+struct MotionFrame {
+    uvec4 frame;  // x the frame's row of MotionTurns, y b, z (n a) mod P, w 1 where a >= 1 (every
+                  // slot re-placed)
+};
+// The frames' angles, one row per frame of a period of the motion, written once at set-up
+// (w = 2 pi frame / TURN_FRAMES, spin = SPIN_TURNS w).
+struct MotionTurn {
+    vec4 circle;  // x cos(w) - 1, y sin(w), z cos(spin), w sin(spin)
+};
+// One moving item, written once at set-up (motion.comp without REPLACE).
+struct MotionItem {
+    vec4 base_hi;  // xyz camera-relative position at frame 0 rounded to float32, w = circle radius
+    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w = cos(phase)
+    vec4 x;        // xyz the circle's first axis (a decal's local x at frame 0), w = sin(phase)
+    vec4 y;        // xyz the circle's second axis (a decal's local y), w = the packed slot (uint bits)
+};
+// One decal slot (the packed index), written once at set-up (motion.comp with REPLACE).
+struct MotionSlot {
+    vec4 phase;  // x cos(phase), y sin(phase), z 1 where the slot moves (else 0), w the decal's
+                 // scene index (uint bits)
+};
+// One placement: the n slots' own (frame 0, in packed order), then the pool's P.
+struct MotionPlacement {
+    vec4 base_hi;  // xyz camera-relative centre rounded to float32, w = circle radius (travel x half size)
+    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w unused
+    vec4 x;        // xyz local x axis, w its half extent (as Decal.x)
+    vec4 y;        // as Decal.y
+    vec4 z;        // as Decal.z
+};
+// Push constants of the acceleration-structure techniques' build input on the GPU
+// (shaders/as_boxes.comp, techniques/as_boxes.py)
+struct AsBoxParams {
+    vec4 pads;     // xyz the padding (pad_box: relative, distance, floor), w the decal half-size scale
+    uvec4 params;  // x: items, yz: the BLAS device address (low, high word; LAYOUT 1), w unused
+};
 
 #endif

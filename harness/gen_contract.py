@@ -56,7 +56,7 @@ def _commented(decls: list[tuple[str, str]], indent: str = "") -> list[str]:
 
 
 def _struct(s: layout.Struct) -> list[str]:
-    out = [f"// {s.doc}"] if s.doc else []
+    out = [f"// {line}" for line in s.doc.split("\n")] if s.doc else []
     out.append(f"struct {s.glsl} {{")
     out += _commented([(f"{t} {name};", comment) for name, t, comment in s.members], "    ")
     return out + ["};"]
@@ -76,9 +76,13 @@ def _state_header(h: layout.StateHeader) -> list[str]:
 def _workgroups() -> list[tuple[str, int, str]]:
     """(macro, value, the Python name that owns it) of every workgroup size and shared-memory
     size the host computes dispatches or limits with."""
-    from harness.render import gpu_motion
-    from techniques import as_boxes, bitmask, clustered, gpu_sort, software_bvh
+    from harness import calibrate
+    from harness.render import frame, gpu_motion
+    from techniques import as_boxes, bitmask, clustered, deferred_decals, gpu_sort, software_bvh
     return [
+        ("SHADE_WG", frame.SHADE_GROUP, "harness.render.frame.SHADE_GROUP (x and y)"),
+        ("DEFERRED_COPY_WG", deferred_decals.COPY_GROUP, "techniques.deferred_decals.COPY_GROUP (x and y)"),
+        ("DEFERRED_COUNTERS_WG", deferred_decals.COUNTERS_GROUP, "techniques.deferred_decals.COUNTERS_GROUP"),
         ("AS_BOXES_WG", as_boxes.GROUP, "techniques.as_boxes.GROUP"),
         ("BITMASK_BUILD_WG", bitmask.WORKGROUP, "techniques.bitmask.WORKGROUP"),
         ("BVH_BUILD_WG", software_bvh.GROUP, "techniques.software_bvh.GROUP"),
@@ -89,6 +93,7 @@ def _workgroups() -> list[tuple[str, int, str]]:
         ("RADIX_BITS", gpu_sort.RADIX_BITS, "techniques.gpu_sort.RADIX_BITS"),
         ("GATHER_RECORDS_WG", gpu_sort.GATHER_GROUP, "techniques.gpu_sort.GATHER_GROUP"),
         ("MOTION_WG", gpu_motion.GROUP, "harness.render.gpu_motion.GROUP"),
+        ("CALIBRATE_ALU_WG", calibrate.ALU_GROUP, "harness.calibrate.ALU_GROUP"),
     ]
 
 
@@ -96,6 +101,7 @@ def render() -> str:
     """The text of contract.glsl."""
     from harness.constants import SKY
     from harness.render.frame import BLEND_IDS, FALLOFF_IDS, SHADE_PATH_IDS
+    from harness.render.rt_shading import REFL_MISS_INDEX
     from harness.scene import MAX_LAYERS
 
     lines = [
@@ -118,6 +124,8 @@ def render() -> str:
         f"#define MAX_LAYERS {int(MAX_LAYERS)}",
         "// The sky's radiance at sky brightness 1 (harness.constants.SKY).",
         f"#define SKY_COLOR {_vec3(SKY)}",
+        "// The miss shader of reflection rays (harness.render.rt_shading.REFL_MISS_INDEX).",
+        f"#define REFL_MISS {int(REFL_MISS_INDEX)}",
         "",
         "// -- workgroup and shared-memory sizes ----------------------------------------------------",
         *_commented([(f"#define {m} {int(v)}", src) for m, v, src in _workgroups()]),
@@ -125,14 +133,16 @@ def render() -> str:
         "// -- set 0 bindings (harness.layout.FRAME_SET) --------------------------------------------",
         *_commented([(f"#define {layout.binding_name(name)} {b}", kind)
                      for b, (kind, name) in sorted(layout.FRAME_SET.items())]),
+        "",
+        "// -- set 0 storage-image formats (harness.layout.FRAME_IMAGE_FORMATS) ---------------------",
+        *[f"#define {layout.format_name(name)} {fmt}" for name, fmt in layout.FRAME_IMAGE_FORMATS.items()],
     ]
     for h in layout.STATE_HEADERS.values():
         lines += ["", f"// -- {h.prefix} state header: uint offsets (harness.layout.{h.prefix}_STATE) "
                   .ljust(93, "-"), *_state_header(h)]
     lines += ["", "// -- structs (harness.layout.STRUCTS) " + "-" * 56]
     for s in layout.STRUCTS.values():
-        if s.generated:
-            lines += [*_struct(s)]
+        lines += _struct(s)
     return "\n".join([*lines, "", "#endif", ""])
 
 

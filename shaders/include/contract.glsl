@@ -25,18 +25,24 @@
 #define MAX_LAYERS 4
 // The sky's radiance at sky brightness 1 (harness.constants.SKY).
 #define SKY_COLOR vec3(0.55, 0.65, 0.8)
+// The miss shader of reflection rays (harness.render.rt_shading.REFL_MISS_INDEX).
+#define REFL_MISS 1
 
 // -- workgroup and shared-memory sizes ----------------------------------------------------
-#define AS_BOXES_WG 64         // techniques.as_boxes.GROUP
-#define BITMASK_BUILD_WG 64    // techniques.bitmask.WORKGROUP
-#define BVH_BUILD_WG 64        // techniques.software_bvh.GROUP
-#define CLUSTERED_BIN_WG 64    // techniques.clustered.BIN_GROUP
-#define CLUSTERED_SORT_WG 64   // techniques.clustered.SORT_GROUP
-#define CLUSTERED_SORT_N 4096  // techniques.clustered.SORT_SHARED_MAX
-#define RADIX_SORT_WG 256      // techniques.gpu_sort.TILE
-#define RADIX_BITS 4           // techniques.gpu_sort.RADIX_BITS
-#define GATHER_RECORDS_WG 64   // techniques.gpu_sort.GATHER_GROUP
-#define MOTION_WG 64           // harness.render.gpu_motion.GROUP
+#define SHADE_WG 8               // harness.render.frame.SHADE_GROUP (x and y)
+#define DEFERRED_COPY_WG 8       // techniques.deferred_decals.COPY_GROUP (x and y)
+#define DEFERRED_COUNTERS_WG 64  // techniques.deferred_decals.COUNTERS_GROUP
+#define AS_BOXES_WG 64           // techniques.as_boxes.GROUP
+#define BITMASK_BUILD_WG 64      // techniques.bitmask.WORKGROUP
+#define BVH_BUILD_WG 64          // techniques.software_bvh.GROUP
+#define CLUSTERED_BIN_WG 64      // techniques.clustered.BIN_GROUP
+#define CLUSTERED_SORT_WG 64     // techniques.clustered.SORT_GROUP
+#define CLUSTERED_SORT_N 4096    // techniques.clustered.SORT_SHARED_MAX
+#define RADIX_SORT_WG 256        // techniques.gpu_sort.TILE
+#define RADIX_BITS 4             // techniques.gpu_sort.RADIX_BITS
+#define GATHER_RECORDS_WG 64     // techniques.gpu_sort.GATHER_GROUP
+#define MOTION_WG 64             // harness.render.gpu_motion.GROUP
+#define CALIBRATE_ALU_WG 64      // harness.calibrate.ALU_GROUP
 
 // -- set 0 bindings (harness.layout.FRAME_SET) --------------------------------------------
 #define BINDING_FRAME_UNIFORMS 0    // uniform_buffer
@@ -56,6 +62,15 @@
 #define BINDING_VB_ID 14            // storage_image
 #define BINDING_REFL_MASK 15        // storage_image
 #define BINDING_SCENE_ACCEL 16      // accel
+
+// -- set 0 storage-image formats (harness.layout.FRAME_IMAGE_FORMATS) ---------------------
+#define FORMAT_GB_ALBEDO rgba16f
+#define FORMAT_GB_NORMAL rgba16f
+#define FORMAT_GB_MATERIAL rgba16f
+#define FORMAT_GB_POSITION rgba32f
+#define FORMAT_OUT_COLOR rgba32f
+#define FORMAT_VB_ID r32ui
+#define FORMAT_REFL_MASK r32ui
 
 // -- IG state header: uint offsets (harness.layout.IG_STATE) -------------------------------
 #define IG_KEYS 0     // [0..2]: float_key(min lo), [3..5]: float_key(-max hi), per axis
@@ -132,6 +147,52 @@ struct SortParams {
     uvec4 params;  // x: shift of this pass's digit, y: number of keys, z: tiles (workgroups of
                    // the histogram and scatter passes), w: 1 = the values in are the indices
                    // (the first pass: the permutation starts as the identity, never uploaded)
+};
+// The record gather's push constants (shaders/gather_records.comp)
+struct GatherParams {
+    uvec4 params;  // x: records, y: uint32 words a record, zw: unused
+};
+// The motion pass's push constants (shaders/motion.comp)
+struct MotionParams {
+    uvec4 params;  // x: items (REPLACE: the decal slots n), y: n mod P, z: P (the pool's size), w unused
+};
+// The one record the host writes per frame. Re-placement: frame f has made E = f k
+// re-placements, E = a n + b with 0 <= b < n; slot i's latest is event e = i + n a (i < b) or
+// i + n (a - 1) (i >= b), none where that is negative.
+struct MotionFrame {
+    uvec4 frame;  // x the frame's row of MotionTurns, y b, z (n a) mod P, w 1 where a >= 1 (every
+                  // slot re-placed)
+};
+// The frames' angles, one row per frame of a period of the motion, written once at set-up
+// (w = 2 pi frame / TURN_FRAMES, spin = SPIN_TURNS w).
+struct MotionTurn {
+    vec4 circle;  // x cos(w) - 1, y sin(w), z cos(spin), w sin(spin)
+};
+// One moving item, written once at set-up (motion.comp without REPLACE).
+struct MotionItem {
+    vec4 base_hi;  // xyz camera-relative position at frame 0 rounded to float32, w = circle radius
+    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w = cos(phase)
+    vec4 x;        // xyz the circle's first axis (a decal's local x at frame 0), w = sin(phase)
+    vec4 y;        // xyz the circle's second axis (a decal's local y), w = the packed slot (uint bits)
+};
+// One decal slot (the packed index), written once at set-up (motion.comp with REPLACE).
+struct MotionSlot {
+    vec4 phase;  // x cos(phase), y sin(phase), z 1 where the slot moves (else 0), w the decal's
+                 // scene index (uint bits)
+};
+// One placement: the n slots' own (frame 0, in packed order), then the pool's P.
+struct MotionPlacement {
+    vec4 base_hi;  // xyz camera-relative centre rounded to float32, w = circle radius (travel x half size)
+    vec4 base_lo;  // xyz what that rounding left (float64 - float32, as float32), w unused
+    vec4 x;        // xyz local x axis, w its half extent (as Decal.x)
+    vec4 y;        // as Decal.y
+    vec4 z;        // as Decal.z
+};
+// Push constants of the acceleration-structure techniques' build input on the GPU
+// (shaders/as_boxes.comp, techniques/as_boxes.py)
+struct AsBoxParams {
+    vec4 pads;     // xyz the padding (pad_box: relative, distance, floor), w the decal half-size scale
+    uvec4 params;  // x: items, yz: the BLAS device address (low, high word; LAYOUT 1), w unused
 };
 
 #endif

@@ -18,7 +18,7 @@
 #ifndef REFLECT_GLSL
 #define REFLECT_GLSL
 
-layout(set = 0, binding = BINDING_REFL_MASK, r32ui) uniform writeonly uimage2D refl_mask;  // reflection rays traced
+layout(set = 0, binding = BINDING_REFL_MASK, FORMAT_REFL_MASK) uniform writeonly uimage2D refl_mask;  // reflection rays traced
 layout(set = 0, binding = BINDING_SCENE_ACCEL) uniform accelerationStructureEXT scene_accel;
 
 #ifndef REFL_ROUGHNESS
@@ -59,9 +59,6 @@ float ray_offset(vec3 p) {
 #include "rt/reflect_common.glsl"
 #ifndef REFL_HIT_GROUP
 #define REFL_HIT_GROUP 0
-#endif
-#ifndef REFL_MISS
-#define REFL_MISS 1
 #endif
 layout(location = REFL_PAYLOAD_LOCATION) rayPayloadEXT ReflPayload refl_pl;
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from harness.config import PROTOCOL
 from harness.metrics import display_error, flip_error, tonemap
-from harness.timing import frame_budget, warm_up
+from harness import timing
 
 ERROR_KEYS = ("rmse", "max_abs", "psnr", "bad_pixels")
 
@@ -76,16 +76,14 @@ def time_frames(r, protocol: Protocol) -> tuple[list[dict], int, bool]:
     """Warm-up, then the measured frames of Renderer `r`: (per-frame pass times, warm-up frames,
     converged). Converged is True by definition for a fixed-count warm-up."""
     if protocol.warmup_tol > 0:
-        w = warm_up(lambda: r.render(1)[0], min_frames=protocol.warmup, min_ms=protocol.warmup_ms,
+        w = timing.warm_up(lambda: r.render(1)[0], min_frames=protocol.warmup, min_ms=protocol.warmup_ms,
                     tol=protocol.warmup_tol, max_s=protocol.warmup_max_s)
         n_warm, converged = w.frames, w.converged
     else:
         n_warm, converged = protocol.warmup, True
         if n_warm:
             r.render(n_warm)
-    first = r.render(1)
-    n = frame_budget(max(protocol.frames, 1), first[0]["frame/total"], protocol.max_point_s)
-    return first + (r.render(n - 1) if n > 1 else []), n_warm, converged
+    return timing.measured_frames(r.render, protocol.frames, protocol.max_point_s), n_warm, converged
 
 
 @contextmanager

@@ -7,6 +7,11 @@ samples of small points in the slow state. Warm-up therefore runs until `window`
 frames agree within `tol` (relative spread of their frame/total) and at least `min_ms` of GPU
 time has passed, with `min_frames` as a floor and `max_s` of wall time as a cap; whether it
 converged is recorded beside the samples, never assumed.
+
+Everything a point does once (pipelines, shader modules, memory, descriptor sets, command
+buffers, static uploads) is made before `warm_up`; `measured_frames` is the one loop whose frames
+are the samples, and it only submits what was recorded (tests/test_no_setup_in_timed_frames.py
+watches the Vulkan calls made inside it).
 """
 from __future__ import annotations
 
@@ -55,3 +60,11 @@ def frame_budget(frames: int, frame_ms: float, max_s: float | None, at_least: in
     if not max_s or not frame_ms or frame_ms <= 0:
         return frames
     return max(min(frames, at_least), min(frames, int(max_s * 1e3 / frame_ms)))
+
+
+def measured_frames(render, frames: int, max_s: float | None) -> list[dict]:
+    """The measured frames: render(n) renders the next n frames and returns their pass times
+    (ms, with frame/total). The first frame sets the budget (frame_budget), the rest follow it."""
+    first = render(1)
+    n = frame_budget(max(frames, 1), first[0][TOTAL], max_s)
+    return first + (render(n - 1) if n > 1 else [])

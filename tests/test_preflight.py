@@ -6,12 +6,12 @@ import json
 
 import pandas as pd
 import pytest
-import vulkan
 
 from harness import sweep
 from harness.cli import main as cli
 from harness.render.frame import FrameConfig, Renderer
 from techniques.base import TechniqueError
+from vk_watch import watch_vulkan
 
 # (decal technique, its params, light technique, its params, frame settings) that no device runs:
 # each was refused in a constructor, after the frame's resources were built
@@ -28,16 +28,7 @@ RUNS = ("implicit-grid", {"order": "morton"}, "none", {}, {"blend": "layered-wbo
 def vk_calls(monkeypatch):
     """A list that receives the name of every Vulkan object creation and memory allocation."""
     calls = []
-
-    def counted(name, fn):
-        def wrapper(*a, **kw):
-            calls.append(name)
-            return fn(*a, **kw)
-        return wrapper
-
-    for name in dir(vulkan):
-        if name.startswith(("vkCreate", "vkAllocate")) and callable(getattr(vulkan, name)):
-            monkeypatch.setattr(vulkan, name, counted(name, getattr(vulkan, name)))
+    watch_vulkan(monkeypatch, calls.append)
     return calls
 
 

@@ -219,7 +219,8 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     e = display_error(res.display(), ref.display())
     rec.update({k: e[k] for k in ERROR_KEYS})
     ex = res if not moving and _is_reference(cfg, exact) else refs.get(ref_scene, ref_key, exact)
-    e = display_error(res.display(), ex.display())
+    if ex is not ref:  # one render when the modes agree (ordered decals, no lights): the same error, not
+        e = display_error(res.display(), ex.display())  # a second pass over the image (~0.15 s at 1080p)
     rec.update({"rmse_vs_exact": e["rmse"], "max_abs_vs_exact": e["max_abs"], "psnr_vs_exact": e["psnr"]})
     if flip:
         rec["flip"] = flip_error(res.image, ref.image)[0]

@@ -156,6 +156,24 @@ def _noted(notes: tuple, prefix: str, line: str) -> tuple:
     return tuple(n for n in notes if not n.startswith(prefix)) + (line,)
 
 
+_last_view: list = []  # [(context, key, (view, visible))]: the last scene geometry's view
+
+
+def _placement_view(ctx, scene: Scene, spec: SceneSpec, mode: str, render, test):
+    """The visible surface of the scene's geometry at its camera and its visibility test. They do
+    not depend on the items, so the next scene of a count or size sweep reuses them rather than
+    rendering the same view again and rerunning the test's neighbourhood pass (at 1920x1017 on
+    lavapipe about 1 s of every scene's build). One entry: a view at 1080p is ~50 MB."""
+    c = scene.camera
+    key = (spec.scene, spec.seed, spec.up, spec.camera, mode, tuple(np.concatenate([c.position, c.target, c.up])),
+           (c.fov_y_deg, c.near, c.far, c.width, c.height))
+    if _last_view and _last_view[0][0] is ctx and _last_view[0][1] == key:
+        return _last_view[0][2]
+    view = render(ctx, scene)
+    _last_view[:] = [(ctx, key, (view, test(view, c)))]
+    return _last_view[0][2]
+
+
 def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
     """The scene of a spec with its decals and lights scattered on visible surfaces; errors name
     a value by `label(name, value)` (flags by default).
@@ -216,10 +234,9 @@ def build_scene(spec: SceneSpec, ctx=None, *, label=flag_label) -> Scene:
             framing.viewpoint_line = line
             notes = _noted(scene.notes, "camera:", "camera: automatic viewpoint")
             scene = dataclasses.replace(scene, camera=cam, camera_authored=True, notes=_noted(notes, "viewpoint:", line))
-        view = View.render(ctx, scene)
+        view, visible = _placement_view(ctx, scene, spec, mode, View.render, visibility_test)
         if not view.covered.any():
             raise SceneError(_empty_view(scene, spec, label))
-        visible = visibility_test(view, scene.camera)
         sampler = view.pixel_sampler(scene.camera) if mode == "pixels" else None
         if scene.scale is None:
             from harness.placement import calibrated_scale

@@ -14,8 +14,8 @@ CODE_DIRS = ("harness", "techniques", "shaders")
 
 
 def tree_state() -> dict:
-    """{commit, dirty, changed}: HEAD and the files that differ from it (tracked anywhere, untracked
-    under CODE_DIRS); dirty is None where it cannot be told."""
+    """{commit, dirty, changed}: HEAD and the files that differ from it (tracked anywhere but
+    results/, untracked under CODE_DIRS); dirty is None where it cannot be told."""
     if not (ROOT / ".git").exists() and (ROOT / "COMMIT").is_file():
         return {"commit": (ROOT / "COMMIT").read_text().strip() or "unknown", "dirty": False, "changed": []}
     if paths.repository() is None:
@@ -32,7 +32,10 @@ def tree_state() -> dict:
         head = git("rev-parse", "HEAD")
         if head.returncode != 0:
             return {"commit": "unknown", "dirty": None, "changed": []}
-        tracked = git("status", "--porcelain", "--untracked-files=no").stdout.splitlines()
+        # results/ holds what runs write, not code that measures: a run into a committed results
+        # folder changes tracked files there, and must not mark its own rows as measured by a
+        # changed tree.
+        tracked = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results").stdout.splitlines()
         untracked = git("status", "--porcelain", "--untracked-files=all", "--", *CODE_DIRS).stdout.splitlines()
     except (OSError, subprocess.SubprocessError):
         return {"commit": "unknown", "dirty": None, "changed": []}

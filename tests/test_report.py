@@ -52,6 +52,15 @@ def _other_device(folder: Path, name: str):
         csv.writer(f).writerows(rows)
 
 
+def _committed_run() -> dict:
+    """What the committed lights folder's own records say the site must show."""
+    run = json.loads((LIGHTS / "run.json").read_text())
+    claim = json.loads((PAPER / "claims.json").read_text())["claims"][1]["statistics"][0]
+    return {"commit": run["commit"].removesuffix("-dirty")[:12], "date": run["date"][:10],
+            "tree": "modified" if run["commit"].endswith("-dirty") else "clean", "points": run["points"],
+            "interval": f"[{claim['lo']:.2f}, {claim['hi']:.2f}]"}
+
+
 def _build(folders, out: Path) -> Path:
     assert main(["report", *map(str, folders), "--out", str(out)]) == 0
     return out
@@ -153,7 +162,8 @@ def test_index_layout_and_what_it_lists(sites, browser):
     scopes = browser.execute_script("return Array.from(document.querySelectorAll('#runs thead th'), t => t.scope)")
     assert scopes and set(scopes) == {"col"}
     text = page["text"]
-    for words in ("llvmpipe", "2b937ae27b5d", "clean", "2026-12-18", "complete: 42 of 42 points measured",
+    c = _committed_run()
+    for words in ("llvmpipe", c["commit"], c["tree"], c["date"], f"complete: {c['points']} of {c['points']} points measured",
                   "3 frames × 2 rounds", "No results of the regression gate"):
         assert words in text, words
 
@@ -173,14 +183,14 @@ def test_run_page_layout_claims_and_figures(sites, browser):
         "return Array.from(document.querySelector('table.claims').tBodies[0].rows, r => r.textContent)")
     undecided = [c for c in claims if "its overhead grows with decal/light size" in c]
     assert undecided and all("undecided" in c for c in undecided), undecided
-    assert any("[1.02, 1.25]" in c for c in undecided), "the claim's interval is not shown"
+    assert any(_committed_run()["interval"] in c for c in undecided), "the claim's interval is not shown"
     assert "supported when every measured kind's 95% interval lies above 1" in page["text"]
-    assert "report run 1" in page["text"] and "tree clean" in page["text"]
+    assert "report run 1" in page["text"] and f"tree {_committed_run()['tree']}" in page["text"]
 
 
 def test_partial_run_says_how_much_was_measured(sites, browser):
     text = _check_page(browser, sites["partial"] / "index.html")["text"]
-    assert f"partial: {len(sites['kept'])} of 42 points measured" in text, text
+    assert f"partial: {len(sites['kept'])} of {_committed_run()['points']} points measured" in text, text
 
 
 def test_an_svg_takes_its_pngs_place_with_the_png_linked(sites, browser):
@@ -202,7 +212,7 @@ def test_two_devices_compared_with_intervals(sites, browser):
     assert [r[4] for r in changed] == ["no", "yes", "no", "no", "no"], changed  # the real level's two unchanged
     rows = browser.execute_script(
         "return Array.from(document.querySelectorAll('table.ratios tbody tr'), r => Array.from(r.cells, c => c.textContent))")
-    assert len(rows) == 42
+    assert len(rows) == _committed_run()["points"]
     ratios = [float(r[3]) for r in rows]
     assert all(abs(x - SLOWER) < 0.01 for x in ratios), ratios
     verdicts = {r[5] for r in rows}

@@ -238,3 +238,17 @@ def test_tree_state_counts_untracked_code_files():
         assert after["dirty"] and "harness/_untracked_probe_for_tree_state.py" in after["changed"]
     finally:
         probe.unlink()
+
+
+def test_tree_state_leaves_out_what_runs_write():
+    """A run into a committed results folder rewrites tracked files there: its rows are still
+    measured by a clean tree."""
+    before = provenance.tree_state()
+    table = provenance.ROOT / "results" / "paper" / "lavapipe" / "table.md"
+    text = table.read_bytes()
+    table.write_bytes(text + b"\n")
+    try:
+        after = provenance.tree_state()
+        assert after["dirty"] == before["dirty"] and "results/paper/lavapipe/table.md" not in after["changed"]
+    finally:
+        table.write_bytes(text)

@@ -441,3 +441,21 @@ def test_speed_vs_error_shows_the_largest_count_that_has_an_error():
     df.loc[df["lights"] == COUNTS[-1], ["rmse", "rmse_vs_exact"]] = np.nan
     fig = plots.plot_speed_vs_error(plots.prepare(df))
     assert f"at {COUNTS[-2]} lights" in fig._suptitle.get_text()
+
+
+def test_a_partial_run_breaks_down_the_largest_count_every_configuration_reached():
+    """In a partial run the largest count holds only the configurations measured first; the
+    breakdown compares them all at the largest count they all reached."""
+    df = table("decals")
+    first = df["decal_technique"] == "brute-force"
+    partial = df[(df["decals"] < COUNTS[-1]) | first]
+    title = plots.plot_breakdown(plots.prepare(partial))._suptitle.get_text()
+    assert f"at {COUNTS[-2]} decals" in title, title
+    pending = df.copy()  # a results table lists the points still to be measured as pending
+    pending.loc[(pending["decals"] == COUNTS[-1]) & ~first, "status"] = "pending"
+    title = plots.plot_breakdown(plots.prepare(pending))._suptitle.get_text()
+    assert f"at {COUNTS[-2]} decals" in title, title
+    skipped = df.copy()
+    skipped.loc[(skipped["decals"] == COUNTS[-1]) & first, "status"] = "skipped"
+    title = plots.plot_breakdown(plots.prepare(skipped))._suptitle.get_text()
+    assert f"at {COUNTS[-1]} decals" in title, "a skipped point was reached: " + title

@@ -97,7 +97,8 @@ def fixed_settings(df, kind: str, extra=()) -> str:
     if one("device"):
         parts.append(str(d["device"].iloc[0]))
     if "count" in d and d["count"].nunique() == 1 and d["count"].notna().all():
-        rounds = f" in {int(d['rounds'].iloc[0])} rounds" if one("rounds") and d["rounds"].notna().all() else ""
+        n = int(d["rounds"].iloc[0]) if one("rounds") and d["rounds"].notna().all() else None
+        rounds = "" if n is None else f" in {n} round{'' if n == 1 else 's'}"
         parts.append(f"{int(d['count'].iloc[0])} timed frames per point{rounds}")
     found = mixed_code(d)  # the figure says it too, not only the terminal that drew it
     if len(found) > MIXED_NAMED:

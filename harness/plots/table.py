@@ -273,7 +273,8 @@ def _same(u, v) -> bool:
 
 def chosen_point(df, at: dict | None = None, exclude=(), having: str | None = None) -> dict:
     """The workload the breakdown / error plots show: `at` where given, else the largest
-    count and the first value of every other varying axis; with `having`, among the rows that
+    count every configuration reached (measured, skipped or refused: not still to be measured)
+    and the first value of every other varying axis; with `having`, among the rows that
     have a value in that column (the error plot: the largest count the reference ran at, as a
     partial run or a reference skipped over its work limit leaves the largest without one).
     A value of `at` that is not in the table is a PlotError naming the values that are."""
@@ -288,18 +289,32 @@ def chosen_point(df, at: dict | None = None, exclude=(), having: str | None = No
                             f"{', '.join(_fmt(u) for u in vals) or 'no value'}")
     if having is not None and having in d and d[having].notna().any():
         d = d[d[having].notna()]
+    # Every row but those still to be measured: a skipped or refused point was reached.
+    every = df[df["status"].astype(str) != "pending"] if "status" in df else df
     out = {}
     for k in workload_keys(df, exclude):
         if k in at:
             out[k] = next(u for u in d[k].dropna().unique() if _same(u, at[k]))
         else:
             vals = sorted(d[k].dropna().unique())
-            out[k] = vals[-1] if k in COUNT_KEYS else vals[0]
-        d = d[d[k] == out[k]]
+            if k in COUNT_KEYS:
+                # The largest count that every configuration reached: in a partial run the
+                # largest may hold only the first few, which would make a poor comparison.
+                reached = {v: _configurations(every[every[k] == v]) for v in vals}
+                out[k] = max(vals, key=lambda v: (reached[v], v))
+            else:
+                out[k] = vals[0]
+        d, every = d[d[k] == out[k]], every[every[k] == out[k]]
     if not len(d):
         raise PlotError("--at " + " ".join(f"{k}={_fmt(v)}" for k, v in at.items())
                         + ": no measured row has all of these values together")
     return out
+
+
+def _configurations(df) -> int:
+    """How many configurations (technique, mode and parameters of either kind) rows hold."""
+    cols = [c for c in (*CONFIG_KEYS, "decal_params", "light_params") if c in df]
+    return len(df[cols].astype(str).drop_duplicates()) if cols and len(df) else 0
 
 
 def _at(df, point: dict):

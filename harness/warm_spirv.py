@@ -4,7 +4,9 @@ here. `scripts/pack_offline.sh` runs it to carry SPIR-V to machines without glsl
 
 `--defaults`: only the variants `decalbench render` and `compare` use at their defaults (every
 technique and mode, one partner of the other kind), by running those two commands on a tiny
-scene: what the wheel carries (`make spirv`), in a minute instead of several."""
+scene: what the wheel carries (`make spirv`), in a minute instead of several.
+`--one-kind`: every technique, mode and falloff beside `none` of the other kind, as the experiment
+specs run them (a tenth of the variants of every pair): what `scripts/pack_offline.sh` carries."""
 from __future__ import annotations
 
 import itertools
@@ -30,14 +32,20 @@ def defaults() -> int:
 
 
 def main(argv=None) -> int:
-    if (sys.argv[1:] if argv is None else argv) == ["--defaults"]:
+    args = sys.argv[1:] if argv is None else argv
+    if args == ["--defaults"]:
         return defaults()
+    # --one-kind: each technique beside `none` of the other kind, as every experiment spec pairs
+    # them (a tenth of the variants of every decal x light pair, and of the pack's size).
+    one_kind = args == ["--one-kind"]
     scene = build_scene(SceneSpec(decals=4, lights=4, decal_size=2.0, width=16, height=16))
     done = failed = 0
     with gpu.Context() as ctx:
         dec = [techniques.get("decals", n) for n in techniques.names("decals")]
         lig = [techniques.get("lights", n) for n in techniques.names("lights")]
         for d, l, blend, falloff, counters in itertools.product(dec, lig, BLEND_MODES, FALLOFFS, (True, False)):
+            if one_kind and "none" not in (d.name, l.name):
+                continue
             cfg = {"blend": blend, "falloff": falloff}
             if d.supports(cfg, ctx.info) or l.supports(cfg, ctx.info):
                 continue

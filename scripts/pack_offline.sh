@@ -6,11 +6,13 @@
 #   layers/  the Khronos validation layer (Debian deb; unpacked into a folder of its own there)
 #   whl/     the Python packages that machine lacks, as cp312 wheels
 #   bin/     glslangValidator (links only libstdc++/libc), so tests can compile any variant
-#   spv/     the SPIR-V of every variant the defaults and the test suite use (a warm cache)
+#   spv/     the SPIR-V of every technique, mode and falloff beside `none` of the other kind, as the
+#            experiment specs run them (a warm cache; bin/ compiles any other variant there)
 #   src/     a snapshot of HEAD to run
 # Output: .offline/ (git-ignored), well under the 64 MiB a device call carries.
 # On the offline machine, from the repository root:  bash scripts/run_offline.sh decalbench doctor
-#   PACK_TEST_SPIRV=0 skips filling the cache through the test suite (faster, defaults only).
+#   PACK_TEST_SPIRV=1 also fills the cache through the test suite (minutes here, and megabytes
+#   towards the 64 MiB a device call carries; the carried compiler makes it optional).
 #   PACK_SRC_ONLY=1 refreshes only src/ (seconds): the SPIR-V cache is keyed on the shader sources,
 #   so what changed since the last full pack is compiled there by the carried glslangValidator.
 set -euo pipefail
@@ -38,14 +40,30 @@ cp "$(command -v glslangValidator)" "$out/bin/"
 rm -rf "$out/src" && mkdir -p "$out/src" && git archive HEAD -- . ":(exclude)results" ":(exclude)docs" | tar -x -C "$out/src"
 mkdir -p "$out/src/results" && git archive HEAD results/baselines | tar -x -C "$out/src"   # the committed results stay here: the call carries the tree already
 git rev-parse HEAD > "$out/src/COMMIT"   # the snapshot has no .git: results name this commit
-if [ "${PACK_SRC_ONLY:-0}" = 1 ]; then du -sh "$out"/*; exit 0; fi
+# The shared Sponza (Ikkala et al.'s scene) beside the snapshot, where scenes/sponza.toml finds it.
+if [ -d ../shared/scenes/sponza ]; then
+  mkdir -p "$out/shared/scenes" && rm -rf "$out/shared/scenes/sponza" && cp -r ../shared/scenes/sponza "$out/shared/scenes/"
+else
+  echo "pack: ../shared/scenes/sponza not found: the Ikkala parts will fail on the GPU machine" >&2
+fi
+sizes() {  # a device call carries the working tree (tracked and untracked files) and .offline together
+  du -sh "$out"/*
+  local tree_kb; tree_kb=$(git ls-files -co --exclude-standard -z | du -c --files0-from=- -k 2>/dev/null | tail -1 | cut -f1)
+  local total_mb=$(( (tree_kb + $(du -sk "$out" | cut -f1)) / 1024 ))
+  echo "pack: working tree + $out = ${total_mb} MiB of the 64 MiB a device call carries"
+  [ "$total_mb" -lt 64 ] || echo "pack: over that limit: carry less (fewer SPIR-V variants, results)" >&2
+}
+if [ "${PACK_SRC_ONLY:-0}" = 1 ]; then sizes; exit 0; fi
 # SPIR-V compiled from the snapshot's shaders: every default configuration, then every variant
 # the test suite renders (so the GPU test pass needs no compiler, though it carries one).
 rm -rf "$out/spv" && mkdir -p "$out/spv"
 spv="$PWD/$out/spv"
-(cd "$out/src" && DECALBENCH_SPIRV_CACHE="$spv" ../../.venv/bin/python -m harness.warm_spirv)
-if [ "${PACK_TEST_SPIRV:-1}" != 0 ]; then
+# Each technique beside `none` of the other kind, as the experiment specs pair them (every decal x
+# light pair is ten times the variants: past the 64 MiB a device call carries; PACK_ALL_PAIRS=1).
+(cd "$out/src" && DECALBENCH_SPIRV_CACHE="$spv" ../../.venv/bin/python -m harness.warm_spirv \
+  $([ "${PACK_ALL_PAIRS:-0}" = 1 ] || echo --one-kind))
+if [ "${PACK_TEST_SPIRV:-0}" = 1 ]; then
   (cd "$out/src" && DECALBENCH_SPIRV_CACHE="$spv" ../../.venv/bin/python -m pytest -q -x -p no:cacheprovider tests >/dev/null) \
     || echo "pack: the test suite failed here; the cache holds what it compiled" >&2
 fi
-du -sh "$out"/*
+sizes

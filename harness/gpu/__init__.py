@@ -11,7 +11,8 @@ from .commands import Commands
 from .context import Context
 from .device import DeviceInfo, list_devices, stack_versions
 from .errors import GpuError, UnsupportedError, ValidationError
-from .pipelines import BindGroup, ComputePipeline, GraphicsPipeline, SetLayout
+from .pipelines import BindGroup, ComputePipeline, GraphicsPipeline, SetLayout, declared_group
+from .reflect import BindingError
 from .queries import StatisticsPool, TimestampPool
 from .resources import Buffer, Image, Sampler
 from .shaders import compile_file, compile_source, preamble

@@ -7,6 +7,7 @@ import vulkan as vk
 from .binding import call, ffi, lib
 from .context import Context
 from .errors import UnsupportedError
+from .reflect import declared_set, resolve
 from .resources import FORMATS, Buffer, Image, Resource
 
 DESCRIPTOR_TYPES = {
@@ -19,7 +20,19 @@ DESCRIPTOR_TYPES = {
 
 
 class SetLayout(Resource):
-    """A descriptor-set layout from [(binding, kind)], visible to every stage."""
+    """A descriptor-set layout from [(binding, kind)], visible to every stage. `declared` makes
+    one from what the shaders declare, so that its groups are filled by name."""
+    names = None  # GLSL name -> reflect.Declared, where the layout comes from the shaders
+
+    @classmethod
+    def declared(cls, ctx: Context, owner: str, shaders: dict[str, bytes], index: int) -> "SetLayout":
+        """Set `index` as the SPIR-V `shaders` (label -> module) declare it: the binding numbers
+        and descriptor kinds are the shaders' own, so the host never writes them. Its BindGroups
+        take their resources by GLSL name; `owner` (who binds them) names every error."""
+        names = declared_set(owner, shaders, index)
+        layout = cls(ctx, [(d.binding, d.kind) for d in names.values()])
+        layout.names, layout.owner, layout.index, layout.shaders = names, owner, index, tuple(shaders)
+        return layout
 
     def __init__(self, ctx: Context, bindings: list[tuple[int, str]]):
         self.ctx, self.bindings = ctx, dict(bindings)
@@ -35,10 +48,13 @@ class SetLayout(Resource):
 
 
 class BindGroup(Resource):
-    """One descriptor set (with its own small pool) holding the given resources."""
+    """One descriptor set (with its own small pool) holding the given resources: binding ->
+    resource, or GLSL name -> resource where the layout is `SetLayout.declared`."""
 
-    def __init__(self, layout: SetLayout, resources: dict[int, object]):
+    def __init__(self, layout: SetLayout, resources: dict):
         ctx = self.ctx = layout.ctx
+        if layout.names is not None:
+            resources = resolve(layout.owner, layout.names, layout.index, resources, layout.shaders)
         missing = set(layout.bindings) - set(resources)
         if missing:
             raise ValueError(f"bind group lacks bindings {sorted(missing)}")
@@ -83,6 +99,19 @@ class BindGroup(Resource):
 
     def _destroy(self):
         vk.vkDestroyDescriptorPool(self.ctx.device, self.pool, None)
+
+
+def declared_group(ctx: Context, owner: str, shaders: dict[str, bytes], index: int,
+                   resources: dict[str, object]) -> tuple[SetLayout, BindGroup]:
+    """(layout, group) of descriptor set `index` as the SPIR-V `shaders` (label -> module) declare
+    it, holding `resources` by GLSL name; the caller owns both. A name they do not declare, or a
+    binding they declare and `resources` leaves out, is a reflect.BindingError naming `owner`."""
+    layout = SetLayout.declared(ctx, owner, shaders, index)
+    try:
+        return layout, BindGroup(layout, resources)
+    except Exception:
+        layout.release()
+        raise
 
 
 def _shader_module(ctx: Context, spv: bytes):

@@ -1,12 +1,16 @@
 """What a SPIR-V module says about its memory layout: the members of every named struct (name,
 byte offset, byte size, scalar kind), the strides of arrays of structs, and the descriptor
 bindings with their kinds. Read straight from the binary (the SPIR-V specification's word
-format), so checking host layouts against compiled shaders needs no tool beyond glslang.
+format), so checking host layouts against compiled shaders needs no tool beyond glslang, and
+the host finds a descriptor by the name the shader gives it (`declared_set`): binding numbers
+are written only in the shaders.
 """
 from __future__ import annotations
 
 import dataclasses
 import struct
+
+from collections.abc import Mapping
 
 from .errors import GpuError
 
@@ -141,3 +145,53 @@ def reflect(spirv: bytes) -> Layout:
             kind, name = f"opcode {op}", names.get(var, "")
         bindings[(deco.get((var, DEC_SET), 0), deco[(var, DEC_BINDING)])] = (kind, name)
     return Layout(structs, strides, bindings)
+
+
+class BindingError(GpuError, ValueError):
+    """A descriptor set and the shaders that use it disagree: a name no shader declares, a declared
+    binding left unbound, or two shaders declaring one binding differently."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Declared:
+    """One binding of a descriptor set as the shaders declare it."""
+    binding: int
+    kind: str                    # descriptor kind, as Layout.bindings says it
+    shaders: tuple[str, ...]     # the shaders (their labels) that declare it
+
+
+def declared_set(owner: str, shaders: Mapping[str, bytes], index: int) -> dict[str, Declared]:
+    """Descriptor set `index` as the SPIR-V modules `shaders` (label -> module) declare it, by
+    GLSL name (a buffer's block name, an image's, sampler's or acceleration structure's variable
+    name). The shaders that share a set must agree on each binding's name and kind: a resource is
+    then bound by one name in all of them (BindingError naming `owner` where they do not)."""
+    out: dict[str, Declared] = {}
+    numbers: dict[int, str] = {}
+    for label, spv in shaders.items():
+        for (s, b), (kind, name) in sorted(reflect(spv).bindings.items()):
+            if s != index:
+                continue
+            seen = out.get(name)
+            if (seen and (seen.binding, seen.kind) != (b, kind)) or numbers.get(b, name) != name:
+                other = seen.shaders[0] if seen else out[numbers[b]].shaders[0]
+                raise BindingError(f"{owner}: {label} and {other} declare set {index} differently at "
+                                   f"{name!r} (binding {b}, {kind}): shaders sharing a set must agree")
+            numbers[b] = name
+            out[name] = Declared(b, kind, (*seen.shaders, label) if seen else (label,))
+    return out
+
+
+def resolve(owner: str, declared: Mapping[str, Declared], index: int, resources: Mapping[str, object],
+            shaders: tuple[str, ...]) -> dict[int, object]:
+    """binding -> resource of set `index`, from `resources` by name: every name must be declared,
+    every declared binding bound (BindingError naming `owner`, the shaders and the name)."""
+    unknown = sorted(set(resources) - set(declared))
+    if unknown:
+        raise BindingError(f"{owner}: {', '.join(map(repr, unknown))} not declared in set {index} of "
+                           f"{', '.join(shaders)} (it declares: {', '.join(sorted(declared)) or 'nothing'})")
+    unbound = sorted(set(declared) - set(resources))
+    if unbound:
+        raise BindingError(f"{owner}: nothing bound to " + "; ".join(
+            f"{name!r} (set {index}, binding {declared[name].binding}, declared by {', '.join(declared[name].shaders)})"
+            for name in unbound))
+    return {declared[name].binding: res for name, res in resources.items()}

@@ -23,6 +23,7 @@ import numpy as np
 from harness import gpu
 from harness.layout import AS_BOX_PARAMS, DECAL_AXES, ITEM_KINDS
 
+from .base import own_set
 from .gpu_sort import GpuRadixSort
 
 SHADER = "as_boxes.comp"
@@ -107,10 +108,11 @@ class GpuBoxes:
       order:   record -> packed item (the ray-query map, or the instances' own order buffer): kept
                from the last build on refit frames, rewritten by every sort;
       sorts:   whether any frame is a rebuild (else no codes, no sort);
-      scale:   decals: the half-size scale of the boxes; blas_address: instances: the unit box's.
+      scale:   decals: the half-size scale of the boxes; blas_address: instances: the unit box's;
+      owner:   the technique it serves, named by a binding error.
     Everything is made once; the passes record the same commands every frame."""
 
-    def __init__(self, frame, kind: str, layout: str, records, order, count: int, pads, sorts: bool,
+    def __init__(self, frame, owner: str, kind: str, layout: str, records, order, count: int, pads, sorts: bool,
                  scale: float = 1.0, blas_address: int = 0):
         ctx, own = frame.ctx, frame.own
         self.frame, self.order, self.count = frame, order, int(count)
@@ -118,13 +120,14 @@ class GpuBoxes:
         self.sorter = own(GpuRadixSort(ctx, self.count, key_bits=MORTON_BITS)) if sorts else None
         self.bounds = own(ctx.buffer(6 * 4, host_visible=False))
         keys = self.sorter.keys if sorts else own(ctx.buffer(16, host_visible=False))
-        self.set_layout = own(gpu.SetLayout(ctx, [(b, "storage_buffer") for b in range(4)]))
-        self.group = own(gpu.BindGroup(self.set_layout, {0: self.bounds, 1: keys, 2: order, 3: records}))
         defs = {"ITEM_KIND": ITEM_KINDS[kind], "LAYOUT": LAYOUT_IDS[layout]}
         stages = range(len(STAGES)) if sorts else (STAGES.index("records"),)
-        self.pipelines = {STAGES[s]: own(gpu.ComputePipeline(
-            ctx, gpu.compile_file(SHADER, {**defs, "STAGE": s}), [frame.frame_layout, self.set_layout],
-            push_bytes=AS_BOX_PARAMS.itemsize)) for s in stages}
+        spvs = {STAGES[s]: gpu.compile_file(SHADER, {**defs, "STAGE": s}) for s in stages}
+        self.set_layout, self.group = own_set(frame, owner, {f"{SHADER} stage {s}": spv for s, spv in spvs.items()}, 1,
+                                              {"AsBounds": self.bounds, "AsKeys": keys, "AsOrder": order,
+                                               "AsRecords": records})
+        self.pipelines = {s: own(gpu.ComputePipeline(ctx, spv, [frame.frame_layout, self.set_layout],
+                                                     push_bytes=AS_BOX_PARAMS.itemsize)) for s, spv in spvs.items()}
         self.params = np.zeros(1, AS_BOX_PARAMS)
         self.params["pads"] = (*pads, scale)
         self.params["params"] = (self.count, blas_address & 0xFFFFFFFF, blas_address >> 32, 0)

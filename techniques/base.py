@@ -8,6 +8,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from harness import gpu
 from harness.constants import BLEND_MODES, FALLOFFS  # noqa: F401 (part of the technique interface)
 from harness.schema import Knob, converter_for
 
@@ -222,9 +223,17 @@ class Technique:
         return None
 
     # -- what the shading pass needs -------------------------------------------------------------
-    def bindings(self) -> list[tuple[int, str, object]]:
-        """(binding, kind, resource) of this technique's own descriptor set."""
-        return []
+    def bindings(self) -> dict[str, object]:
+        """This technique's resources in the shading pass (set 1 for decals, 2 for lights), by the
+        GLSL names its gather (and hit) shaders declare them: a buffer's block name, an image's,
+        sampler's or acceleration structure's variable name. The binding numbers and descriptor
+        kinds come from the compiled shaders (`shading_set`), so they are written only there."""
+        return {}
+
+    def shading_set(self, shaders: dict[str, bytes], index: int) -> tuple:
+        """(layout, group) of this technique's set `index` in the shading pass compiled as `shaders`
+        (label -> SPIR-V), holding bindings(); gpu.BindingError where they disagree."""
+        return own_set(self.frame, self.owner, shaders, index, self.bindings())
 
     def defines(self) -> dict[str, object]:
         return {}
@@ -292,6 +301,13 @@ class StructureTechnique(Technique):
 
     def stats(self):
         return self.structure.stats()
+
+
+def own_set(frame: FrameInputs, owner: str, shaders: dict[str, bytes], index: int, resources: dict) -> tuple:
+    """(layout, group) of descriptor set `index` as the SPIR-V `shaders` (label -> module) declare
+    it, holding `resources` by GLSL name, released with the frame: how a technique binds its own
+    passes' resources without writing a binding number (`owner` names the errors)."""
+    return tuple(frame.own(r) for r in gpu.declared_group(frame.ctx, owner, shaders, index, resources))
 
 
 def list_stats(counts: np.ndarray, capacity: int, unit: str) -> dict[str, int]:

@@ -9,7 +9,7 @@ import numpy as np
 from harness import gpu
 from harness.layout import ITEM_KINDS
 
-from .base import Param, Refusal, setting
+from .base import Param, Refusal, own_set, setting
 
 WORKGROUP = 64  # local_size_x of the build shaders: one invocation per item
 
@@ -94,10 +94,11 @@ class BitmaskStructure:
     """What the bitmask techniques share once their buffers (dims, state, masks, counts) are
     made: the bit order map, the descriptor set, the three build pipelines and the build pass."""
 
-    def finish(self, frame, ctx, kind: str, bit_item: np.ndarray | None, build_shader: str,
-               hierarchy: bool = True):
+    def finish(self, frame, ctx, owner: str, kind: str, bit_item: np.ndarray | None, build_shader: str,
+               prefix: str, hierarchy: bool = True):
         """bit_item: bit b holds packed item bit_item[b] (None: bit b = item b, blend order);
-        hierarchy False: the build writes no coarse masks and the gather walks word by word."""
+        prefix: of the build shader's block names (IgState...); hierarchy False: the build writes
+        no coarse masks and the gather walks word by word."""
         self.hierarchy = hierarchy
         self.mapped = bit_item is not None and self.n > 0
         if self.mapped:
@@ -106,15 +107,16 @@ class BitmaskStructure:
         else:
             self.bit_item = np.arange(self.n, dtype=np.uint32)
             self.map = frame.own(ctx.buffer(16))
-        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer")] +
-                                              [(b, "storage_buffer") for b in (1, 2, 3, 4)]))
-        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.dims, 1: self.state, 2: self.masks,
-                                                           3: self.counts, 4: self.map}))
-        layouts = [frame.frame_layout, self.layout]
         flat = {} if hierarchy else {"HIERARCHY": 0}  # only when off: the usual shaders keep their defines
-        self.pipelines = [frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
-            build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s, "ITEM_MAPPED": int(self.mapped), **flat}),
-            layouts)) for s in range(len(BUILD_STAGES))]
+        spvs = [gpu.compile_file(build_shader, {"ITEM_KIND": ITEM_KINDS[kind], "STAGE": s,
+                                                "ITEM_MAPPED": int(self.mapped), **flat})
+                for s in range(len(BUILD_STAGES))]
+        self.layout, self.group = own_set(frame, owner, {f"{build_shader} stage {s}": spv for s, spv in zip(
+            BUILD_STAGES, spvs)}, 1, {f"{prefix}DimsBlock": self.dims, f"{prefix}State": self.state,
+                                      f"{prefix}Masks": self.masks, f"{prefix}Stats": self.counts,
+                                      f"{prefix}Map": self.map})
+        layouts = [frame.frame_layout, self.layout]
+        self.pipelines = [frame.own(gpu.ComputePipeline(ctx, spv, layouts)) for spv in spvs]
 
     def gather_defines(self) -> dict:
         """The shading pass's defines of this kind's gather (shaders/bitmask_set.glsl)."""
@@ -122,9 +124,10 @@ class BitmaskStructure:
         return {f"{prefix}_BITS_MAPPED": int(self.mapped), **({} if self.hierarchy else {f"{prefix}_BITS_FLAT": 1})}
 
     def bindings(self):
-        return [(0, "uniform_buffer", self.dims), (1, "storage_buffer", self.state),
-                (2, "storage_buffer", self.masks), (3, "storage_buffer", self.counts),
-                (4, "storage_buffer", self.map)]
+        # shaders/bitmask_set.glsl's BM(name): the kind's own names; the map only where bits are mapped
+        bm = f"bm_{self.kind[:-1]}_"
+        out = {f"{bm}Dims": self.dims, f"{bm}State": self.state, f"{bm}Masks": self.masks}
+        return {**out, f"{bm}Map": self.map} if self.mapped else out
 
     def record_build(self, cmd):
         if self.n == 0:

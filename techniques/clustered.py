@@ -28,7 +28,7 @@ from harness.constants import BOUNDED_FALLOFFS
 from harness.layout import CLUSTER_GRID, ITEM_KINDS
 
 from . import register
-from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
+from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats, own_set
 
 BIN_GROUP = 64         # local_size_x of shaders/clustered_bin.comp: one invocation per item
 SORT_GROUP = 64        # local_size_x of shaders/clustered_sort.comp
@@ -76,25 +76,27 @@ class ClusteredGrid:
         self.grid = frame.own(ctx.uniform_buffer(u))
         self.counts = frame.own(ctx.buffer(self.num_clusters * 4, host_visible=False))
         self.lists = frame.own(ctx.buffer(self.num_clusters * capacity * 4, host_visible=False))
-        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]))
-        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.grid, 1: self.counts, 2: self.lists}))
-        layouts = [frame.frame_layout, self.layout]
-        self.bin_pipeline = frame.own(gpu.ComputePipeline(
-            ctx, gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": ITEM_KINDS[kind]}), layouts))
+        bin_spv = gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": ITEM_KINDS[kind]})
         # Sort: lists of <= small_max entries by an insertion sort per invocation; longer ones
-        # (capacity 65..4096) by a bitonic sort per workgroup in shared memory.
-        self.sort_small = frame.own(gpu.ComputePipeline(ctx, gpu.compile_file(
-            "clustered_sort.comp", {"SORT_LARGE": 0}), layouts))
+        # (capacity 65..4096) by a bitonic sort per workgroup in shared memory. The large variant is
         # compiled always (so a SPIR-V cache warmed with default parameters holds it), built only
-        # when some list can be longer than small_max
+        # when some list can be longer than small_max.
+        small_spv = gpu.compile_file("clustered_sort.comp", {"SORT_LARGE": 0})
         large_spv = gpu.compile_file("clustered_sort.comp", {"SORT_LARGE": 1})
+        self.layout, self.group = own_set(frame, technique.owner, {
+            "clustered_bin.comp": bin_spv, "clustered_sort.comp": small_spv}, 1,
+            {"ClusterGridBlock": self.grid, "ClusterCounts": self.counts, "ClusterLists": self.lists})
+        layouts = [frame.frame_layout, self.layout]
+        self.bin_pipeline = frame.own(gpu.ComputePipeline(ctx, bin_spv, layouts))
+        self.sort_small = frame.own(gpu.ComputePipeline(ctx, small_spv, layouts))
         self.sort_large = frame.own(gpu.ComputePipeline(ctx, large_spv, layouts)) if capacity > small_max else None
         # one workgroup per cluster, 2D beyond 65535 clusters
         self.sort_groups = (min(self.num_clusters, 65535), (self.num_clusters + 65534) // 65535)
 
     def bindings(self):
-        return [(0, "uniform_buffer", self.grid), (1, "storage_buffer", self.counts),
-                (2, "storage_buffer", self.lists)]
+        suffix = self.kind.capitalize()  # decals/clustered.glsl, lights/clustered.glsl
+        return {f"ClusterGrid{suffix}": self.grid, f"ClusterCounts{suffix}": self.counts,
+                f"ClusterLists{suffix}": self.lists}
 
     def record_reset(self, cmd):
         cmd.fill(self.counts, 0)  # entries past a cluster's count are never read: lists need no reset

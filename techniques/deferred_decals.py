@@ -33,7 +33,7 @@ from __future__ import annotations
 from harness import gpu
 
 from . import register
-from .base import Param, Technique
+from .base import Param, Technique, own_set
 
 # Workgroups of the normal copy (COPY_GROUP x COPY_GROUP pixels) and of the counter merge (one
 # invocation a pixel); contract.glsl gives them to the shaders.
@@ -67,30 +67,31 @@ class DeferredDecals(Technique):
         self.counting = bool(frame.cfg.counters)
         self.ng = frame.own(ctx.image(w, h, frame.gbuffer[1].fmt))  # a copy of the normal target
         self.counts = frame.own(ctx.buffer(w * h * 8 if self.counting else 16))
-        bindings, resources = [(0, "storage_image"), (1, "storage_buffer")], {0: self.ng, 1: self.counts}
+        resources = {"ng_copy": self.ng, "DecalCounts": self.counts}
         if self.from_depth:  # the pass's own (read-only) depth attachment, sampled with texelFetch
             self.depth_sampler = frame.own(ctx.sampler(linear=False))
-            bindings.append((2, "sampled_image"))
-            resources[2] = (frame.depth, self.depth_sampler)
-        self.layout = frame.own(gpu.SetLayout(ctx, bindings))
-        self.group = frame.own(gpu.BindGroup(self.layout, resources))
+            resources["depth_tex"] = (frame.depth, self.depth_sampler)
         defs = dict(frame.defines)
         defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
                     INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})",
                     POSITION_FROM_DEPTH=int(self.from_depth))
+        frame_defs = frame.defines
+        shaders = {"deferred_decals.vert": gpu.compile_file("deferred_decals.vert", defs),
+                   "deferred_decals.frag": gpu.compile_file("deferred_decals.frag", defs),
+                   "deferred_decals_normal_copy.comp": gpu.compile_file("deferred_decals_normal_copy.comp", frame_defs)}
+        if self.counting:
+            shaders["deferred_decals_counters.comp"] = gpu.compile_file("deferred_decals_counters.comp", frame_defs)
+        self.layout, self.group = own_set(frame, self.owner, shaders, 1, resources)
         layouts = [frame.frame_layout, self.layout]
         self.draw_pipeline = frame.own(gpu.GraphicsPipeline(
-            ctx, gpu.compile_file("deferred_decals.vert", defs), gpu.compile_file("deferred_decals.frag", defs),
+            ctx, shaders["deferred_decals.vert"], shaders["deferred_decals.frag"],
             layouts, color_formats=[img.fmt for img in frame.gbuffer[:3]], depth_format=frame.cfg.depth_format,
             blend=["over", "over", "over"], depth_test=True, depth_write=False, depth_compare="greater_equal",
             cull="front", depth_clamp=ctx.info.has("depth_clamp")))
-        frame_defs = frame.defines
-        self.copy_pipeline = frame.own(gpu.ComputePipeline(
-            ctx, gpu.compile_file("deferred_decals_normal_copy.comp", frame_defs), layouts))
+        self.copy_pipeline = frame.own(gpu.ComputePipeline(ctx, shaders["deferred_decals_normal_copy.comp"], layouts))
         self.merge_pipeline = None
         if self.counting:
-            self.merge_pipeline = frame.own(gpu.ComputePipeline(
-                ctx, gpu.compile_file("deferred_decals_counters.comp", frame_defs), layouts))
+            self.merge_pipeline = frame.own(gpu.ComputePipeline(ctx, shaders["deferred_decals_counters.comp"], layouts))
 
     # -- passes ------------------------------------------------------------------------------------
     def record_reset(self, cmd):

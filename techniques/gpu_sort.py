@@ -49,13 +49,15 @@ class GpuRadixSort:
         self._keys_b = own(ctx.buffer(words, host_visible=False))
         self._values_b = own(ctx.buffer(words, host_visible=False))
         self._hist = own(ctx.buffer(max(self.tiles, 1) * (1 << RADIX_BITS) * 4, host_visible=False))
-        self._layout = own(gpu.SetLayout(ctx, [(b, "storage_buffer") for b in range(5)]))
+        spvs = {name: gpu.compile_file(name) for name in SHADERS[:3]}
+        self._layout = own(gpu.SetLayout.declared(ctx, "radix sort", spvs, 0))
         a, b = (self.keys, self.values), (self._keys_b, self._values_b)
         # [0]: a -> b, [1]: b -> a; pass p reads the pair p % 2 left
-        self._groups = [own(gpu.BindGroup(self._layout, {0: src[0], 1: src[1], 2: dst[0], 3: dst[1], 4: self._hist}))
+        self._groups = [own(gpu.BindGroup(self._layout, {"KeysIn": src[0], "ValuesIn": src[1], "KeysOut": dst[0],
+                                                         "ValuesOut": dst[1], "Histograms": self._hist}))
                         for src, dst in ((a, b), (b, a))]
-        self._pipelines = [own(gpu.ComputePipeline(ctx, gpu.compile_file(name), [self._layout],
-                                                   push_bytes=SORT_PARAMS.itemsize)) for name in SHADERS[:3]]
+        self._pipelines = [own(gpu.ComputePipeline(ctx, spv, [self._layout], push_bytes=SORT_PARAMS.itemsize))
+                           for spv in spvs.values()]
         self._push = []
         for p in range(self.passes):
             params = np.zeros(1, SORT_PARAMS)
@@ -112,10 +114,10 @@ class GpuGather:
 
     def __init__(self, ctx, perm, src, dst, count: int, words: int):
         self.count = int(count)
-        self._layout = gpu.SetLayout(ctx, [(0, "storage_buffer"), (1, "storage_buffer"), (2, "storage_buffer")])
-        self._group = gpu.BindGroup(self._layout, {0: perm, 1: src, 2: dst})
-        self._pipeline = gpu.ComputePipeline(ctx, gpu.compile_file("gather_records.comp"), [self._layout],
-                                             push_bytes=GATHER_PARAMS.itemsize)
+        spv = gpu.compile_file(SHADERS[3])
+        self._layout, self._group = gpu.declared_group(ctx, "record gather", {SHADERS[3]: spv}, 0,
+                                                       {"Permutation": perm, "Records": src, "Gathered": dst})
+        self._pipeline = gpu.ComputePipeline(ctx, spv, [self._layout], push_bytes=GATHER_PARAMS.itemsize)
         self._params = np.zeros(1, GATHER_PARAMS)
         self._params["params"] = (self.count, words, 0, 0)
 

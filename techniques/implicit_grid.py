@@ -68,7 +68,7 @@ class ImplicitGrid(BitmaskStructure):
         bit_item = None
         if order == "morton" and self.n > 0:  # neighbours in space share words
             bit_item = morton_order(item_centres(frame, kind).astype(np.float64))
-        self.finish(frame, ctx, kind, bit_item, "implicit_grid_build.comp", hierarchy)
+        self.finish(frame, ctx, technique.owner, kind, bit_item, "implicit_grid_build.comp", "Ig", hierarchy)
 
     def passes(self):
         return [("build", self.record_build)]

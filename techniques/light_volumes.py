@@ -26,7 +26,7 @@ from harness import gpu
 from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
-from .base import Param, Refusal, Technique, setting
+from .base import Param, Refusal, Technique, own_set, setting
 
 PROXIES = ("auto", "box", "icosahedron")
 
@@ -95,13 +95,14 @@ class LightVolumes(Technique):
         self.proxy_vertices = len(verts)
         self.n = len(frame.packed_lights)
         self.proxy_buf = frame.own(ctx.array_buffer(arr))
-        self.layout = frame.own(gpu.SetLayout(ctx, [(0, "storage_buffer")]))
-        self.group = frame.own(gpu.BindGroup(self.layout, {0: self.proxy_buf}))
         defs = dict(frame.defines)
         defs.update(INFLATE_REL=f"float({float(self.p['inflate'])!r})",
                     INFLATE_ABS=f"float({float(self.p['inflate_abs'])!r})")
+        vert, frag = gpu.compile_file("light_volumes.vert", defs), gpu.compile_file("light_volumes.frag", defs)
+        self.layout, self.group = own_set(frame, self.owner, {"light_volumes.vert": vert, "light_volumes.frag": frag},
+                                          1, {"Proxy": self.proxy_buf})
         self.pipeline = frame.own(gpu.GraphicsPipeline(
-            ctx, gpu.compile_file("light_volumes.vert", defs), gpu.compile_file("light_volumes.frag", defs),
+            ctx, vert, frag,
             [frame.frame_layout, self.layout], color_formats=[frame.output.fmt], depth_format=frame.cfg.depth_format,
             blend=["add"], depth_test=True, depth_write=False, depth_compare="greater_equal", cull="front",
             depth_clamp=ctx.info.has("depth_clamp")))

@@ -104,8 +104,14 @@ class _RayQueryBase(RebuildOrRefit, Technique):
     capabilities = {"reflections": True}  # the zero-length query works at any point, e.g. a reflection hit
     boxes = None  # GpuBoxes when the GPU moves the items (motion = "gpu")
 
+    # The prefix of its gather's GLSL names (decals/ray_query.glsl: rqd_accel, RqdMap, RqdStats).
+    glsl_prefix = ""
+
     def _own(self, res):
         return self.frame.own(res)
+
+    def bindings(self):
+        return {f"{self.glsl_prefix}_accel": self.tlas, f"{self.glsl_prefix.capitalize()}Map": self.map}
 
     @property
     def gpu_motion(self) -> bool:
@@ -141,7 +147,7 @@ class _RayQueryBase(RebuildOrRefit, Technique):
         return [("build", build)]
 
     def _gpu_boxes(self, kind: str, layout: str, records, order, scale: float = 1.0, blas_address: int = 0):
-        self.boxes = GpuBoxes(self.frame, kind, layout, records, order, self.n, PADS,
+        self.boxes = GpuBoxes(self.frame, self.owner, kind, layout, records, order, self.n, PADS,
                               sorts=VARIANT_BUILD in self.variants(), scale=scale, blas_address=blas_address)
 
     def _empty_tlas(self):
@@ -198,6 +204,7 @@ class _NullBlas:
 @register
 class RayQueryDecals(_RayQueryBase):
     name, kind = "ray-query", "decals"
+    glsl_prefix = "rqd"
     description = ("decal boxes in an acceleration structure, enumerated by a zero-length ray query at "
                    "each shading point (Hansen & Peters 2021)")
     blend_modes = ("layered-wboit", "ordered")
@@ -305,7 +312,7 @@ class RayQueryDecals(_RayQueryBase):
         self.tlas.record_refit(cmd)
 
     def bindings(self):
-        return [(0, "accel", self.tlas), (1, "storage_buffer", self.map), (2, "storage_buffer", self.stats_buf)]
+        return {**super().bindings(), f"{self.glsl_prefix.capitalize()}Stats": self.stats_buf}
 
     def defines(self):
         return {"RQD_LAYOUT": self.LAYOUTS.index(self.p["layout"]), "RQD_K": int(self.p["k"])}
@@ -332,6 +339,7 @@ class RayQueryDecals(_RayQueryBase):
 @register
 class RayQueryLights(_RayQueryBase):
     name, kind = "ray-query", "lights"
+    glsl_prefix = "rql"
     description = ("light bounding cubes in an acceleration structure, enumerated by a zero-length ray "
                    "query at each shading point (Hansen & Peters 2021)")
     falloffs = BOUNDED_FALLOFFS
@@ -360,8 +368,6 @@ class RayQueryLights(_RayQueryBase):
             return []
         return self._host_aabbs(light_boxes(packed_lights, PADS), frame)
 
-    def bindings(self):
-        return [(0, "accel", self.tlas), (1, "storage_buffer", self.map)]
 
     def defines(self):
         return {"RQL_PAPER_CUBE": int(bool(self.p["paper_cube"]))}

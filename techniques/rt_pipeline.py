@@ -46,6 +46,7 @@ class RtPipelineDecals(_RayTracingPipeline, RayQueryDecals):
                    "by a zero-length ray whose any-hit shader blends every candidate (Hansen & Peters 2021, "
                    "ray-tracing-pipeline flavour)")
     gather_shader = "rt/decals_gather.glsl"
+    glsl_prefix = "rtd"  # rt/decals_common.glsl: rtd_accel, RtdMap, RtdStats
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/decals_anyhit.glsl"}
 
     def defines(self):
@@ -59,6 +60,7 @@ class RtPipelineLights(_RayTracingPipeline, RayQueryLights):
                    "shading pass by a zero-length ray whose any-hit shader lights every candidate "
                    "(Hansen & Peters 2021, ray-tracing-pipeline flavour)")
     gather_shader = "rt/lights_gather.glsl"
+    glsl_prefix = "rtl"  # rt/lights_common.glsl: rtl_accel, RtlMap
     hit_shaders = {"intersection": "rt/aabb_report.glsl", "any_hit": "rt/lights_anyhit.glsl"}
 
     def defines(self):

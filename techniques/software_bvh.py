@@ -46,7 +46,7 @@ from harness.constants import BOUNDED_FALLOFFS
 
 from . import register
 from .as_boxes import GpuBoxes, box_centres, decal_boxes, light_boxes, morton_order
-from .base import Refusal, Technique
+from .base import Refusal, Technique, own_set
 from .gpu_sort import MAX_KEYS
 from .ray_query import KBUFFER_PARAM, PADS, UPDATE_PARAMS, VARIANT_BUILD, VARIANT_REFIT, RebuildOrRefit
 
@@ -110,11 +110,11 @@ class _SoftwareBvh(RebuildOrRefit, Technique):
         boxes = decal_boxes(frame.packed_decals, PADS) if self.kind == "decals" else light_boxes(frame.packed_lights,
                                                                                                   PADS)
         self.order.write(morton_order(box_centres(boxes)).astype(np.uint32))
-        self.boxes = GpuBoxes(frame, self.kind, "aabb", self.nodes, self.order, n, PADS,
+        self.boxes = GpuBoxes(frame, self.owner, self.kind, "aabb", self.nodes, self.order, n, PADS,
                               sorts=VARIANT_BUILD in self.variants())
-        self.layout = own(gpu.SetLayout(ctx, [(0, "storage_buffer")]))
-        self.group = own(gpu.BindGroup(self.layout, {0: self.nodes}))
-        self.pipeline = own(gpu.ComputePipeline(ctx, gpu.compile_file(BUILD_SHADER), [self.layout], push_bytes=16))
+        spv = gpu.compile_file(BUILD_SHADER)
+        self.layout, self.group = own_set(frame, self.owner, {BUILD_SHADER: spv}, 0, {"BvhNodes": self.nodes})
+        self.pipeline = own(gpu.ComputePipeline(ctx, spv, [self.layout], push_bytes=16))
         self.pushes = [np.array([firsts[lv - 1], self.sizes[lv - 1], firsts[lv], self.sizes[lv]], np.uint32)
                        for lv in range(1, len(self.sizes))]
 
@@ -127,8 +127,9 @@ class _SoftwareBvh(RebuildOrRefit, Technique):
             cmd.barrier()
 
     def bindings(self):
-        return [(0, "storage_buffer", self.nodes), (1, "storage_buffer", self.order),
-                (2, "storage_buffer", self.levels), (3, "storage_buffer", self.stats_buf)]
+        bvh = f"bvh_{self.kind[:-1]}_"  # the kind's BVH(name) (decals/software_bvh.glsl, lights/...)
+        return {f"{bvh}Nodes": self.nodes, f"{bvh}Order": self.order, f"{bvh}Levels": self.levels,
+                f"{bvh}Stats": self.stats_buf}
 
     def record_reset(self, cmd):
         cmd.fill(self.stats_buf, 0)
@@ -159,7 +160,7 @@ class SoftwareBvhDecals(_SoftwareBvh):
 
     def bindings(self):
         # the k-buffer's overflow counters: pixels that dropped hits, hits dropped
-        return super().bindings() + [(4, "storage_buffer", self.kb_stats)]
+        return {**super().bindings(), "SbvhdKbStats": self.kb_stats}
 
     def __init__(self, frame, params=None):
         super().__init__(frame, params)

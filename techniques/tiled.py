@@ -42,7 +42,7 @@ from harness.constants import BOUNDED_FALLOFFS
 from harness.layout import ITEM_KINDS, TILED_GRID
 
 from . import register
-from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats
+from .base import Param, Refusal, SceneSize, StructureTechnique, Technique, list_stats, own_set
 
 # One step of each depth format, in normalised depth (d32: float, no fixed step).
 DEPTH_STEPS = {"d32": 0.0, "d24s8": 1.0 / (2 ** 24 - 1), "d16": 1.0 / (2 ** 16 - 1)}
@@ -86,23 +86,21 @@ class TileLists:
         # every tile's workgroup writes its count each frame: nothing to reset
         self.counts = frame.own(ctx.buffer(self.num_tiles * 4, host_visible=False))
         self.lists = frame.own(ctx.buffer(self.num_tiles * capacity * 4, host_visible=False))
-        bindings = [(0, "uniform_buffer"), (1, "storage_buffer"), (2, "storage_buffer")]
-        resources = {0: self.grid, 1: self.counts, 2: self.lists}
+        resources = {"TiledGridBlock": self.grid, "TileCounts": self.counts, "TileLists": self.lists}
         defines = {"ITEM_KIND": ITEM_KINDS[kind]}
         if frame.cfg.shading != "deferred":  # no G-buffer positions: the cull reads the depth buffer
             self.depth_sampler = frame.own(ctx.sampler(linear=False))
-            bindings.append((3, "sampled_image"))
-            resources[3] = (frame.depth, self.depth_sampler)
+            resources["depth_tex"] = (frame.depth, self.depth_sampler)
             slack = DEPTH_STEPS[frame.cfg.depth_format] + DEPTH_FLOAT_SLACK
             defines.update(DEPTH_SOURCE=1, DEPTH_SLACK=f"float({slack!r})")
-        self.layout = frame.own(gpu.SetLayout(ctx, bindings))
-        self.group = frame.own(gpu.BindGroup(self.layout, resources))
-        self.pipeline = frame.own(gpu.ComputePipeline(
-            ctx, gpu.compile_file("tiled_cull.comp", defines), [frame.frame_layout, self.layout]))
+        spv = gpu.compile_file("tiled_cull.comp", defines)
+        self.layout, self.group = own_set(frame, technique.owner, {"tiled_cull.comp": spv}, 1, resources)
+        self.pipeline = frame.own(gpu.ComputePipeline(ctx, spv, [frame.frame_layout, self.layout]))
 
     def bindings(self):
-        return [(0, "uniform_buffer", self.grid), (1, "storage_buffer", self.counts),
-                (2, "storage_buffer", self.lists)]
+        suffix = self.kind.capitalize()  # decals/tiled.glsl, lights/tiled.glsl
+        return {f"TiledGrid{suffix}": self.grid, f"TileCounts{suffix}": self.counts,
+                f"TileLists{suffix}": self.lists}
 
     def record_cull(self, cmd):
         cmd.bind(self.pipeline, [self.frame.frame_group, self.group])

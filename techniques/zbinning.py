@@ -83,7 +83,7 @@ class ZBins(BitmaskStructure):
         bit_item = None
         if order == "depth" and self.n > 0:  # by ascending view depth of the centre (Drobot)
             bit_item = np.argsort(item_centres(frame, kind).astype(np.float64) @ cam.view_rotation()[2], kind="stable")
-        self.finish(frame, ctx, kind, bit_item, "zbinning_build.comp")
+        self.finish(frame, ctx, technique.owner, kind, bit_item, "zbinning_build.comp", "Zb")
 
     def passes(self):
         return [("build", self.record_build)]

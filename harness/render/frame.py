@@ -205,13 +205,9 @@ class Renderer:
                 defs.update(rt_shading.reflection_defines(self.hit_groups))
         return defs
 
-    def technique_group(self, kind: str):
-        """The descriptor set (layout, group) of a technique's own resources (set 1 decals, 2 lights)."""
-        t = self.techniques[kind]
-        b = t.bindings()
-        layout = self.own(gpu.SetLayout(self.ctx, [(i, k) for i, k, _ in b]))
-        group = self.own(gpu.BindGroup(layout, {i: r for i, _, r in b}))
-        return layout, group
+    # The sets the shading pass binds the decal and the light technique's resources to (the
+    # gathers' `set =` says the same).
+    TECHNIQUE_SETS = {"decals": 1, "lights": 2}
 
     def _build_pipelines(self):
         ctx = self.ctx
@@ -230,9 +226,6 @@ class Renderer:
             self.gbuffer_pipeline = self.own(gpu.GraphicsPipeline(
                 ctx, vert, gpu.compile_file("vbuffer.frag", defs), [self.frame_layout],
                 color_formats=[self.vbuffer.fmt], depth_format=self.cfg.depth_format, cull="none"))
-        (dl, dg), (ll, lg) = self.technique_group("decals"), self.technique_group("lights")
-        self.groups = [self.frame_group, dg, lg]
-        self.layouts = [self.frame_layout, dl, ll]
         for t in self.techniques.values():
             defs.update(t.defines())
         defs.update(self._shading_defines())
@@ -242,22 +235,29 @@ class Renderer:
         name = f"shade-{self.techniques['decals'].name}-{self.techniques['lights'].name}-{shading}"
         if self.shading_stage == "raygen":
             name += "-raygen"
+        # Compiled first: the techniques' sets are laid out as these modules declare them.
         if shading == "forward":  # ray-tracing-pipeline techniques are refused by their shading_paths
             assert all(t.shading_stage != "raygen" for t in self.techniques.values())
             frag = gpu.compile_source(self._shading_source(defs, exts, tail='#include "forward.glsl"\n'),
                                       "frag", name)
+            modules = {"gbuffer.vert": vert, name: frag}
+        elif self.shading_stage == "compute":
+            modules = {name: gpu.compile_source(self._shading_source(defs, exts), "comp", name)}
+        else:  # a ray-generation shader (ray-tracing-pipeline techniques, reflections without ray queries, or forced)
+            stages = rt_shading.raygen_stages(self.techniques, defs, exts, self.cfg.reflections, name,
+                                              self._shading_source)
+            modules = stages.modules
+        sets = [self.techniques[kind].shading_set(modules, index) for kind, index in self.TECHNIQUE_SETS.items()]
+        self.layouts = [self.frame_layout, *(layout for layout, _ in sets)]
+        self.groups = [self.frame_group, *(group for _, group in sets)]
+        if shading == "forward":
             self.shading_pipeline = self.own(gpu.GraphicsPipeline(
                 ctx, vert, frag, self.layouts, color_formats=[self.output.fmt], depth_format=self.cfg.depth_format,
                 depth_test=True, depth_write=False, depth_compare="equal", cull="none"))
-            return
-        if self.shading_stage == "compute":
-            self.shading_pipeline = self.own(gpu.ComputePipeline(
-                ctx, gpu.compile_source(self._shading_source(defs, exts), "comp", name), self.layouts))
-            return
-        # The shading pass as a ray-generation shader (ray-tracing-pipeline techniques, reflections
-        # without ray queries, or forced).
-        self.shading_pipeline = self.own(rt_shading.raygen_pipeline(
-            ctx, self.techniques, defs, exts, self.layouts, self.cfg.reflections, name, self._shading_source))
+        elif self.shading_stage == "compute":
+            self.shading_pipeline = self.own(gpu.ComputePipeline(ctx, modules[name], self.layouts))
+        else:
+            self.shading_pipeline = self.own(stages.pipeline(ctx, self.layouts))
 
     def _shading_source(self, defs: dict, extensions: list[str], gather: bool = True,
                         tail: str = "") -> str:

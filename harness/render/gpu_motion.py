@@ -160,12 +160,12 @@ class GpuMotion:
         for buf in self.frames:
             buf.write(motion_frame(0, *self.replacing))
         turns = r.own(ctx.array_buffer(motion_turns()))
-        # (ITEM_KIND, items, invocations, push constants' y z, target, bindings of REPLACE)
+        # (ITEM_KIND, items, invocations, push constants' y z, target, what REPLACE binds more)
         if m.pool is not None:  # every slot; its own placements (packed order), then the pool's
             own = placements(m.decals.subset(r.decal_order), m.travel, scene.camera.position)
             pool = placements(m.pool, m.travel, scene.camera.position)
             decal_pass = (ITEM_KINDS["decals"], replacement_slots(scene, r.decal_order), n, (n % len(m.pool), len(m.pool)), r.decals,
-                          {4: r.own(ctx.array_buffer(np.concatenate([own, pool])))})
+                          {"MotionPlacements": r.own(ctx.array_buffer(np.concatenate([own, pool])))})
         else:
             items = decal_items(scene, r.decal_order)
             decal_pass = (ITEM_KINDS["decals"], items, len(items), (0, 0), r.decals, {})
@@ -176,12 +176,14 @@ class GpuMotion:
             if not count:
                 continue
             replace = int(bool(replacing))
-            layout = r.own(gpu.SetLayout(ctx, [(b, "storage_buffer") for b in range(4 + replace)]))
-            pipeline = r.own(gpu.ComputePipeline(ctx, gpu.compile_file(SHADER, {"ITEM_KIND": kind, "REPLACE": replace}),
-                                                 [layout], push_bytes=MOTION_PARAMS.itemsize))
+            spv = gpu.compile_file(SHADER, {"ITEM_KIND": kind, "REPLACE": replace})
+            layout = r.own(gpu.SetLayout.declared(ctx, "motion pass", {SHADER: spv}, 0))
+            pipeline = r.own(gpu.ComputePipeline(ctx, spv, [layout], push_bytes=MOTION_PARAMS.itemsize))
             buf = r.own(ctx.array_buffer(items))
-            groups = [r.own(gpu.BindGroup(layout, {0: f, 1: buf, 2: target, 3: turns, **replacing}))
-                      for f in self.frames]
+            # motion.comp's names: the records it reads, the packed array it writes
+            names = {"MotionItems" if not replace else "MotionSlots": buf, "MotionTurns": turns,
+                     "Decals" if kind == ITEM_KINDS["decals"] else "Lights": target, **replacing}
+            groups = [r.own(gpu.BindGroup(layout, {"MotionFrameBlock": f, **names})) for f in self.frames]
             params = np.zeros(1, MOTION_PARAMS)
             params["params"] = (count, *yz, 0)
             self.passes.append((pipeline, groups, params, count))

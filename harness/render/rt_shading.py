@@ -15,6 +15,7 @@ instance keeps sbt offset 0 and the hit records are selected with stride 0):
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 from harness import gpu
@@ -34,19 +35,34 @@ def reflection_defines(groups: dict[str, int]) -> dict:
     return {"REFL_HIT_GROUP": len(groups)}
 
 
-def raygen_pipeline(ctx, techniques: dict, defs: dict, extensions: list[str], layouts: list,
-                    reflections: bool, name: str, source: Callable[..., str]):
-    """The shading pipeline: raygen, miss and hit groups numbered as the module docstring says.
-    techniques: kind -> Technique (those with a hit group bring their hit shaders); defs,
+@dataclass
+class RaygenStages:
+    """The compiled stages of the shading pipeline, numbered as the module docstring says."""
+    raygen: bytes
+    miss: list[bytes]
+    groups: list  # rt_pipeline.HitGroup
+    name: str
+    modules: dict[str, bytes]  # label -> SPIR-V of every stage: what the techniques' sets are laid out from
+
+    def pipeline(self, ctx, layouts: list):
+        """The ray-tracing pipeline of these stages (the caller owns it)."""
+        from harness.gpu.rt_pipeline import RayTracingPipeline
+        return RayTracingPipeline(ctx, self.raygen, self.miss, self.groups, layouts, name=self.name)
+
+
+def raygen_stages(techniques: dict, defs: dict, extensions: list[str], reflections: bool, name: str,
+                  source: Callable[..., str]) -> RaygenStages:
+    """The shading pipeline's stages: raygen, miss and hit groups numbered as the module docstring
+    says. techniques: kind -> Technique (those with a hit group bring their hit shaders); defs,
     extensions: the shading pass's; source(defs, extensions, gather=True, tail="") -> GLSL,
-    the shading source with (or, for hit shaders, without) the techniques' gather functions.
-    The caller owns the returned pipeline."""
+    the shading source with (or, for hit shaders, without) the techniques' gather functions."""
     # the pre-flight check (frame_config.preflight) refuses a ray-query technique in this pass
     assert "GL_EXT_ray_query" not in extensions, extensions
-    from harness.gpu.rt_pipeline import HitGroup, RayTracingPipeline
+    from harness.gpu.rt_pipeline import HitGroup
     defs = dict(defs, SHADE_RAYGEN=1)
     exts = list(dict.fromkeys(["GL_EXT_ray_tracing", *extensions]))
     raygen = gpu.compile_source(source(defs, exts, tail='#include "rt/shade_raygen.glsl"\n'), "rgen", name)
+    modules = {name: raygen}
     numbered = sorted((t for t in techniques.values() if t.frame.hit_group is not None),
                       key=lambda t: t.frame.hit_group)
     assert [t.frame.hit_group for t in numbered] == list(range(len(numbered)))
@@ -56,11 +72,14 @@ def raygen_pipeline(ctx, techniques: dict, defs: dict, extensions: list[str], la
         for stage, glsl in (("rint", "intersection"), ("rahit", "any_hit"), ("rchit", "closest_hit")):
             if t.hit_shaders.get(glsl):
                 src = source(defs, exts, gather=False, tail=f'#include "{t.hit_shaders[glsl]}"\n')
-                stages[glsl] = gpu.compile_source(src, stage, f"{name}-{t.kind}-{glsl}")
+                label = f"{name}-{t.kind}-{glsl}"
+                stages[glsl] = modules[label] = gpu.compile_source(src, stage, label)
         groups.append(HitGroup(**stages))
     miss = [gpu.compile_file("rt/miss.rmiss")]
     if reflections:
         assert len(miss) == REFL_MISS_INDEX and defs["REFL_HIT_GROUP"] == len(groups)
         groups.append(HitGroup(closest_hit=gpu.compile_file("rt/reflect_hit.rchit"), triangles=True))
         miss.append(gpu.compile_file("rt/reflect_miss.rmiss"))
-    return RayTracingPipeline(ctx, raygen, miss, groups, layouts, name=name)
+    modules.update({"rt/miss.rmiss": miss[0]}, **({"rt/reflect_hit.rchit": groups[-1].closest_hit,
+                                                    "rt/reflect_miss.rmiss": miss[1]} if reflections else {}))
+    return RaygenStages(raygen, miss, groups, name, modules)

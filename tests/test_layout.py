@@ -3,7 +3,10 @@ generates from the Python declarations today, no shader defines one of its macro
 compiled shaders agree with the host layouts (harness.layout): every struct's members, offsets,
 sizes and array strides (what glslang made of the generated text), set 0's bindings and
 descriptor kinds; and no shader writes a number the host owns (an image format, a workgroup size
-the host dispatches with) as a literal. Compiles with glslang only (no Vulkan device)."""
+the host dispatches with) as a literal. The other sets' numbers are the shaders' own: the host
+binds by the GLSL names the reflected SPIR-V declares, and a name no shader declares, or a
+declared binding left unbound, is an error naming who binds, the shader and the name. Compiles
+with glslang only (no Vulkan device)."""
 from __future__ import annotations
 
 import re
@@ -12,7 +15,7 @@ import numpy as np
 import pytest
 
 from harness import gpu
-from harness.gpu.reflect import Member, reflect
+from harness.gpu.reflect import BindingError, Member, declared_set, reflect, resolve
 from harness.gpu.shaders import SHADER_DIR
 from harness import gen_contract, layout
 from harness.render import gpu_motion
@@ -167,3 +170,59 @@ def test_no_shader_writes_a_workgroup_size():
     """Where the host divides work into workgroups, the shader's size is a contract macro."""
     literal = re.compile(r"local_size_[xyz]\s*=\s*\d")
     assert [name for name, text in _shader_texts() if literal.search(text) and name not in OWN_WORKGROUP] == []
+
+
+# -- sets 1 and 2, and the utilities' own set 0: bound by name ------------------------------------
+CLUSTER_NAMES = {"ClusterGridBlock": "grid", "ClusterCounts": "counts", "ClusterLists": "lists"}
+
+
+@pytest.fixture(scope="module")
+def cluster_shaders() -> dict:
+    return {"clustered_bin.comp": gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": 0}),
+            "clustered_sort.comp": gpu.compile_file("clustered_sort.comp", {"SORT_LARGE": 0})}
+
+
+def test_a_set_is_found_by_name(cluster_shaders):
+    """Binding numbers and kinds come from the shaders; resources go where their names are."""
+    declared = declared_set("decals/clustered", cluster_shaders, 1)
+    assert {n: (d.binding, d.kind) for n, d in declared.items()} == {
+        "ClusterGridBlock": (0, "uniform_buffer"), "ClusterCounts": (1, "storage_buffer"),
+        "ClusterLists": (2, "storage_buffer")}
+    assert declared["ClusterCounts"].shaders == tuple(cluster_shaders)
+    assert resolve("decals/clustered", declared, 1, CLUSTER_NAMES, tuple(cluster_shaders)) == {
+        0: "grid", 1: "counts", 2: "lists"}
+
+
+def test_a_name_the_shader_does_not_declare_is_an_error(cluster_shaders):
+    declared = declared_set("decals/clustered", cluster_shaders, 1)
+    with pytest.raises(BindingError) as e:
+        resolve("decals/clustered", declared, 1, {**CLUSTER_NAMES, "ClusterHeads": "heads"}, tuple(cluster_shaders))
+    message = str(e.value)
+    assert all(s in message for s in ("decals/clustered", "'ClusterHeads'", "clustered_bin.comp", "set 1"))
+
+
+def test_a_declared_binding_left_unbound_is_an_error(cluster_shaders):
+    declared = declared_set("decals/clustered", cluster_shaders, 1)
+    partial = {k: v for k, v in CLUSTER_NAMES.items() if k != "ClusterLists"}
+    with pytest.raises(BindingError) as e:
+        resolve("decals/clustered", declared, 1, partial, tuple(cluster_shaders))
+    message = str(e.value)
+    assert all(s in message for s in ("decals/clustered", "'ClusterLists'", "binding 2", "clustered_sort.comp"))
+
+
+def test_shaders_sharing_a_set_must_agree():
+    """One resource, one name: two shaders naming one binding differently cannot share a set."""
+    shaders = {"clustered_bin.comp": gpu.compile_file("clustered_bin.comp", {"ITEM_KIND": 0}),
+               "tiled_cull.comp": gpu.compile_file("tiled_cull.comp", {"ITEM_KIND": 0})}
+    with pytest.raises(BindingError, match="decals/x: tiled_cull.comp and clustered_bin.comp declare set 1"):
+        declared_set("decals/x", shaders, 1)
+
+
+def test_only_set_0_of_the_frame_is_numbered_on_the_host():
+    """Every other descriptor set is laid out from the shaders (SetLayout.declared): no host code
+    outside harness.gpu builds one from binding numbers but the frame's set 0, which
+    harness.layout.FRAME_SET owns and contract.glsl names."""
+    root = SHADER_DIR.parent
+    numbered = [p.relative_to(root).as_posix() for d in ("harness", "techniques", "examples")
+                for p in sorted((root / d).rglob("*.py")) if "gpu.SetLayout(" in p.read_text()]
+    assert numbered == ["harness/render/frame.py"]

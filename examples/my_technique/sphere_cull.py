@@ -17,6 +17,9 @@ class SphereCullDecals(Technique):
     params = {"radius_scale": Param(1.0, "bounding sphere radius over the box's half diagonal (1 is tight; "
                                          "larger only tests more candidates)", low=1.0, high=8.0)}
 
+    # It reads only set 0 (the frame's decals), so it has no set of its own: bindings() stays {}.
+    # A technique with buffers returns them by the names its gather shader declares them.
+
     def defines(self):
         # A shader constant: a recompiled shader per value, no uniform to bind.
         return {"SPHERE_CULL_SCALE": f"{float(self.p['radius_scale']):.6f}"}

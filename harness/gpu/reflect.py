@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import struct
-
 from collections.abc import Mapping
 
 from .errors import GpuError

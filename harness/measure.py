@@ -6,6 +6,9 @@ the CLI are thin drivers of what is here.
 Every render goes through `renderer`, the one place a Renderer is built (a test holds the rest
 of the code to it), released on leaving, error or not:
   renderer(ctx, scene, **cfg)       the Renderer itself, for callers that step frames
+
+A configuration is FrameConfig keyword arguments (checked when the FrameConfig is made), or a
+FrameConfig already checked (a sweep point's: harness.point.Point.frame), taken as it is.
   timed                             timed frames, counters off, with the code version: the one
                                     timing path (every command that prints a time uses it)
   render                            `timed`, then one untimed frame for image and counters
@@ -86,12 +89,22 @@ def time_frames(r, protocol: Protocol) -> tuple[list[dict], int, bool]:
     return timing.measured_frames(r.render, protocol.frames, protocol.max_point_s), n_warm, converged
 
 
+def frame_config(cfg=None, **kw):
+    """The FrameConfig of a configuration: `cfg` when it is one (checked when it was made, so not
+    again), else FrameConfig(**cfg, **kw)."""
+    from harness.render.frame_config import FrameConfig
+    if isinstance(cfg, FrameConfig):
+        assert not kw, "a checked FrameConfig is taken as it is: override nothing of it"
+        return cfg
+    return FrameConfig(**(cfg or {}), **kw)
+
+
 @contextmanager
-def renderer(ctx, scene, **cfg):
-    """The Renderer of `scene` with FrameConfig(**cfg), released when the block ends, error or
-    not: the one place a Renderer is built (tests/test_render_core.py)."""
-    from harness.render.frame import FrameConfig, Renderer
-    r = Renderer(ctx, scene, FrameConfig(**cfg))
+def renderer(ctx, scene, frame=None, **cfg):
+    """The Renderer of `scene` with `frame` (a checked FrameConfig) or FrameConfig(**cfg), released
+    when the block ends, error or not: the one place a Renderer is built (tests/test_render_core.py)."""
+    from harness.render.frame import Renderer
+    r = Renderer(ctx, scene, frame_config(frame, **cfg))
     try:
         yield r
     finally:
@@ -108,10 +121,11 @@ def render(ctx, scene, frames: int = PROTOCOL["frames"].default, warmup: int = P
     each over the frames that ran the pass (a refit frame builds nothing)."""
     from harness.scene.motion import EVAL_FRAME
     protocol = protocol or Protocol(warmup=warmup, frames=frames)
-    t = timed(ctx, scene, cfg, protocol, first_frame=first_frame)
+    frame = frame_config(cfg)  # checked once for the timed frames and the image
+    t = timed(ctx, scene, frame, protocol, first_frame=first_frame)
     if image_frame is None:
         image_frame = EVAL_FRAME if scene.motion is not None else first_frame
-    res = one_frame(ctx, scene, first_frame=image_frame, **cfg)
+    res = one_frame(ctx, scene, first_frame=image_frame, frame=frame)
     res.samples = t["samples"]
     res.times = pass_medians(t["samples"])
     return res
@@ -123,16 +137,16 @@ def pass_medians(samples: list[dict]) -> dict[str, float]:
     return {k: float(np.median([s[k] for s in samples if k in s])) for k in passes}
 
 
-def one_frame(ctx, scene, first_frame: int = 1, **cfg) -> RenderResult:
+def one_frame(ctx, scene, first_frame: int = 1, frame=None, **cfg) -> RenderResult:
     """Frame `first_frame` of `scene` alone, no warm-up, untimed: its image, counters and masks.
-    It carries no times (its frame may run the counters passes): a time comes only from `timed`."""
-    from harness.render.frame import FrameConfig
-    asked = FrameConfig(**cfg)  # reflections asked for: a mask, all False where the scene left them out
-    with renderer(ctx, scene, **cfg) as r:
+    It carries no times (its frame may run the counters passes): a time comes only from `timed`.
+    `frame`: a checked FrameConfig, else FrameConfig(**cfg)."""
+    asked = frame_config(frame, **cfg)  # reflections asked for: a mask, all False where the scene left them out
+    with renderer(ctx, scene, asked) as r:
         r.seek(first_frame)
         r.render(1)
         counts = r.counter_image() if asked.counters else None  # read back once: totals and image
-        return RenderResult(r.image(), {}, [], r.counter_totals(counts), counts, config=cfg,
+        return RenderResult(r.image(), {}, [], r.counter_totals(counts), counts, config=cfg or asked,
                             reflective_mask=r.reflective_mask() if asked.reflections else None,
                             frame=r.frame_index, left_out=list(r.left_out))
 
@@ -144,15 +158,15 @@ def read_targets(ctx, scene, names: tuple[str, ...], **cfg) -> dict[str, np.ndar
         return {name: r.target(name).read() for name in names}
 
 
-def reference_configs(cfg: dict, focus: str | None = None) -> tuple[dict, dict]:
-    """(same-mode, exact) brute-force configurations for a frame configuration dict.
+def reference_configs(cfg, focus: str | None = None) -> tuple[dict, dict]:
+    """(same-mode, exact) brute-force configurations (FrameConfig keyword arguments) for a FrameConfig.
     focus "decals" / "lights": the exact reference changes only that kind's mode (a decal row
     over brute-force lights keeps their falloff), so the error is the technique's own."""
-    decals_on = (cfg.get("decals") or "none") != "none"
-    lights_on = (cfg.get("lights") or "none") != "none"
-    keep = {k: cfg[k] for k in ("tau", "reflections", "reflection_roughness", "reflection_bounces") if k in cfg}
+    decals_on = (cfg.decals or "none") != "none"
+    lights_on = (cfg.lights or "none") != "none"
+    keep = {k: getattr(cfg, k) for k in ("tau", "reflections", "reflection_roughness", "reflection_bounces")}
     base = dict(keep, decals="brute-force" if decals_on else "none", lights="brute-force" if lights_on else "none")
-    same = dict(base, blend=cfg.get("blend", "ordered"), falloff=cfg.get("falloff", "windowed"))
+    same = dict(base, blend=cfg.blend, falloff=cfg.falloff)
     exact_falloff = "physical" if lights_on and focus != "decals" else same["falloff"]
     exact = dict(base, blend="ordered" if focus != "lights" else same["blend"], falloff=exact_falloff)
     return same, exact
@@ -177,16 +191,19 @@ class References:
         return res
 
 
-def _is_reference(cfg: dict, ref: dict) -> bool:
-    """Is cfg the reference configuration itself (no technique parameters, default path)?"""
-    if cfg.get("decal_params") or cfg.get("light_params"):
+def _is_reference(cfg, ref: dict) -> bool:
+    """Is the FrameConfig cfg the reference configuration itself (technique parameters at their
+    defaults, default path)? Its checked parameters hold every default, so they are compared with those."""
+    import techniques
+    if any(dict(getattr(cfg, f"{kind[:-1]}_params")) != dict(techniques.get(kind, getattr(cfg, kind) or "none")
+                                                              .checked_params(None)) for kind in ("decals", "lights")):
         return False
-    if cfg.get("depth_format", "d32") != "d32" or cfg.get("shading", "deferred") != "deferred":
+    if cfg.depth_format != "d32" or cfg.shading != "deferred":
         return False
-    return all(cfg.get(k) == v for k, v in ref.items())
+    return all(getattr(cfg, k) == v for k, v in ref.items())
 
 
-def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = True,
+def evaluate(ctx, scene, cfg, refs: References, scene_key, error: bool = True,
              max_reference_work: float = float("inf"), flip: bool = False,
              result: RenderResult | None = None, focus: str | None = None, counters: bool = True) -> dict:
     """Untimed: the configuration's work counters and its image error against the references.
@@ -197,7 +214,8 @@ def evaluate(ctx, scene, cfg: dict, refs: References, scene_key, error: bool = T
     another), against references rendered from that frame as a static scene."""
     from harness.scene.motion import EVAL_FRAME, scene_at
     moving = scene.motion is not None
-    res = result or one_frame(ctx, scene, first_frame=EVAL_FRAME if moving else 1, **dict(cfg, counters=True))
+    cfg = frame_config(cfg)
+    res = result or one_frame(ctx, scene, first_frame=EVAL_FRAME if moving else 1, frame=cfg.with_counters(True))
     counted = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in res.counters.items()}
     rec: dict = dict(counted) if counters else {}
     rec.update(visible_work(scene, counted))
@@ -254,22 +272,23 @@ def visible_work_warnings(scene, rec: dict) -> list[str]:
             if k in rec and rec[k] < MIN_VISIBLE_WORK]
 
 
-def timed(ctx, scene, cfg: dict, protocol: Protocol, first_frame: int = 1) -> dict:
+def timed(ctx, scene, cfg, protocol: Protocol, first_frame: int = 1) -> dict:
     """Timed frames of one configuration, counters off: samples, warm-up and set-up cost. The one
     timing path: `render`, `compare`, sweeps, the paper and the regression gate's workers all take
     their times from `time_frames` on a Renderer built here (or, for the gate, built the same way:
     counters off), never from a frame that ran the counters passes."""
     from harness.gpu.shaders import recording_sources
     t0 = time.perf_counter()
-    with recording_sources() as shader_keys, renderer(ctx, scene, **dict(cfg, counters=False)) as r:
+    frame = frame_config(cfg).with_counters(False)
+    with recording_sources() as shader_keys, renderer(ctx, scene, frame) as r:
         r.seek(first_frame)
         build_s = time.perf_counter() - t0
         samples, n_warm, converged = time_frames(r, protocol)
     return {"samples": samples, "warmup_frames": n_warm, "converged": converged, "build_s": build_s,
-            "code_version": code_version(cfg, shader_keys)}
+            "code_version": code_version(frame, shader_keys)}
 
 
-def code_files(cfg: dict) -> list[Path]:
+def code_files(cfg) -> list[Path]:
     """The Python files whose code a measurement of `cfg` ran: its techniques' modules and every
     module of their bases (ray-tracing-pipeline runs ray-query's code), the techniques' shared
     modules, the renderer, the Vulkan door (harness/gpu), the measuring and timing loops, the
@@ -279,7 +298,9 @@ def code_files(cfg: dict) -> list[Path]:
 
     import techniques
     from harness import constants, gpu, layout, render, timing
-    used = [techniques.get(kind, cfg.get(kind) or "none") for kind in ("decals", "lights")]
+    # a FrameConfig, or its keyword arguments (a test names only the techniques)
+    names = cfg if isinstance(cfg, dict) else vars(cfg)
+    used = [techniques.get(kind, names.get(kind) or "none") for kind in ("decals", "lights")]
     mods = {Path(inspect.getsourcefile(base)) for cls in used for base in inspect.getmro(cls)
             if base.__module__.split(".")[0] == "techniques"}
     plugins = {Path(inspect.getsourcefile(c)) for c in techniques.all_techniques()}
@@ -290,7 +311,7 @@ def code_files(cfg: dict) -> list[Path]:
     return sorted(mods | set(framework))
 
 
-def code_version(cfg: dict, shader_keys) -> str:
+def code_version(cfg, shader_keys) -> str:
     """A short hash of the code a measurement ran: every shader source it compiled (keyed with its
     includes) and the Python files of `code_files`. Rows of one point with two code versions come
     from two versions of the code."""

@@ -4,6 +4,7 @@ a device at a scene's size: the shading stage, what reflections need, and whethe
 stage and sizes (Technique.supports)."""
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 from harness import gpu
@@ -14,12 +15,13 @@ from harness.config import frame_default, frame_knobs
 from harness.constants import MAX_REFLECTION_BOUNCES, SHADING_STAGES  # noqa: F401 (importers name them here)
 
 
-@dataclass
+@dataclass(frozen=True)
 class FrameConfig:
     """A frame's configuration; the defaults of its declared fields come from harness.config. It is
     checked when it is made (every declared field against its declaration, the techniques' names
     and parameters against theirs), so the pre-flight, the techniques and the renderer take its
-    values as they are: decal_params / light_params become the techniques' CheckedParams."""
+    values as they are: decal_params / light_params become the techniques' CheckedParams. It is
+    immutable, so a configuration once checked stays what was checked."""
     decals: str | None = frame_default("decals")
     lights: str | None = frame_default("lights")
     blend: str = frame_default("blend")
@@ -45,7 +47,17 @@ class FrameConfig:
                 knob.validate(getattr(self, knob.frame), f"{knob.frame} =", TechniqueError)
         for kind in ("decals", "lights"):
             key = f"{kind[:-1]}_params"
-            setattr(self, key, get(kind, getattr(self, kind) or "none").checked_params(getattr(self, key)))
+            object.__setattr__(self, key, get(kind, getattr(self, kind) or "none").checked_params(getattr(self, key)))
+
+
+    def with_counters(self, on: bool) -> "FrameConfig":
+        """This configuration with the counters on or off: the same checked values (a flag that
+        every value admits is no reason to check them again)."""
+        if self.counters == on:
+            return self
+        out = copy.copy(self)
+        object.__setattr__(out, "counters", bool(on))
+        return out
 
 
 def preflight(cfg: FrameConfig, info, scene: SceneSize | None = None) -> tuple[dict, str, Refusal | None]:

@@ -56,9 +56,9 @@ def add_rounds(ctx, spec, folder: Path, pids: set[str], n: int, frames: int, log
     from harness.sweep import runner
     from harness.sweep.state import FolderLock
     points = spec.points()
-    chosen = [p for p in points if p["point_id"] in pids]
+    chosen = [p for p in points if p.point_id in pids]
     # same scene next to each other: the runner keeps two scenes built
-    chosen.sort(key=lambda p: (p["decals"], p["decal_size"], p["lights"], p["light_intensity"], p["point_id"]))
+    chosen.sort(key=lambda p: (p.decals, p.decal_size, p.lights, p.light_intensity, p.point_id))
     proto = {**spec.protocol, "frames": frames}
     with FolderLock(folder, log=log):
         state = sweep.State(folder)

@@ -267,7 +267,7 @@ def spec_matrix(path: str) -> tuple[str, dict]:
     proto = spec.protocol
     points = []
     for p in spec.points():
-        points.append(dict(p, key=f"{label(p)} [{p['point_id']}]"))
+        points.append(dict(p.to_dict(), key=f"{label(p)} [{p.point_id}]"))  # a worker's JSON: plain dicts
     return f"spec {spec.name}", {"points": points, "rounds": max(int(proto["rounds"]), 2),
                                  "frames": int(proto["frames"]), "warmup": int(proto["warmup"]),
                                  "max_work": proto.get("max_work")}

@@ -125,8 +125,8 @@ def folder_completeness(folder: Path) -> Completeness | None:
         return None
     part = read_part(folder, folder)
     state = State(folder, writable=False)
-    statuses = {p["point_id"]: state.info.get(p["point_id"], {}).get("status", "pending")
-                for p in part.points if p["point_id"] in part.covered}
+    statuses = {p.point_id: state.info.get(p.point_id, {}).get("status", "pending")
+                for p in part.points if p.point_id in part.covered}
     rounds = Counter(pid for pid, _ in state.done if pid in statuses)
     hosts = round_hosts(folder, state.done, part.run, state.info)
     return Completeness(statuses, dict(rounds), int(part.spec.protocol["rounds"]), hosts)

@@ -67,9 +67,11 @@ def test_a_later_knob_at_its_default_leaves_the_id_as_an_older_schema_made_it():
 def test_a_point_is_typed_and_gives_its_scene_frame_and_label():
     spec = parse_spec({"fixed": {"resolution": "64x36", "decal_size": 1, "shading": "forward"},
                        "axes": {"decals": [3]}, "decal_params": {"clustered": {"tile": 8}}}, "t.toml")
-    p = spec.points()[0]
-    pt = Point.of(p)
-    assert pt.to_dict() == p and pt.decal_size == 1.0 and isinstance(pt.decal_size, float)
+    pt = spec.points()[0]
+    assert isinstance(pt, Point) and Point.of(pt) is pt  # checked when the spec made it: not again
+    assert Point.of(pt.to_dict()) == pt and pt.decal_size == 1.0 and isinstance(pt.decal_size, float)
+    with pytest.raises(TypeError):
+        pt.decal_params["tile"] = 4  # its parameters are read-only too
     with pytest.raises(AttributeError):
         pt.decals = 4  # frozen
     s = pt.scene_spec()
@@ -80,6 +82,11 @@ def test_a_point_is_typed_and_gives_its_scene_frame_and_label():
                    "tau": config.KNOB["tau"].default, "shading": "forward", "counters": False,
                    "decal_params": None, "light_params": None}
     assert pt.label() == "64x36 brute-force/ordered 3d@1"
+    frame = pt.frame(counters=False)  # the FrameConfig of those arguments, checked once and kept
+    assert frame is pt.frame(counters=False) and frame.shading == "forward" and not frame.counters
+    assert pt.frame(counters=True).counters and pt.frame(counters=True).decal_params is frame.decal_params
+    with pytest.raises(AttributeError):
+        frame.blend = "layered-wboit"  # frozen
 
 
 def test_the_defaults_agree_where_they_are_used():

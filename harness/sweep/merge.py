@@ -19,6 +19,7 @@ from .shards import in_shard, shard_text, spec_hash
 from .run_json import read_run_json
 from .spec import Spec, SweepError, parse_spec
 from harness import code_versions
+from harness.point import Point
 from harness.files import atomic_write, json_default, remove_temporaries, rewrite_jsonl
 from .lock import FolderLock, check_not_in_use
 from harness.point_stats import write_stats
@@ -33,7 +34,7 @@ class Part:
     path: Path
     run: dict
     spec: Spec
-    points: list[dict]
+    points: list[Point]
     hash: str
     entries: list[dict] = field(default_factory=list)   # one per shard it holds
     covered: set[str] = field(default_factory=set)      # point ids it is responsible for
@@ -77,7 +78,7 @@ def read_part(path: Path, out: Path) -> Part:
         part.entries.append({"folder": _rel(path, out), "shard": list(shard) if shard else None, **folder_meta(run),
                              **({"calibration": run["calibration"]} if run.get("calibration") else {})})
     shards = [tuple(e["shard"]) if e.get("shard") else None for e in part.entries]
-    part.covered = {p["point_id"] for p in points if any(in_shard(p["point_id"], s) for s in shards)}
+    part.covered = {p.point_id for p in points if any(in_shard(p.point_id, s) for s in shards)}
     return part
 
 
@@ -100,7 +101,7 @@ def _rel(p: Path, base: Path) -> str:
 
 
 def _spec_difference(a: Part, b: Part) -> str:
-    ia, ib = {p["point_id"] for p in a.points}, {p["point_id"] for p in b.points}
+    ia, ib = {p.point_id for p in a.points}, {p.point_id for p in b.points}
     if ia != ib:
         return f"different points ({len(ia)} vs {len(ib)}, {len(ia & ib)} in common)"
     keys = [k for k in a.spec.protocol if a.spec.protocol[k] != b.spec.protocol.get(k)]
@@ -182,7 +183,7 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
         for pid in sorted(part.covered):
             info[pid] = {**meta, **st.info.get(pid, {}), "point_id": pid}
     spec, points = parts[0].spec, parts[0].points
-    missing = [p for p in points if p["point_id"] not in info]
+    missing = [p for p in points if p.point_id not in info]
     # run.json first: it marks OUT as a merged folder, so a merge killed after this line leaves
     # a folder the next merge may rewrite (samples without a merged run.json would be refused).
     _write_merged_run_json(out, parts, points, shard)
@@ -192,7 +193,7 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
         counts[(s[0], s[1])] = counts.get((s[0], s[1]), 0) + 1
     rewrite_jsonl(out / "done.jsonl", [{"point_id": pid, "round": r, "samples": counts[(pid, r)]}
                                         for pid, r in done])
-    rewrite_jsonl(out / "points.jsonl", [info[p["point_id"]] for p in points if p["point_id"] in info])
+    rewrite_jsonl(out / "points.jsonl", [info[p.point_id] for p in points if p.point_id in info])
     state = State(out)
     df = build_results(points, state, {})
     tail = [c for c in META_COLUMNS if c in df.columns]
@@ -211,8 +212,8 @@ def _merge(out: Path, dirs: list[Path], shard, log) -> Path:
 def _code_versions(parts: list[Part], info: dict) -> str:
     """One line when the merged rows of one configuration come from different code (shards
     measured at different commits, say), else ''."""
-    points = {p["point_id"]: p for p in parts[0].points}
-    found = code_versions.mixed({**points[pid], "code_version": rec.get("code_version")}
+    points = {p.point_id: p for p in parts[0].points}
+    found = code_versions.mixed({**points[pid].to_dict(), "code_version": rec.get("code_version")}
                                 for pid, rec in info.items() if pid in points)
     line = code_versions.mixed_line(found, "points.jsonl: code_version; the commits are in run.json's shards")
     return f"note: {line}" if line else ""
@@ -227,7 +228,7 @@ def _joined(values) -> str:
     return ", ".join(dict.fromkeys(v for v in values if v))
 
 
-def _write_merged_run_json(out: Path, parts: list[Part], points: list[dict], shard):
+def _write_merged_run_json(out: Path, parts: list[Part], points: list[Point], shard):
     entries = [e for p in parts for e in p.entries]
     devices = list(dict.fromkeys(e.get("device", "") for e in entries if e.get("device")))
     doc = {"schema": RESULTS_SCHEMA, "merged": True, "device": _joined(e.get("device") for e in entries),
@@ -235,7 +236,7 @@ def _write_merged_run_json(out: Path, parts: list[Part], points: list[dict], sha
            "vulkan": _joined(e.get("api_version") for e in entries),
            "commit": _joined(e.get("commit") for e in entries), "host": _joined(e.get("host") for e in entries),
            "devices": devices, "hosts": list(dict.fromkeys(e.get("host", "") for e in entries if e.get("host"))),
-           "resolutions": sorted({p["resolution"] for p in points}),
+           "resolutions": sorted({p.resolution for p in points}),
            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), "points": len(points),
            "spec_hash": parts[0].hash, "spec": parts[0].run["spec"], "shards": entries}
     if shard:

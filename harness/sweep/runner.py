@@ -15,9 +15,10 @@ from pathlib import Path
 from . import shards as _shards
 from . import summary
 from .run_json import read_run_json
-from .points import _frame_config, git_commit, label, refusal, scene_spec, why_not
+from .points import git_commit, label, refusal, why_not
 from .spec import Spec, SweepError, load_spec
 from harness import stops
+from harness.point import Point, PointBase
 from harness.files import WriteError, atomic_write, is_fatal_write, json_default, remove_temporaries
 from .lock import FolderLock
 from harness.provenance import machine_info
@@ -28,10 +29,10 @@ from .state import RESULTS_SCHEMA, State, check_spec_recorded, write_tables
 _label = label  # the point in one line (harness.point.Point.label)
 
 
-def measure_point_metrics(ctx, scene, p: dict, protocol: dict, refs, scene_key) -> dict:
+def measure_point_metrics(ctx, scene, p: Point, protocol: dict, refs, scene_key) -> dict:
     """Untimed: work counters and image error against the brute-force references."""
     from harness.measure import evaluate
-    return evaluate(ctx, scene, _frame_config(p, counters=True), refs, scene_key, error=protocol["error"],
+    return evaluate(ctx, scene, p.frame(counters=True), refs, scene_key, error=protocol["error"],
                     max_reference_work=protocol["max_reference_work"], counters=protocol["counters"])
 
 
@@ -71,21 +72,20 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
         calibration = None
         if proto["calibrate"] and points:
             from harness.calibrate import calibrate, format_calibration
-            from harness.config import parse_resolution
-            calibration = calibrate(ctx, *parse_resolution(points[0]["resolution"]))
+            calibration = calibrate(ctx, *points[0].size)
             log(format_calibration(calibration))
         _write_run_json(out, spec, points, dict(meta, machine=machine_info(ctx)), calibration, shard_info)
         for p in points:  # status of points that cannot run here (recomputed: the device may differ)
             reason = why_not(p, info, proto)
-            old = state.info.get(p["point_id"], {}).get("status")
+            old = state.info.get(p.point_id, {}).get("status")
             if reason and old != reason:
-                state.set_info(p["point_id"], {"status": reason})
+                state.set_info(p.point_id, {"status": reason})
             elif not reason and old and old != "ok" and not old.startswith("failed"):
-                state.set_info(p["point_id"], {"status": "pending"})
-        reasons = {p["point_id"]: why_not(p, info, proto) for p in points}
-        runnable = [p for p in points if not reasons[p["point_id"]]]
+                state.set_info(p.point_id, {"status": "pending"})
+        reasons = {p.point_id: why_not(p, info, proto) for p in points}
+        runnable = [p for p in points if not reasons[p.point_id]]
         tasks = [(r, p) for r in range(1, proto["rounds"] + 1) for p in runnable
-                 if (p["point_id"], r) not in state.done]
+                 if (p.point_id, r) not in state.done]
         write_tables(points, state, meta, out)
         n_unsup = len(points) - len(runnable)
         name = spec.name + (f" shard {_shards.shard_text(shard)}" if shard else "")
@@ -108,7 +108,7 @@ def _run_sweep(spec: Spec, out: Path, ctx, device, progress, max_tasks, make_plo
                 if max_tasks is not None and n_done >= max_tasks:
                     log(f"stopped after {n_done} measurements (max_tasks); rerun the same command to continue")
                     break
-                pid = p["point_id"]
+                pid = p.point_id
                 if bar is not None:
                     bar.set_description_str(summary.bar_description(f"r{rnd} {_label(p)}"))
                 if pid in failed:
@@ -174,8 +174,8 @@ def _check_same_sweep(out: Path, prev: dict, spec: Spec):
     except SweepError as exc:
         raise SweepError(f"{out}: holds measurements of a spec that no longer loads ({exc}): use another --out") \
             from None
-    old_ids = {p["point_id"] for p in old_spec.points()}
-    new_ids = {p["point_id"] for p in spec.points()}
+    old_ids = {p.point_id for p in old_spec.points()}
+    new_ids = {p.point_id for p in spec.points()}
     if old_ids != new_ids or old_spec.name != spec.name:
         measured = len({pid for pid, _ in state.done})
         raise SweepError(f"{out}: holds sweep {old_spec.name!r} ({len(old_ids)} points, {measured} measured), not "
@@ -193,22 +193,23 @@ def _check_same_sweep(out: Path, prev: dict, spec: Spec):
 def _raise_if_all_failed(spec: Spec, points, runnable, state: State, failed: dict, out: Path):
     """A sweep that measured nothing because every point that can run here failed is a user error
     (an unknown scene, a bad parameter...), not a result: one line with the first reason."""
-    bad = [p for p in runnable if state.info.get(p["point_id"], {}).get("status", "").startswith("failed")]
+    bad = [p for p in runnable if state.info.get(p.point_id, {}).get("status", "").startswith("failed")]
     if not runnable or len(bad) < len(runnable):
         return
     first = next(iter(failed.values()), None) or \
-        f"point {bad[0]['point_id']} ({_label(bad[0])}): {state.info[bad[0]['point_id']]['status']}"
+        f"point {bad[0].point_id} ({_label(bad[0])}): {state.info[bad[0].point_id]['status']}"
     unsup = len(points) - len(runnable)
     raise SweepError(f"sweep {spec.name}: all {len(runnable)} points failed"
                      + (f" ({unsup} more cannot run here)" if unsup else "")
                      + f"; first: {first}; a status row per point in {out / 'results.csv'}")
 
 
-def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
+def _run_task(ctx, p: Point, rnd, proto, state: State, scenes: dict, refs):
     from harness.measure import Protocol, timed
     from harness.workload import build_scene, key_label
-    pid = p["point_id"]
-    sspec = scene_spec(p)
+    assert isinstance(p, PointBase), "a sweep measures the checked Points of its spec"
+    pid = p.point_id
+    sspec = p.scene_spec()
     key = astuple(sspec)
     if key not in scenes:
         while len(scenes) >= 2:  # scenes of 1M decals are large: keep the current and the last
@@ -229,7 +230,7 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
             rec["note"] = "; ".join(([rec["note"]] if rec.get("note") else []) + warn)
         rec["metrics_s"] = round(time.perf_counter() - t0, 3)
         state.set_info(pid, {"status": "ok", **rec})
-    t = timed(ctx, scene, _frame_config(p, counters=False), Protocol.from_dict(proto))
+    t = timed(ctx, scene, p.frame(counters=False), Protocol.from_dict(proto))
     rec = state.info.get(pid, {})
     # the code that measured this round; two versions in one point's rounds are named, not hidden
     versions = [v for v in str(rec.get("code_version", "")).split("+") if v]
@@ -243,7 +244,7 @@ def _run_task(ctx, p, rnd, proto, state: State, scenes: dict, refs):
     state.set_info(pid, warm)
 
 
-def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calibration: dict | None = None,
+def _write_run_json(out: Path, spec: Spec, points: list[Point], meta: dict, calibration: dict | None = None,
                     extra: dict | None = None):
     path = out / "run.json"
     old = read_run_json(path)
@@ -256,7 +257,7 @@ def _write_run_json(out: Path, spec: Spec, points: list[dict], meta: dict, calib
         run["calibration"] = calibration
     runs = old.get("runs", []) + [run]
     doc = {"schema": RESULTS_SCHEMA, "device": meta["device"], "driver": meta["driver"], "vulkan": meta["api_version"],
-           "resolutions": sorted({p["resolution"] for p in points}), "commit": meta["commit"],
+           "resolutions": sorted({p.resolution for p in points}), "commit": meta["commit"],
            "host": meta.get("host", ""), "date": old.get("date", now), "runs": runs, "points": len(points),
            **(extra or {}), "spec": spec.to_dict()}
     if old.get("migrations"):  # what `decalbench migrate` did to the folder stays on record
@@ -284,7 +285,7 @@ def cmd_sweep(a) -> int:
     if a.dry_run:
         points = _shards.select(spec.points(), shard)
         for p in points:
-            print(f"{p['point_id']}  {_label(p)}")
+            print(f"{p.point_id}  {_label(p)}")
         print(f"{len(points)} points" + (f" (shard {a.shard} of {len(spec.points())})" if shard else "")
               + f" x {spec.protocol['rounds']} rounds")
         return 0

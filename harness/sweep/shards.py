@@ -16,6 +16,7 @@ import os
 import sys
 from pathlib import Path
 
+from harness.point import Point
 from .spec import Spec, SweepError
 
 Shard = tuple[int, int]
@@ -44,14 +45,14 @@ def in_shard(pid: str, shard: Shard | None) -> bool:
     return shard is None or shard_of(pid, shard[1]) == shard[0]
 
 
-def select(points: list[dict], shard: Shard | None) -> list[dict]:
-    return [p for p in points if in_shard(p["point_id"], shard)]
+def select(points: list[Point], shard: Shard | None) -> list[Point]:
+    return [p for p in points if in_shard(p.point_id, shard)]
 
 
-def spec_hash(spec: Spec, points: list[dict] | None = None) -> str:
+def spec_hash(spec: Spec, points: list[Point] | None = None) -> str:
     """What makes folders shards of one sweep: its name, protocol and set of point ids (not the
     order of axis values, nor the file it was read from)."""
-    ids = sorted(p["point_id"] for p in (points if points is not None else spec.points()))
+    ids = sorted(p.point_id for p in (points if points is not None else spec.points()))
     text = json.dumps({"name": spec.name, "protocol": spec.protocol, "points": ids}, sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 

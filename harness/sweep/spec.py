@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.config import KNOB, PROTOCOL
-from harness.point import point_id  # noqa: F401 (the sweep's name for it)
+from harness.point import Point, current_point_class, point_id  # noqa: F401 (point_id: the sweep's name for it)
 from harness.schema import ConfigError
 
 SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
@@ -40,8 +40,8 @@ class Spec:
     decal_axes: dict = field(default_factory=dict)     # technique -> {axis key: list of values}
     light_axes: dict = field(default_factory=dict)
 
-    def points(self) -> list[dict]:
-        """Every point of the cartesian product, each a full parameter dict with a point_id."""
+    def points(self) -> list[Point]:
+        """Every point of the cartesian product, each a checked, immutable Point."""
         keys = list(self.axes)
         out = []
         for combo in itertools.product(*(self.axes[k] for k in keys)):
@@ -52,12 +52,12 @@ class Spec:
         seen = set()
         unique = []
         for p in out:  # an axis repeated a value: keep one
-            if p["point_id"] not in seen:
-                seen.add(p["point_id"])
+            if p.point_id not in seen:
+                seen.add(p.point_id)
                 unique.append(p)
         return unique
 
-    def _technique_points(self, p: dict) -> list[dict]:
+    def _technique_points(self, p: dict) -> list[Point]:
         """One point per combination of the point's techniques' own axes: list-valued technique
         parameters and [decal_axes.TECH] / [light_axes.TECH] keys."""
         dt, lt = p["decal_technique"], p["light_technique"]
@@ -75,8 +75,7 @@ class Spec:
                     q[k] = v
                 else:
                     q[where][k] = v
-            q["point_id"] = point_id(q)
-            out.append(q)
+            out.append(current_point_class().of(q))
         return out
 
     def to_dict(self) -> dict:

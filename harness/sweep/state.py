@@ -9,6 +9,7 @@ import math
 import os
 from pathlib import Path
 
+from harness.point import Point
 from harness.files import append, append_jsonl, atomic_write, atomic_write_with, read_bytes, read_jsonl, rewrite_jsonl
 from harness.point_stats import LONG_FORM_SCHEMA, is_stat, rows_of, write_stats
 from .records import take_back
@@ -223,19 +224,17 @@ def _read_samples(path: Path):
 
 
 # -- results -----------------------------------------------------------------------------------------
-def point_columns(p: dict) -> dict:
-    from harness.config import parse_resolution
-    w, h = parse_resolution(p["resolution"])
-    row = {"point_id": p["point_id"]}
-    row.update({k: p[k] for k in AXES})
-    row["width"], row["height"] = w, h
-    row["light_radius"] = math.sqrt(p["light_intensity"] / p["tau"])
-    row["decal_params"] = json.dumps(p["decal_params"], sort_keys=True) if p["decal_params"] else ""
-    row["light_params"] = json.dumps(p["light_params"], sort_keys=True) if p["light_params"] else ""
+def point_columns(p: Point) -> dict:
+    row = {"point_id": p.point_id}
+    row.update({k: getattr(p, k) for k in AXES})
+    row["width"], row["height"] = p.size
+    row["light_radius"] = math.sqrt(p.light_intensity / p.tau)
+    row["decal_params"] = json.dumps(p.decal_params, sort_keys=True) if p.decal_params else ""
+    row["light_params"] = json.dumps(p.light_params, sort_keys=True) if p.light_params else ""
     return row
 
 
-def build_results(points: list[dict], state: State, meta: dict):
+def build_results(points: list[Point], state: State, meta: dict):
     """The tidy table: one row per point x pass (one status row for a point that did not run);
     a point's stats are in build_stats' table, not here."""
     import pandas as pd
@@ -250,7 +249,7 @@ def build_results(points: list[dict], state: State, meta: dict):
             stats.setdefault(pid, []).append((ps, r.to_dict()))
     rows = []
     for p in points:
-        pid = p["point_id"]
+        pid = p.point_id
         info = state.info.get(pid, {})
         base = point_columns(p)
         status = info.get("status", "pending")
@@ -277,16 +276,16 @@ def build_results(points: list[dict], state: State, meta: dict):
     return df[front + errs + rest + tail]
 
 
-def build_stats(points: list[dict], state: State) -> list[tuple]:
+def build_stats(points: list[Point], state: State) -> list[tuple]:
     """The long-form stats (harness.point_stats): the rows of every point of the table that has any."""
-    return [row for p in points for row in rows_of(p["point_id"], state.info.get(p["point_id"], {}))]
+    return [row for p in points for row in rows_of(p.point_id, state.info.get(p.point_id, {}))]
 
 
 def write_results(df, out: Path):
     atomic_write_with(Path(out) / "results.csv", lambda tmp: df.to_csv(tmp, index=False))
 
 
-def write_tables(points: list[dict], state: State, meta: dict, out: Path):
+def write_tables(points: list[Point], state: State, meta: dict, out: Path):
     """The folder's two derived tables, results.csv and stats.csv, from what it holds now."""
     write_stats(out, build_stats(points, state))
     write_results(build_results(points, state, meta), out)

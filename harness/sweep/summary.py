@@ -8,6 +8,8 @@ from collections import Counter
 
 import numpy as np
 
+from harness.point import Point
+
 # What describes a workload (the work to do) as opposed to the configuration that does it.
 WORKLOAD_KEYS = ("scene", "resolution", "decals", "decal_size", "layers", "rotation_deg", "lights",
                  "light_intensity", "tau", "moving", "spawn_per_frame", "camera")
@@ -20,11 +22,11 @@ def outcome(status: str) -> str:
     return word if word in ("ok", "unsupported", "skipped", "failed") else "pending"
 
 
-def cannot_run(points: list[dict], reasons: dict[str, str], label) -> list[str]:
+def cannot_run(points: list[Point], reasons: dict[str, str], label) -> list[str]:
     """Lines naming the points that cannot run here, grouped by reason."""
     by_reason: dict[str, list[str]] = {}
     for p in points:
-        r = reasons.get(p["point_id"])
+        r = reasons.get(p.point_id)
         if r:
             by_reason.setdefault(r, []).append(label(p))
     lines = []
@@ -34,19 +36,19 @@ def cannot_run(points: list[dict], reasons: dict[str, str], label) -> list[str]:
     return lines
 
 
-def summary(points: list[dict], info: dict[str, dict], samples: list[tuple], label) -> list[str]:
+def summary(points: list[Point], info: dict[str, dict], samples: list[tuple], label) -> list[str]:
     """The end of a sweep: outcomes, warnings once each, the fastest configuration per workload."""
-    counts = Counter(outcome(info.get(p["point_id"], {}).get("status", "")) for p in points)
+    counts = Counter(outcome(info.get(p.point_id, {}).get("status", "")) for p in points)
     lines = ["summary: " + ", ".join(f"{counts[k]} {k}" for k in ("ok", "unsupported", "skipped", "failed", "pending")
                                      if counts[k])]
     for kind in ("failed", "unsupported", "skipped"):
-        first = next((info[p["point_id"]]["status"] for p in points
-                      if outcome(info.get(p["point_id"], {}).get("status", "")) == kind), None)
+        first = next((info[p.point_id]["status"] for p in points
+                      if outcome(info.get(p.point_id, {}).get("status", "")) == kind), None)
         if first:
             lines.append(f"  first {kind}: {first.split(':', 1)[1].strip() if ':' in first else first}")
     notes = Counter()
     for p in points:
-        n = str(info.get(p["point_id"], {}).get("note", "") or "").strip()
+        n = str(info.get(p.point_id, {}).get("note", "") or "").strip()
         if n and n != "nan" and not n.startswith("reference skipped"):
             notes[n] += 1
     for n, k in notes.most_common():
@@ -62,14 +64,14 @@ def _fastest(points, info, samples, label) -> list[str]:
             totals.setdefault(pid, []).append(ms)
     best: dict[tuple, tuple[float, dict]] = {}
     for p in points:
-        t = totals.get(p["point_id"])
-        if not t or outcome(info.get(p["point_id"], {}).get("status", "")) != "ok":
+        t = totals.get(p.point_id)
+        if not t or outcome(info.get(p.point_id, {}).get("status", "")) != "ok":
             continue
-        w = tuple((k, p.get(k)) for k in WORKLOAD_KEYS)
+        w = tuple((k, getattr(p, k)) for k in WORKLOAD_KEYS)
         med = float(np.median(t))
         if w not in best or med < best[w][0]:
             best[w] = (med, p)
-    if len(best) <= 1 and not any(len(totals.get(p["point_id"], [])) for p in points):
+    if len(best) <= 1 and not any(len(totals.get(p.point_id, [])) for p in points):
         return []
     out = ["  fastest per workload (median frame/total):"]
     for med, p in list(best.values())[:12]:

@@ -76,7 +76,7 @@ def watch(monkeypatch):
     timed, frames = measure.timed, timing.measured_frames
 
     def watched_timed(ctx, scene, cfg, *a, **kw):
-        label = f"{cfg.get('decals')}/{cfg.get('lights')} {len(scene.decals)}d {len(scene.lights)}l"
+        label = f"{cfg.decals}/{cfg.lights} {len(scene.decals)}d {len(scene.lights)}l"  # a checked FrameConfig
         token = POINT.set(label)
         try:
             return timed(ctx, scene, cfg, *a, **kw)

@@ -57,13 +57,18 @@ def test_refit_decay_help_states_its_default():
     assert f"(default {config.COMMAND_OPTIONS['motion_frames'].default})" in " ".join(text.split())
 
 
+def _parameter_defaults(fn: ast.FunctionDef) -> list[tuple[ast.arg, ast.AST | None]]:
+    """(parameter, its default) of every parameter of `fn` that has one (keyword-only: None where not)."""
+    a = fn.args
+    pos = a.posonlyargs + a.args
+    return [*zip(pos[len(pos) - len(a.defaults):], a.defaults), *zip(a.kwonlyargs, a.kw_defaults)]
+
+
 def _second_defaults(tree: ast.AST, path: str) -> list[str]:
     out = []
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            a = node.args
-            pos = a.posonlyargs + a.args
-            for arg, d in [*zip(pos[len(pos) - len(a.defaults):], a.defaults), *zip(a.kwonlyargs, a.kw_defaults)]:
+            for arg, d in _parameter_defaults(node):
                 if not isinstance(d, ast.Constant) or d.value is None or isinstance(d.value, bool):
                     continue
                 v = d.value
@@ -105,9 +110,7 @@ def _item_defaults(tree: ast.AST, path: str) -> list[str]:
     out = []
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            a = node.args
-            pos = a.posonlyargs + a.args
-            for arg, d in [*zip(pos[len(pos) - len(a.defaults):], a.defaults), *zip(a.kwonlyargs, a.kw_defaults)]:
+            for arg, d in _parameter_defaults(node):
                 if arg.arg in ITEM_KEYS and d is not None and _literal(d):
                     out.append(f"{path}:{node.lineno} {node.name}({arg.arg}={ast.unparse(d)})")
         if isinstance(node, ast.Call):

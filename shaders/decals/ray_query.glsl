@@ -30,25 +30,12 @@ void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 
     if (frame.counts.x == 0u) return;  // no decals: the structure is an empty placeholder
     rayQueryEXT rq;
     rayQueryInitializeEXT(rq, rqd_accel, gl_RayFlagsNoOpaqueEXT, 0xFFu, p, 0.0, vec3(0.0, 0.0, 1.0), RQD_TMAX);
-#if BLEND_MODE == BLEND_ORDERED
-    uint kb[RQD_K];
+    uint kb[RQD_K];  // the k-buffer: ordered only
     uint nk = 0u, dropped = 0u;
-#endif
     while (rayQueryProceedEXT(rq)) {
         if (rayQueryGetIntersectionTypeEXT(rq, false) != gl_RayQueryCandidateIntersectionAABBEXT) continue;
         uint i = rqd_candidate_index(rq);
-        cnt.x++;
-#if BLEND_MODE == BLEND_ORDERED
-        if (!decal_inside(decals[i], p)) continue;
-        cnt.y++;
-        kbuf_insert(kb, nk, dropped, i);
-#else
-        DecalSample x;
-        if (decal_eval(decals[i], p, n, x)) {
-            cnt.y++;
-            accum_add(acc, decals[i], x);
-        }
-#endif
+        kbuf_candidate(i, p, n, acc, cnt, kb, nk, dropped);
     }
 #if BLEND_MODE == BLEND_ORDERED
     kbuf_blend(acc, kb, nk, p, n);

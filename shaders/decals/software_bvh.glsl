@@ -13,24 +13,11 @@ layout(std430, set = 1, binding = 4) buffer SbvhdKbStats { uint sbvhd_overflow_p
 void gather_decals(inout DecalAccum acc, vec3 p, vec3 n, inout uvec4 cnt, uvec2 pix) {
     if (frame.counts.x == 0u) return;  // no decals: no tree
     BVH(begin)();
-#if BLEND_MODE == BLEND_ORDERED
-    uint kb[SBVH_K];
+    uint kb[SBVH_K];  // the k-buffer: ordered only
     uint nk = 0u, dropped = 0u;
-#endif
     uint i;
     while (BVH(next)(p, i)) {
-        cnt.x++;
-#if BLEND_MODE == BLEND_ORDERED
-        if (!decal_inside(decals[i], p)) continue;
-        cnt.y++;
-        kbuf_insert(kb, nk, dropped, i);
-#else
-        DecalSample x;
-        if (decal_eval(decals[i], p, n, x)) {
-            cnt.y++;
-            accum_add(acc, decals[i], x);
-        }
-#endif
+        kbuf_candidate(i, p, n, acc, cnt, kb, nk, dropped);
     }
     BVH(end)();
 #if BLEND_MODE == BLEND_ORDERED

@@ -21,6 +21,25 @@ void kbuf_insert(inout uint kb[KBUF_K], inout uint nk, inout uint dropped, uint 
     }
 }
 
+// One candidate decal i of a search at p: counted (cnt.x) and tested exactly; a true hit (cnt.y) is
+// kept for the k-buffer (ordered) or accumulated at once (the order-independent modes), so every
+// technique built on this file judges candidates alike. kb, nk and dropped serve ordered only.
+void kbuf_candidate(uint i, vec3 p, vec3 n, inout DecalAccum acc, inout uvec4 cnt,
+                    inout uint kb[KBUF_K], inout uint nk, inout uint dropped) {
+    cnt.x++;
+#if BLEND_MODE == BLEND_ORDERED
+    if (!decal_inside(decals[i], p)) return;
+    cnt.y++;
+    kbuf_insert(kb, nk, dropped, i);
+#else
+    DecalSample x;
+    if (decal_eval(decals[i], p, n, x)) {
+        cnt.y++;
+        accum_add(acc, decals[i], x);
+    }
+#endif
+}
+
 // The kept hits, in blend order.
 void kbuf_blend(inout DecalAccum acc, uint kb[KBUF_K], uint nk, vec3 p, vec3 n) {
     for (uint j = 0u; j < nk; ++j) {
